@@ -1,0 +1,3 @@
+from mefx.cli import main
+
+main()

@@ -1,0 +1,56 @@
+"""Activation time: the first time u crosses a threshold (0.5) upward, per node (SPEC §8),
+linearly interpolated between the two time levels that bracket the crossing."""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from mpi4py import MPI
+
+
+@numba.njit(cache=True, nogil=True)
+def _record_crossings(u_old, u_new, t_old, dt, threshold, times):
+    for i in range(u_new.shape[0]):
+        if np.isnan(times[i]) and u_new[i] >= threshold and u_old[i] < threshold:
+            times[i] = t_old + dt * (threshold - u_old[i]) / (u_new[i] - u_old[i])
+
+
+class ActivationTimes:
+    """Observer; ``times`` (local nodal array, NaN = not activated) and, after the run,
+    ``map`` (global, on rank 0)."""
+
+    def __init__(self, threshold: float = 0.5):
+        self.threshold = threshold
+        self.times: np.ndarray | None = None
+        self.map: np.ndarray | None = None
+
+    def start(self, sim):
+        self._comm = sim.comm
+        u = sim.u.x.array
+        self.times = np.full(u.shape, np.nan)
+        self.times[u >= self.threshold] = sim.t
+        self._u_old = u.copy()
+
+    def after_step(self, sim):
+        u = sim.u.x.array
+        _record_crossings(self._u_old, u, sim.t - sim.dt, sim.dt, self.threshold, self.times)
+        self._u_old[:] = u
+
+    def all_activated(self, nodes: np.ndarray) -> bool:
+        """Whether every one of these local nodes has activated, on all ranks (collective)."""
+        done = bool(np.all(~np.isnan(self.times[nodes])))
+        return self._comm.allreduce(done, op=MPI.LAND)
+
+    def finish(self, sim):
+        self.map = sim.gatherer.gather(self.times)
+        if self.map is None:
+            return {}
+        ok = ~np.isnan(self.map)
+        return {
+            "activation": {
+                "threshold": self.threshold,
+                "activated_fraction": float(ok.mean()),
+                "first_ms": float(np.min(self.map[ok])) if ok.any() else None,
+                "last_ms": float(np.max(self.map[ok])) if ok.any() else None,
+            }
+        }

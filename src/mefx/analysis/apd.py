@@ -1,0 +1,58 @@
+"""Action potential duration at a probe: from the upward to the next downward crossing of
+a threshold (default u = 0.1, i.e. −75 mV), linearly interpolated in time."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mefx.geometry import nearest_node
+
+
+def crossings(t: np.ndarray, u: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """Interpolated times of upward and of downward crossings."""
+    above = u >= threshold
+    k = np.flatnonzero(above[1:] != above[:-1])
+    tc = t[k] + (threshold - u[k]) * (t[k + 1] - t[k]) / (u[k + 1] - u[k])
+    up = above[k + 1]
+    return tc[up], tc[~up]
+
+
+def action_potential_durations(t, u, threshold: float = 0.1) -> list[float]:
+    ups, downs = crossings(np.asarray(t), np.asarray(u), threshold)
+    out = []
+    for t_up in ups:
+        later = downs[downs > t_up]
+        if len(later):
+            out.append(float(later[0] - t_up))
+    return out
+
+
+class ProbeTrace:
+    """Observer: u at the node nearest ``point``; reports the APDs seen there."""
+
+    def __init__(self, point, threshold: float = 0.1):
+        self.point = tuple(point)
+        self.threshold = threshold
+        self.t: list[float] = []
+        self.u: list[float] = []
+
+    def start(self, sim):
+        self.owner, self.local, self.node = nearest_node(sim.V, self.point)
+        self._record(sim)
+
+    def _record(self, sim):
+        if self.local >= 0:
+            self.t.append(sim.t)
+            self.u.append(float(sim.u.x.array[self.local]))
+
+    def after_step(self, sim):
+        self._record(sim)
+
+    def finish(self, sim):
+        comm = sim.V.mesh.comm
+        trace = comm.bcast((self.t, self.u) if comm.rank == self.owner else None, root=self.owner)
+        self.t, self.u = trace
+        apds = action_potential_durations(self.t, self.u, self.threshold)
+        return {"probe": {"point_cm": list(self.point), "node_cm": [float(c) for c in self.node],
+                          "apd_threshold": self.threshold,
+                          "apd_ms": apds[0] if apds else None, "apds_ms": apds}}

@@ -1,0 +1,127 @@
+"""The ``mefx`` command line. Thin: parse, build a scenario, call the library, print."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from mpi4py import MPI
+
+from mefx import scenario as scn
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Cardiac electromechanics with mechano-electric feedback (FEniCSx).")
+
+_root = MPI.COMM_WORLD.rank == 0
+
+
+def _fail(message: str, code: int = 2) -> None:
+    if _root:
+        for line in message.splitlines():
+            typer.echo(f"mefx: error: {line}", err=True)
+    raise typer.Exit(code)
+
+
+def _check_out(out: Path, force: bool) -> None:
+    if out.exists() and not out.is_dir():
+        _fail(f"--out {out}: exists and is not a folder")
+    if out.is_dir() and (out / "summary.json").exists() and not force:
+        _fail(f"--out {out}: holds a finished run (summary.json); use --force to overwrite")
+
+
+def _report(result: dict, as_json: bool, out: Path | None) -> None:
+    if not _root:
+        return
+    if as_json:
+        typer.echo(json.dumps(result, default=float))
+        return
+    cv = result.get("cv_m_per_s")
+    apd = (result.get("probe") or {}).get("apd_ms")
+    typer.echo(f"{result['steps']} steps in {result['wall_s']:.1f} s "
+               f"({result['ms_per_step']:.3f} ms/step on {result['ranks']} rank(s))")
+    if cv is not None:
+        typer.echo(f"planar CV: {cv:.4f} m/s")
+    if apd is not None:
+        typer.echo(f"APD at the probe: {apd:.1f} ms")
+    if out is not None:
+        typer.echo(f"wrote {out}/summary.json and {len(result.get('files', []))} outputs")
+
+
+@app.command()
+def run(scenario: Annotated[Path, typer.Argument(help="scenario TOML file")],
+        out: Annotated[Path, typer.Option("--out", "-o", help="output folder")] = Path("out/run"),
+        as_json: Annotated[bool, typer.Option("--json", help="print one JSON line, no progress bar")] = False,
+        force: Annotated[bool, typer.Option("--force", help="overwrite a finished run in --out")] = False):
+    """Run a scenario file and write fields, figures and summary.json to --out."""
+    try:
+        sc = scn.load(scenario)
+    except scn.ScenarioError as e:
+        _fail(str(e))
+    _check_out(out, force)
+    from mefx import runner
+
+    _report(runner.run(sc, out, show_progress=not as_json), as_json, out)
+
+
+@app.command()
+def demo(out: Annotated[Path, typer.Option("--out", "-o")] = Path("out/demo"),
+         as_json: Annotated[bool, typer.Option("--json")] = False,
+         show: Annotated[bool, typer.Option("--show", help="print the scenario and exit")] = False):
+    """The built-in default: unloaded slab, S1 planar wave, then a point stimulus."""
+    if show:
+        typer.echo(scn.builtin_text("demo"))
+        return
+    from mefx import runner
+
+    _report(runner.run(scn.builtin("demo"), out, show_progress=not as_json), as_json, out)
+
+
+@app.command()
+def cv(n: Annotated[int, typer.Option(help="squares per side")] = 100,
+       dt: Annotated[float, typer.Option(help="time step, ms")] = 0.1,
+       length: Annotated[float, typer.Option(help="slab side, cm")] = 6.2,
+       mass: Annotated[str, typer.Option(help="consistent | lumped")] = "consistent",
+       solver: Annotated[str, typer.Option(help="cg | lu")] = "cg",
+       rtol: Annotated[float, typer.Option(help="CG relative tolerance")] = 1e-10,
+       preset: Annotated[str, typer.Option(help="Fenton-Karma parameter set")] = "paper",
+       as_json: Annotated[bool, typer.Option("--json")] = False):
+    """Planar conduction velocity on the unloaded slab (S1 from the left edge)."""
+    data = {"name": "planar-cv", "mesh": {"length": length, "n": n},
+            "time": {"dt": dt, "duration": 60.0 * length},
+            "ionic": {"preset": preset},
+            "monodomain": {"mass": mass, "solver": solver, "rtol": rtol},
+            "stimulus": [{"region": "strip", "edge": "left", "cells": 3}],
+            "output": {"fields": False}}
+    try:
+        sc = scn.from_dict(data, "mefx cv")
+    except scn.ScenarioError as e:
+        _fail(str(e).replace("mesh.", "--").replace("time.", "--").replace("monodomain.", "--")
+              .replace("ionic.", "--"))
+    from mefx import runner
+
+    result = runner.run(sc, None, show_progress=not as_json, stop_when_cv_measured=True)
+    if not _root:
+        return
+    line = {"cv_m_per_s": result.get("cv_m_per_s"), "n": n, "h_cm": result["h_cm"], "dt_ms": dt,
+            "length_cm": length, "mass": mass, "solver": solver, "rtol": rtol, "preset": preset,
+            "fit": result.get("planar_cv"), "steps": result["steps"], "wall_s": result["wall_s"],
+            "ms_per_step": result["ms_per_step"], "ranks": result["ranks"]}
+    if as_json:
+        typer.echo(json.dumps(line))
+    else:
+        typer.echo(f"planar CV = {line['cv_m_per_s']:.4f} m/s (n = {n}, h = {result['h_cm']:.4f} cm, "
+                   f"dt = {dt} ms, {mass} mass, {solver})")
+
+
+def main() -> None:
+    try:
+        app()
+    except KeyboardInterrupt:
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

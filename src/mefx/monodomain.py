@@ -1,0 +1,120 @@
+"""Monodomain diffusion on P1, semi-implicit in time (SPEC §5, Step 1).
+
+    (M + Δt K(D)) u^{n+1} = M (u^n + Δt f^n),     K_ij = ∫ D ∇φ_j · ∇φ_i dX
+
+with zero flux on ∂Ω0 (natural). f^n = −I_ion + I_sac + I_ext is evaluated at the nodes and
+interpolated (ionic current interpolation), so the right-hand side is one product with the
+mass matrix M instead of an assembly. M is consistent (∫ φ_i φ_j) or lumped (vertex
+quadrature). The operator and its preconditioner or factorisation are built once and
+reused until D or Δt change.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import ufl
+from petsc4py import PETSc
+
+import dolfinx
+import dolfinx.fem.petsc
+
+MASS_KINDS = ("consistent", "lumped")
+SOLVERS = ("cg", "lu")
+
+
+@dataclass(frozen=True)
+class LinearSolver:
+    """``cg``: conjugate gradients + Jacobi, relative tolerance ``rtol`` on the
+    unpreconditioned residual, warm-started from the explicit predictor u^n + Δt f^n;
+    ``lu``: a direct factorisation (MUMPS), computed once per operator."""
+
+    kind: str = "cg"
+    rtol: float = 1e-10
+    max_it: int = 200
+
+    def __post_init__(self):
+        if self.kind not in SOLVERS:
+            raise ValueError(f"solver must be one of {SOLVERS}, got {self.kind!r}")
+
+
+def as_tensor(D, gdim: int = 2):
+    """A scalar D0 means D0·I; anything else is taken as a (gdim × gdim) UFL tensor."""
+    if isinstance(D, (int, float)):
+        return float(D) * ufl.Identity(gdim)
+    if isinstance(D, (list, tuple, np.ndarray)):
+        return ufl.as_matrix(np.asarray(D, dtype=float).tolist())
+    if len(ufl.shape(D)) == 0:
+        return D * ufl.Identity(gdim)
+    return D
+
+
+class Monodomain:
+    def __init__(self, V: dolfinx.fem.FunctionSpace, D, dt: float,
+                 mass: str = "consistent", solver: LinearSolver = LinearSolver(),
+                 quadrature_degree: int | None = 2):
+        if mass not in MASS_KINDS:
+            raise ValueError(f"mass must be one of {MASS_KINDS}, got {mass!r}")
+        if not dt > 0:
+            raise ValueError(f"dt must be > 0, got {dt}")
+        self.V, self.mass, self.solver = V, mass, solver
+        comm = V.mesh.comm
+        self._dt = dolfinx.fem.Constant(V.mesh, PETSc.ScalarType(dt))
+        u, psi = ufl.TrialFunction(V), ufl.TestFunction(V)
+        dx_m = (ufl.dx(metadata={"quadrature_rule": "vertex", "quadrature_degree": 1})
+                if mass == "lumped" else ufl.dx)
+        dx_k = ufl.dx(metadata={"quadrature_degree": quadrature_degree}) if quadrature_degree else ufl.dx
+        self.D = as_tensor(D, V.mesh.geometry.dim)
+        self._m_form = dolfinx.fem.form(u * psi * dx_m)
+        self._a_form = dolfinx.fem.form(
+            u * psi * dx_m + self._dt * ufl.inner(self.D * ufl.grad(u), ufl.grad(psi)) * dx_k)
+        self.M = dolfinx.fem.petsc.assemble_matrix(self._m_form)
+        self.M.assemble()
+        self.A = dolfinx.fem.petsc.assemble_matrix(self._a_form)
+        self.A.assemble()
+        self._b = dolfinx.fem.Function(V)
+
+        self.ksp = PETSc.KSP().create(comm)
+        self.ksp.setOptionsPrefix(f"mefx_ep_{id(self)}_")
+        if solver.kind == "cg":
+            self.ksp.setType(PETSc.KSP.Type.CG)
+            self.ksp.getPC().setType(PETSc.PC.Type.JACOBI)
+            self.ksp.setNormType(PETSc.KSP.NormType.UNPRECONDITIONED)
+            self.ksp.setTolerances(rtol=solver.rtol, atol=0.0, max_it=solver.max_it)
+            self.ksp.setInitialGuessNonzero(True)
+        else:
+            self.ksp.setType(PETSc.KSP.Type.PREONLY)
+            pc = self.ksp.getPC()
+            pc.setType(PETSc.PC.Type.LU)
+            pc.setFactorSolverType("mumps")
+        self.ksp.setOperators(self.A)
+        self.ksp.setFromOptions()
+        self.iterations = 0
+
+    @property
+    def dt(self) -> float:
+        return float(self._dt.value)
+
+    def rebuild(self, dt: float | None = None) -> None:
+        """Reassemble the operator after D (a Function or Constant it depends on) or Δt
+        changed; the preconditioner / factorisation is refreshed with it."""
+        if dt is not None:
+            self._dt.value = dt
+        self.A.zeroEntries()
+        dolfinx.fem.petsc.assemble_matrix(self.A, self._a_form)
+        self.A.assemble()
+        self.ksp.setOperators(self.A)
+
+    def solve(self, rhs: dolfinx.fem.Function, u: dolfinx.fem.Function) -> int:
+        """u ← (M + Δt K)⁻¹ M rhs. ``rhs`` holds u^n + Δt f^n at the nodes; u is
+        overwritten (it is also the initial guess, so pass rhs there first)."""
+        self.M.mult(rhs.x.petsc_vec, self._b.x.petsc_vec)
+        self.ksp.solve(self._b.x.petsc_vec, u.x.petsc_vec)
+        reason = self.ksp.getConvergedReason()
+        if reason < 0:
+            raise RuntimeError(f"monodomain linear solve failed (PETSc reason {reason})")
+        u.x.scatter_forward()
+        its = self.ksp.getIterationNumber()
+        self.iterations += its
+        return its

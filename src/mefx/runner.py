@@ -1,0 +1,83 @@
+"""From a validated scenario to a finished run folder: fields, figures, summary.json."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+from mefx import __version__
+from mefx.analysis.activation import ActivationTimes
+from mefx.analysis.apd import ProbeTrace
+from mefx.analysis.cv import centre_line_nodes, planar_cv
+from mefx.coupling import ElectroSetup, Simulation
+from mefx.io import figures
+from mefx.io.fields import FieldWriter
+from mefx.progress import progress_bar
+from mefx.scenario import Scenario, StripStimulus
+from mefx.telemetry import machine
+
+
+def electro_setup(sc: Scenario) -> ElectroSetup:
+    return ElectroSetup(slab=sc.mesh.slab(), ionic=sc.ionic.model(), diffusion=sc.diffusion.value(),
+                        dt=sc.time.dt, stimuli=sc.stimuli(), mass=sc.monodomain.mass,
+                        solver=sc.monodomain.linear_solver())
+
+
+def has_planar_s1(sc: Scenario) -> bool:
+    return any(isinstance(s, StripStimulus) and s.edge == "left" for s in sc.stimulus)
+
+
+def _write_json(path: Path, data: dict) -> None:
+    path.write_text(json.dumps(data, indent=2, default=float) + "\n")
+
+
+def run(sc: Scenario, out: Path | None, show_progress: bool = True,
+        stop_when_cv_measured: bool = False, comm: MPI.Comm = MPI.COMM_WORLD) -> dict:
+    """Run one scenario. With ``out`` None nothing is written (measurements only)."""
+    t0 = time.perf_counter()
+    sim = Simulation(electro_setup(sc), comm)
+    setup_s = time.perf_counter() - t0
+    slab = sim.setup.slab
+    activation = ActivationTimes(sc.analysis.activation_threshold)
+    probe = ProbeTrace(sc.analysis.probe or slab.centre, sc.analysis.apd_threshold)
+    observers = [activation, probe]
+    if out is not None:
+        out = Path(out)
+        if comm.rank == 0:
+            out.mkdir(parents=True, exist_ok=True)
+        comm.barrier()
+        if sc.output.fields:
+            observers.append(FieldWriter(out / "fields.bp", ("u", "v", "w"), sc.output.field_interval))
+        if sc.output.snapshots:
+            observers.append(figures.Snapshots(out / "frames", sc.output.snapshots))
+
+    stop = None
+    want_cv = sc.analysis.planar_cv and has_planar_s1(sc)
+    if stop_when_cv_measured and want_cv:
+        fit_nodes = centre_line_nodes(sim.coords, slab.lx, slab.ly)
+        stop = lambda s: activation.all_activated(fit_nodes)  # noqa: E731
+
+    with progress_bar(sc.time.duration, sc.name, show_progress) as update:
+        summary = sim.run(sc.time.duration, observers, progress=update, stop=stop)
+    summary["setup_s"] = setup_s
+
+    g = sim.gatherer
+    if want_cv and g.is_root:
+        summary["planar_cv"] = planar_cv(g.coords, activation.map, slab.lx, slab.ly).as_dict()
+        summary["cv_m_per_s"] = summary["planar_cv"]["cv_m_per_s"]
+    result = {"mefx": __version__, "scenario": sc.model_dump(mode="json"), **summary,
+              "h_cm": slab.h, "machine": machine()}
+    if out is not None and g.is_root:
+        figures.isochrones(out / "activation.png", g.coords, g.cells, activation.map,
+                           sc.output.isochrone_step)
+        figures.trace(out / "probe.png", probe.t, probe.u, sc.analysis.apd_threshold,
+                      f"u at the node nearest ({probe.node[0]:.3f}, {probe.node[1]:.3f}) cm")
+        np.savez_compressed(out / "activation.npz", coords=g.coords, cells=g.cells,
+                            activation_ms=activation.map)
+        result["files"] = sorted(str(p.relative_to(out)) for p in out.iterdir())
+        _write_json(out / "summary.json", result)
+    return result if g.is_root else {}

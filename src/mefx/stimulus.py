@@ -1,0 +1,126 @@
+"""External stimuli: a region of the reference slab × a time window × an amplitude.
+
+I_ext(X, t) = Σ_k A_k 1_{R_k}(X) 1[t ∈ window_k], applied at the nodes (SPEC §7). Regions
+are tested on reference coordinates with a tolerance of 1e-9 cm, so a strip of width 3h
+takes exactly the four node columns x = 0, h, 2h, 3h.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+_TOL = 1e-9
+
+
+class Region(Protocol):
+    def contains(self, x: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class Box:
+    """[x0, x1] × [y0, y1], cm."""
+
+    x0: float
+    x1: float
+    y0: float
+    y1: float
+
+    def contains(self, x):
+        return ((x[:, 0] >= self.x0 - _TOL) & (x[:, 0] <= self.x1 + _TOL)
+                & (x[:, 1] >= self.y0 - _TOL) & (x[:, 1] <= self.y1 + _TOL))
+
+
+@dataclass(frozen=True)
+class Disc:
+    """|X − centre| ≤ radius, cm."""
+
+    cx: float
+    cy: float
+    radius: float
+
+    def contains(self, x):
+        return (x[:, 0] - self.cx) ** 2 + (x[:, 1] - self.cy) ** 2 <= (self.radius + _TOL) ** 2
+
+
+def strip(edge: str, width: float, lx: float, ly: float) -> Box:
+    """The band of the given width along one edge of the slab (S1: left, width 3h)."""
+    big = 1e30
+    boxes = {
+        "left": Box(-big, width, -big, big),
+        "right": Box(lx - width, big, -big, big),
+        "bottom": Box(-big, big, -big, width),
+        "top": Box(-big, big, ly - width, big),
+    }
+    try:
+        return boxes[edge]
+    except KeyError:
+        raise ValueError(f"edge must be one of {sorted(boxes)}, got {edge!r}") from None
+
+
+def quadrant(name: str, lx: float, ly: float) -> Box:
+    """S2 region: ``lower-left`` [0, L/2]² (default of SPEC §7) or a mirror of it."""
+    hx, hy = 0.5 * lx, 0.5 * ly
+    boxes = {
+        "lower-left": Box(0.0, hx, 0.0, hy),
+        "upper-left": Box(0.0, hx, hy, ly),
+        "lower-right": Box(hx, lx, 0.0, hy),
+        "upper-right": Box(hx, lx, hy, ly),
+    }
+    try:
+        return boxes[name]
+    except KeyError:
+        raise ValueError(f"quadrant must be one of {sorted(boxes)}, got {name!r}") from None
+
+
+@dataclass(frozen=True)
+class Stimulus:
+    """Amplitude A on ``region`` during [start + k·period, start + k·period + duration),
+    k = 0 … count − 1 (a pacing train when count > 1). Time in ms."""
+
+    region: Region
+    start: float = 0.0
+    duration: float = 2.0
+    amplitude: float = 2.0
+    period: float | None = None
+    count: int = 1
+
+    def __post_init__(self):
+        if self.duration <= 0 or self.amplitude < 0 or self.count < 1:
+            raise ValueError("a stimulus needs duration > 0, amplitude >= 0, count >= 1")
+        if self.count > 1 and (self.period is None or self.period < self.duration):
+            raise ValueError("a pacing train (count > 1) needs period >= duration")
+
+    def active(self, t: float, eps: float = 1e-9) -> bool:
+        s = t - self.start + eps
+        if s < 0:
+            return False
+        k = 0 if self.count == 1 else min(int(s // self.period), self.count - 1)
+        return s - k * (self.period or 0.0) < self.duration
+
+    @property
+    def end(self) -> float:
+        return self.start + (self.count - 1) * (self.period or 0.0) + self.duration
+
+
+class StimulusField:
+    """The protocol bound to a set of node coordinates: fills I_ext at the nodes."""
+
+    def __init__(self, stimuli: tuple[Stimulus, ...], coords: np.ndarray):
+        self.stimuli = tuple(stimuli)
+        self._masks = [np.flatnonzero(s.region.contains(coords)) for s in self.stimuli]
+
+    def node_counts(self) -> list[int]:
+        return [len(m) for m in self._masks]
+
+    def apply(self, t: float, out: np.ndarray) -> bool:
+        """Set ``out`` to I_ext(t); returns whether any stimulus is on."""
+        out.fill(0.0)
+        on = False
+        for s, nodes in zip(self.stimuli, self._masks):
+            if s.active(t):
+                out[nodes] += s.amplitude
+                on = True
+        return on
