@@ -42,9 +42,15 @@ def run(sc: Scenario, out: Path | None, show_progress: bool = True,
     sim = Simulation(electro_setup(sc), comm)
     setup_s = time.perf_counter() - t0
     slab = sim.setup.slab
-    activation = ActivationTimes(sc.analysis.activation_threshold)
+    # one activation map per wave: crossings from a stimulus' start to the next one's
+    starts = sorted({s.start for s in sim.setup.stimuli}) or [0.0]
+    starts[0] = 0.0
+    maps = [ActivationTimes(sc.analysis.activation_threshold, a, b,
+                            "activation" if k == 0 else f"activation_{k}")
+            for k, (a, b) in enumerate(zip(starts, starts[1:] + [np.inf]))]
+    activation = maps[0]
     probe = ProbeTrace(sc.analysis.probe or slab.centre, sc.analysis.apd_threshold)
-    observers = [activation, probe]
+    observers = [*maps, probe]
     if out is not None:
         out = Path(out)
         if comm.rank == 0:
@@ -72,12 +78,15 @@ def run(sc: Scenario, out: Path | None, show_progress: bool = True,
     result = {"mefx": __version__, "scenario": sc.model_dump(mode="json"), **summary,
               "h_cm": slab.h, "machine": machine()}
     if out is not None and g.is_root:
-        figures.isochrones(out / "activation.png", g.coords, g.cells, activation.map,
-                           sc.output.isochrone_step)
+        for k, m in enumerate(maps):
+            name = "activation.png" if k == 0 else f"activation_{k}.png"
+            figures.isochrones(out / name, g.coords, g.cells, m.map, sc.output.isochrone_step,
+                               f"Activation from t = {m.t_from:g} ms")
         figures.trace(out / "probe.png", probe.t, probe.u, sc.analysis.apd_threshold,
                       f"u at the node nearest ({probe.node[0]:.3f}, {probe.node[1]:.3f}) cm")
         np.savez_compressed(out / "activation.npz", coords=g.coords, cells=g.cells,
-                            activation_ms=activation.map)
+                            activation_ms=activation.map,
+                           **{f"activation_{k}_ms": m.map for k, m in enumerate(maps) if k})
         result["files"] = sorted(str(p.relative_to(out)) for p in out.iterdir())
         _write_json(out / "summary.json", result)
     return result if g.is_root else {}

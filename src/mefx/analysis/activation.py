@@ -17,10 +17,13 @@ def _record_crossings(u_old, u_new, t_old, dt, threshold, times):
 
 class ActivationTimes:
     """Observer; ``times`` (local nodal array, NaN = not activated) and, after the run,
-    ``map`` (global, on rank 0)."""
+    ``map`` (global, on rank 0). Only crossings in the time window [t_from, t_to) count,
+    so one observer per stimulus maps each wave it starts."""
 
-    def __init__(self, threshold: float = 0.5):
-        self.threshold = threshold
+    def __init__(self, threshold: float = 0.5, t_from: float = 0.0, t_to: float = np.inf,
+                 label: str = "activation"):
+        self.threshold, self.label = threshold, label
+        self.t_from, self.t_to = t_from, t_to
         self.times: np.ndarray | None = None
         self.map: np.ndarray | None = None
 
@@ -28,12 +31,14 @@ class ActivationTimes:
         self._comm = sim.comm
         u = sim.u.x.array
         self.times = np.full(u.shape, np.nan)
-        self.times[u >= self.threshold] = sim.t
+        if self.t_from <= sim.t < self.t_to:
+            self.times[u >= self.threshold] = sim.t
         self._u_old = u.copy()
 
     def after_step(self, sim):
         u = sim.u.x.array
-        _record_crossings(self._u_old, u, sim.t - sim.dt, sim.dt, self.threshold, self.times)
+        if self.t_from <= sim.t - sim.dt < self.t_to:
+            _record_crossings(self._u_old, u, sim.t - sim.dt, sim.dt, self.threshold, self.times)
         self._u_old[:] = u
 
     def all_activated(self, nodes: np.ndarray) -> bool:
@@ -47,8 +52,9 @@ class ActivationTimes:
             return {}
         ok = ~np.isnan(self.map)
         return {
-            "activation": {
+            self.label: {
                 "threshold": self.threshold,
+                "window_ms": [self.t_from, None if np.isinf(self.t_to) else self.t_to],
                 "activated_fraction": float(ok.mean()),
                 "first_ms": float(np.min(self.map[ok])) if ok.any() else None,
                 "last_ms": float(np.max(self.map[ok])) if ok.any() else None,

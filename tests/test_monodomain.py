@@ -1,0 +1,82 @@
+"""The diffusion operator against closed forms: a Neumann cosine mode and conservation."""
+
+import numpy as np
+import pytest
+import ufl
+
+import dolfinx
+from mefx.geometry import Slab
+from mefx.monodomain import LinearSolver, Monodomain
+
+
+def decay_error(n, d, mass, solver="cg", steps=50, dt=0.01):
+    """Max nodal error of backward Euler on cos(πx)cos(πy) against the exact-in-space
+    backward-Euler amplitude (1 + Δt λ)^-n; only the spatial error remains."""
+    mesh = Slab(1.0, 1.0, n, n, "crossed").create_mesh()
+    V = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
+    x = V.tabulate_dof_coordinates()
+    mode = np.cos(np.pi * x[:, 0]) * np.cos(np.pi * x[:, 1])
+    ep = Monodomain(V, d, dt, mass, LinearSolver(solver, 1e-13))
+    u, rhs = dolfinx.fem.Function(V), dolfinx.fem.Function(V)
+    u.x.array[:] = mode
+    for _ in range(steps):
+        rhs.x.array[:] = u.x.array
+        ep.solve(rhs, u)
+    lam = np.pi ** 2 * (d[0][0] + d[1][1])
+    return np.max(np.abs(u.x.array - mode * (1 + dt * lam) ** -steps))
+
+
+@pytest.mark.parametrize("mass", ["consistent", "lumped"])
+def test_cosine_mode_converges_second_order(mass):
+    d = [[0.2, 0.0], [0.0, 0.05]]  # anisotropic: the decay rate sees d11 + d22
+    errors = [decay_error(n, d, mass) for n in (8, 16, 32)]
+    rates = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    print(f"{mass}: errors {errors}, observed orders {rates}")
+    assert np.all(rates > 1.8) and np.all(rates < 2.3)
+
+
+def test_direct_and_iterative_agree():
+    d = [[0.1, 0.0], [0.0, 0.1]]
+    assert decay_error(8, d, "consistent", "lu") == pytest.approx(
+        decay_error(8, d, "consistent", "cg"), rel=1e-9)
+
+
+def test_varying_tensor_conserves_charge_and_rebuild_is_used():
+    """Zero flux: 1ᵀM u is invariant for any D(X) (K 1 = 0), here an SPD UFL tensor of X."""
+    mesh = Slab(2.0, 1.0, 20, 10).create_mesh()
+    V = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
+    X = ufl.SpatialCoordinate(mesh)
+    scale = dolfinx.fem.Constant(mesh, 1.0)
+    D = scale * 1e-2 * ufl.as_matrix([[1 + X[0], 0.3 * X[1]], [0.3 * X[1], 1 + X[1]]])
+    ep = Monodomain(V, D, 0.5, solver=LinearSolver("cg", 1e-14))
+    rng = np.random.default_rng(1)
+    u, rhs = dolfinx.fem.Function(V), dolfinx.fem.Function(V)
+    u.x.array[:] = rng.uniform(size=u.x.array.size)
+    ones = dolfinx.fem.Function(V)
+    ones.x.array[:] = 1.0
+
+    def charge():
+        return ones.x.petsc_vec.dot(_mult(ep.M, u))
+
+    q0 = charge()
+    for _ in range(10):
+        rhs.x.array[:] = u.x.array
+        ep.solve(rhs, u)
+    assert charge() == pytest.approx(q0, rel=1e-11)
+    before = u.x.array.copy()
+    rhs.x.array[:] = u.x.array
+    ep.solve(rhs, u)
+    slow_change = np.abs(u.x.array - before).max()
+    scale.value = 100.0  # D now 100× larger: the solve must see it only after rebuild()
+    ep.rebuild()
+    before = u.x.array.copy()
+    rhs.x.array[:] = u.x.array
+    ep.solve(rhs, u)
+    assert np.abs(u.x.array - before).max() > 5 * slow_change
+    assert charge() == pytest.approx(q0, rel=1e-11)
+
+
+def _mult(M, f):
+    y = M.createVecLeft()
+    M.mult(f.x.petsc_vec, y)
+    return y
