@@ -78,7 +78,6 @@ class Simulation:
             self.reaction(self.u.x.array, self.v.x.array, self.w.x.array, self.i_extra,
                           dt, self._rhs.x.array)
         with tm("ep_solve"):                          # Step 1, implicit diffusion
-            self.u.x.array[:] = self._rhs.x.array
             self.monodomain.solve(self._rhs, self.u)
         # Steps 2-3 (mechanics, D and λ) belong to the electromechanical run.
         self.n += 1

@@ -150,6 +150,8 @@ class ReactionStep:
     def __init__(self, model: FentonKarma):
         self.model = model
         self._prm = tuple(float(x) for x in model.kernel_args)
+        one = np.zeros(1)
+        _fk_step(one, one.copy(), one.copy(), one.copy(), 0.1, self._prm, one.copy())  # load/compile now
 
     def __call__(self, u: np.ndarray, v: np.ndarray, w: np.ndarray, i_extra: np.ndarray,
                  dt: float, rhs: np.ndarray) -> None:

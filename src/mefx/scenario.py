@@ -218,10 +218,31 @@ def _location(loc) -> str:
     return out or "(top level)"
 
 
+_STIMULI = {"strip": StripStimulus, "quadrant": QuadrantStimulus, "box": BoxStimulus,
+            "disc": DiscStimulus}
+
+
+def _section_at(loc) -> type[BaseModel] | None:
+    """The model class that holds the last element of a pydantic error location."""
+    cls: type[BaseModel] | None = Scenario
+    for part in loc[:-1]:
+        if isinstance(part, int):
+            continue
+        if part in _STIMULI:
+            cls = _STIMULI[part]
+            continue
+        info = cls.model_fields.get(part) if cls else None
+        ann = info.annotation if info else None
+        cls = ann if isinstance(ann, type) and issubclass(ann, BaseModel) else None
+    return cls
+
+
 def _message(err) -> str:
     kind, where = err["type"], _location(err["loc"])
     if kind == "extra_forbidden":
-        return f"{where}: unknown field"
+        cls = _section_at(err["loc"])
+        allowed = f"; allowed: {', '.join(cls.model_fields)}" if cls else ""
+        return f"{where}: unknown field{allowed}"
     msg = err["msg"].removeprefix("Value error, ")
     if kind == "union_tag_invalid":
         msg = "region must be one of 'strip', 'quadrant', 'box', 'disc'"

@@ -34,6 +34,8 @@ class ActivationTimes:
         if self.t_from <= sim.t < self.t_to:
             self.times[u >= self.threshold] = sim.t
         self._u_old = u.copy()
+        one = np.zeros(1)
+        _record_crossings(one, one, 0.0, 1.0, self.threshold, one.copy())  # compile/load now
 
     def after_step(self, sim):
         u = sim.u.x.array
