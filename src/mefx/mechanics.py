@@ -15,7 +15,6 @@ from dataclasses import dataclass
 import basix.ufl
 import numpy as np
 import ufl
-from mpi4py import MPI
 from petsc4py import PETSc
 
 import dolfinx
@@ -110,7 +109,6 @@ class Mechanics:
 
         fdim = mesh.topology.dim - 1
         mesh.topology.create_connectivity(fdim, mesh.topology.dim)
-        V0, _ = self.W.sub(0).collapse()
         self._values: dict[tuple[str, int], dolfinx.fem.Constant] = {}
         bcs = []
         for edge, comp in dirichlet:
@@ -170,9 +168,8 @@ class Mechanics:
 
     def cauchy_at(self, point) -> np.ndarray | None:
         """σ = J⁻¹ F S Fᵀ at a reference point (2 × 2), on every rank."""
-        phi, p = ufl.split(self.state)
         F = self.F_expr
-        S = self.material.pk2(F, p, self.Ta)
+        S = self.material.pk2(F, ufl.split(self.state)[1], self.Ta)
         sigma = F * S * F.T / ufl.det(F)
         return self.evaluate(ufl.as_vector([sigma[i, j] for i in range(2) for j in range(2)]),
                              point).reshape(2, 2)
