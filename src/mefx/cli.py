@@ -116,6 +116,67 @@ def cv(n: Annotated[int, typer.Option(help="squares per side")] = 100,
                    f"dt = {dt} ms, {mass} mass, {solver})")
 
 
+@app.command()
+def mechanics(loading: Annotated[str, typer.Option(help="loading preset (mefx mechanics --list)")] = "cv-static",
+              n: Annotated[int, typer.Option(help="squares per side")] = 100,
+              length: Annotated[float, typer.Option(help="slab side, cm")] = 6.2,
+              amplitude: Annotated[Optional[float], typer.Option(
+                  help="displacement as a fraction of L, or traction (default: the preset's)")] = None,
+              t: Annotated[Optional[float], typer.Option(
+                  help="time (ms) at which to evaluate the load's time law (default: full load)")] = None,
+              trace: Annotated[str, typer.Option(help="plane-strain | 2d")] = "plane-strain",
+              active: Annotated[str, typer.Option(help="J-Cinv | Cinv | fibre")] = "J-Cinv",
+              ta: Annotated[float, typer.Option("--ta", help="uniform active tension T_a")] = 0.0,
+              linear: Annotated[str, typer.Option(help="mumps | bicgstab-ilu")] = "mumps",
+              continuation: Annotated[bool, typer.Option(help="cut the load increment on divergence")] = True,
+              max_it: Annotated[int, typer.Option(help="Newton iterations per load step")] = 25,
+              d1: Annotated[float, typer.Option(help="SAD D1 for the reported eigenvalue of D")] = 0.0,
+              d2: Annotated[float, typer.Option(help="SAD D2")] = 1e-5,
+              pullback: Annotated[str, typer.Option(help="exact | paper")] = "exact",
+              out: Annotated[Optional[Path], typer.Option("--out", "-o",
+                  help="write state.bp (ParaView), state.png and mechanics.json here")] = None,
+              as_json: Annotated[bool, typer.Option("--json")] = False,
+              list_: Annotated[bool, typer.Option("--list", help="list the loading presets")] = False):
+    """Solve one mechanical state of the slab (from rest) and print its numbers."""
+    from mefx import loading as ld
+
+    if list_:
+        for name, item in ld.PRESETS.items():
+            typer.echo(f"{name:32s} {item.description}")
+        return
+    try:
+        load = ld.preset(loading)
+        if amplitude is not None:
+            load = load.with_(amplitude=amplitude)
+        from mefx.diffusion import StressAssistedDiffusion
+        from mefx.geometry import Slab
+        from mefx.mechanics import MooneyRivlin, NewtonSettings
+        from mefx.static import StaticProblem
+
+        problem = StaticProblem(load, Slab.square(length, n), MooneyRivlin(trace=trace, active=active),
+                                NewtonSettings(linear=linear, continuation=continuation, max_it=max_it),
+                                StressAssistedDiffusion(d1=d1, d2=d2, pullback=pullback), t)
+    except (KeyError, ValueError) as e:
+        _fail(str(e).strip("'\""))
+    from mefx import static
+
+    result = static.solve(problem, out=out, active_tension=ta)
+    line = result.numbers
+    if _root:
+        if as_json:
+            typer.echo(json.dumps(line))
+        elif line["converged"]:
+            s = line["sigma_centre"]
+            typer.echo(f"{loading}: converged in {line['newton_iterations']} Newton iterations "
+                       f"({line['load_cuts']} cuts), {line['wall_s']:.2f} s, {line['dofs']} dofs")
+            typer.echo(f"  sigma at the centre: [[{s[0][0]:.4g}, {s[0][1]:.3g}], [{s[1][0]:.3g}, {s[1][1]:.4g}]]")
+            typer.echo(f"  J in [{line['J_min']:.4f}, {line['J_max']:.4f}] (interior "
+                       f"[{line['interior']['J_min']:.6f}, {line['interior']['J_max']:.6f}]), "
+                       f"lambda max {line['lambda_max']:.4f}, max |u| {line['max_displacement_cm']:.4f} cm")
+    if not line["converged"]:
+        _fail(line["error"], code=3)
+
+
 def main() -> None:
     try:
         app()

@@ -4,21 +4,27 @@ Reference configuration, displacement φ ∈ P2², pressure p ∈ P1:
 
     ∫ F S : ∇ψ dX = ∫_{Γ_N} t0 · ψ dS   ∀ψ,      ∫ q (J − 1) dX = 0   ∀q
 
-Newton (PETSc SNES, line search ``basic``) with MUMPS by default. A state that did not
-converge is never returned: ``solve`` raises :class:`MechanicsDiverged`.
+Newton (PETSc SNES, line search ``basic``) with MUMPS by default, warm-started from the
+previous state, chord (modified) Newton on the previous factorisation first, and automatic
+load continuation. A state that did not converge is never returned: ``solve`` raises
+:class:`MechanicsDiverged`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import basix.ufl
 import numpy as np
 import ufl
+from mpi4py import MPI
 from petsc4py import PETSc
 
 import dolfinx
 import dolfinx.fem.petsc
+
+from mefx.loading import PRESETS, Loading
+from mefx.telemetry import Timings
 
 TRACES = ("plane-strain", "2d")
 ACTIVE_TERMS = ("J-Cinv", "Cinv", "fibre")
@@ -72,122 +78,304 @@ class MechanicsDiverged(RuntimeError):
     """Newton did not converge; the message says at which load and with which residuals."""
 
 
-EDGES = {
-    "left": lambda x, L: np.isclose(x[0], 0.0),
-    "right": lambda x, L: np.isclose(x[0], L[0]),
-    "bottom": lambda x, L: np.isclose(x[1], 0.0),
-    "top": lambda x, L: np.isclose(x[1], L[1]),
-}
+EDGE_MARKERS = {"left": 1, "right": 2, "bottom": 3, "top": 4}
+
+
+def _edge_predicate(edge: str, size):
+    axis, value = {"left": (0, 0.0), "right": (0, size[0]),
+                   "bottom": (1, 0.0), "top": (1, size[1])}[edge]
+    return lambda x: np.isclose(x[axis], value)
+
+
+@dataclass(frozen=True)
+class NewtonSettings:
+    """Newton for the solid.
+
+    Converged when ‖R‖ ≤ rtol ‖R0‖ or ‖R‖ ≤ rtol ‖R_ref‖, R_ref the residual of the full
+    load on the reference state (so a warm re-solve after a tiny increment is not driven
+    to round-off, and one whose residual is already small is skipped). ``jacobian``:
+    ``modified`` first tries the previous solve's Jacobian and factorisation (chord
+    Newton, ``modified_max_it`` iterations), then falls back to full Newton; ``full``
+    reassembles and refactors every iteration. ``continuation``: on divergence the load
+    increment is halved up to ``max_cuts`` times.
+    """
+
+    rtol: float = 1e-6
+    max_it: int = 25
+    linear: str = "mumps"
+    jacobian: str = "modified"
+    modified_max_it: int = 8
+    continuation: bool = True
+    max_cuts: int = 8
+    quadrature_degree: int = 4
+
+    def __post_init__(self):
+        if self.linear not in ("mumps", "bicgstab-ilu"):
+            raise ValueError(f"linear solver must be 'mumps' or 'bicgstab-ilu', got {self.linear!r}")
+        if self.jacobian not in ("modified", "full"):
+            raise ValueError(f"jacobian must be 'modified' or 'full', got {self.jacobian!r}")
+
+
+@dataclass
+class SolveReport:
+    load: float
+    iterations: int = 0
+    jacobians: int = 0
+    cuts: int = 0
+    skipped: bool = False
+    residuals: list = field(default_factory=list)
 
 
 class Mechanics:
-    """Owns the Taylor–Hood state (φ, p), the active tension T_a (P1) and the Newton solver.
-
-    Dirichlet data are per edge and component, with values held in ``Constant``s so a
-    time law changes them without rebuilding anything: ``set_displacement(edge, comp, v)``.
+    """Owns the Taylor–Hood state (φ, p), the active tension T_a (P1), the loading's
+    boundary data (held in Constants, so a time law changes them without rebuilding
+    anything) and the Newton solver with its Jacobian and factorisation.
     """
 
     def __init__(self, mesh: dolfinx.mesh.Mesh, size: tuple[float, float],
-                 material: MooneyRivlin = MooneyRivlin(),
-                 dirichlet: tuple[tuple[str, int], ...] = (("left", 0), ("left", 1)),
-                 rtol: float = 1e-6, linear: str = "mumps", quadrature_degree: int = 4,
-                 max_it: int = 25):
-        self.mesh, self.material, self.size = mesh, material, tuple(size)
-        gdim = mesh.geometry.dim
+                 material: MooneyRivlin = MooneyRivlin(), loading: Loading = PRESETS["cv-static"],
+                 newton: NewtonSettings = NewtonSettings()):
+        self.mesh, self.material, self.loading, self.newton = mesh, material, loading, newton
+        self.size = tuple(size)
+        self.timings = Timings()
+        gdim, tdim = mesh.geometry.dim, mesh.topology.dim
         P2 = basix.ufl.element("Lagrange", mesh.basix_cell(), 2, shape=(gdim,))
         P1 = basix.ufl.element("Lagrange", mesh.basix_cell(), 1)
         self.W = dolfinx.fem.functionspace(mesh, basix.ufl.mixed_element([P2, P1]))
         self.state = dolfinx.fem.Function(self.W, name="mechanics")
-        self.Ta = dolfinx.fem.Function(dolfinx.fem.functionspace(mesh, ("Lagrange", 1)), name="T_a")
+        self.V1 = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
+        self.Ta = dolfinx.fem.Function(self.V1, name="T_a")
         phi, p = ufl.split(self.state)
         psi, q = ufl.TestFunctions(self.W)
-        F = ufl.Identity(gdim) + ufl.grad(phi)
-        self.F_expr = F
-        S = material.pk2(F, p, self.Ta)
-        dx = ufl.dx(metadata={"quadrature_degree": quadrature_degree})
-        residual = ufl.inner(F * S, ufl.grad(psi)) * dx + q * (ufl.det(F) - 1.0) * dx
+        self.F = ufl.Identity(gdim) + ufl.grad(phi)
+        self.S = material.pk2(self.F, p, self.Ta)
+        self.J = ufl.det(self.F)
+        self.sigma = self.F * self.S * self.F.T / self.J
 
-        fdim = mesh.topology.dim - 1
-        mesh.topology.create_connectivity(fdim, mesh.topology.dim)
-        self._values: dict[tuple[str, int], dolfinx.fem.Constant] = {}
+        fdim = tdim - 1
+        mesh.topology.create_connectivity(fdim, tdim)
+        facets, markers = [], []
+        for edge, marker in EDGE_MARKERS.items():
+            f = dolfinx.mesh.locate_entities_boundary(mesh, fdim, _edge_predicate(edge, self.size))
+            facets.append(f)
+            markers.append(np.full(len(f), marker, dtype=np.int32))
+        self._edge_facets = dict(zip(EDGE_MARKERS, facets))
+        order = np.argsort(np.concatenate(facets), kind="stable")
+        tags = dolfinx.mesh.meshtags(mesh, fdim, np.concatenate(facets)[order],
+                                     np.concatenate(markers)[order])
+        ds = ufl.Measure("ds", domain=mesh, subdomain_data=tags)
+        dx = ufl.dx(metadata={"quadrature_degree": newton.quadrature_degree})
+        N = ufl.FacetNormal(mesh)
+        residual = ufl.inner(self.F * self.S, ufl.grad(psi)) * dx + q * (self.J - 1.0) * dx
+        self._traction: dict[str, dolfinx.fem.Constant] = {}
+        for t in loading.tractions:
+            c = self._traction[t.edge] = dolfinx.fem.Constant(mesh, PETSc.ScalarType(0.0))
+            residual -= c * ufl.dot(N, psi) * ds(EDGE_MARKERS[t.edge])
+
+        self._displacement: dict[tuple[str, int], dolfinx.fem.Constant] = {}
         bcs = []
-        for edge, comp in dirichlet:
-            facets = dolfinx.mesh.locate_entities_boundary(
-                mesh, fdim, lambda x, e=edge: EDGES[e](x, self.size))
+        for edge, comp in loading.dirichlet_components():
             sub = self.W.sub(0).sub(comp)
-            dofs = dolfinx.fem.locate_dofs_topological(sub, fdim, facets)
-            value = dolfinx.fem.Constant(mesh, PETSc.ScalarType(0.0))
-            self._values[(edge, comp)] = value
+            dofs = dolfinx.fem.locate_dofs_topological(sub, fdim, self._edge_facets[edge])
+            value = self._displacement[(edge, comp)] = dolfinx.fem.Constant(
+                mesh, PETSc.ScalarType(0.0))
             bcs.append(dolfinx.fem.dirichletbc(value, dofs, sub))
         self.bcs = bcs
 
         options = {"snes_type": "newtonls", "snes_linesearch_type": "basic",
-                   "snes_rtol": rtol, "snes_atol": 1e-12, "snes_stol": 0.0, "snes_max_it": max_it}
-        if linear == "mumps":
+                   "snes_rtol": newton.rtol, "snes_atol": 0.0, "snes_stol": 0.0,
+                   "snes_max_it": newton.max_it}
+        if newton.linear == "mumps":
             options |= {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
-        elif linear == "bicgstab-ilu":
-            options |= {"ksp_type": "bcgs", "pc_type": "ilu", "ksp_atol": 1e-5}
         else:
-            raise ValueError(f"linear solver must be 'mumps' or 'bicgstab-ilu', got {linear!r}")
+            options |= {"ksp_type": "bcgs", "pc_type": "ilu", "ksp_atol": 1e-5, "ksp_rtol": 1e-10}
         self.problem = dolfinx.fem.petsc.NonlinearProblem(
             residual, self.state, bcs=bcs, petsc_options_prefix=f"mefx_mech_{id(self)}_",
             petsc_options=options)
-        self._history: list[float] = []
-        self.problem.solver.setMonitor(lambda snes, it, norm: self._history.append(float(norm)))
-
-    def set_displacement(self, edge: str, component: int, value: float) -> None:
-        try:
-            self._values[(edge, component)].value = value
-        except KeyError:
-            raise KeyError(f"no Dirichlet condition on {edge} component {component}") from None
-
-    def solve(self, t: float | None = None) -> int:
-        """Newton from the current state (warm start). Returns the iterations taken."""
-        self._history.clear()
-        backup = self.state.x.array.copy()
-        self.problem.solve()
         snes = self.problem.solver
-        reason, its = snes.getConvergedReason(), snes.getIterationNumber()
-        if reason <= 0:
+        self._jacobian_ctx = {"u": self.state, "jacobian": self.problem.J,
+                              "preconditioner": None, "bcs": bcs}
+        self._residual_ctx = {"u": self.state, "residual": self.problem.F,
+                              "jacobian": self.problem.J, "bcs": bcs}
+        snes.setJacobian(self._assemble_jacobian, self.problem.A, self.problem.P_mat)
+        snes.setFunction(self._assemble_residual, self.problem.b)
+        snes.setConvergenceTest(self._converged)
+        self._history: list[float] = []
+        snes.setMonitor(lambda _snes, it, norm: self._history.append(float(norm)))
+        self._freeze_jacobian = False
+        self._factorised = False
+        self._jacobians = 0
+        self._reference_residual: float | None = None
+        self.load = 0.0
+        self.converged_load = 0.0
+
+    # -- SNES callbacks ----------------------------------------------------------
+    def _assemble_residual(self, snes, x, b):
+        with self.timings("assembly"):
+            dolfinx.fem.petsc.assemble_residual(snes, x, b, **self._residual_ctx)
+
+    def _assemble_jacobian(self, snes, x, A, P):
+        if self._freeze_jacobian and self._factorised:
+            return
+        with self.timings("assembly"):
+            dolfinx.fem.petsc.assemble_jacobian(snes, x, A, P, **self._jacobian_ctx)
+        self._jacobians += 1
+        with self.timings("factorisation"):
+            ksp = snes.getKSP()
+            ksp.setOperators(A, A if P is None else P)
+            ksp.getPC().setUp()
+        self._factorised = True
+
+    def _converged(self, snes, it, norms):
+        xnorm, gnorm, fnorm = norms
+        if it == 0:
+            self._r0 = fnorm
+        if not np.isfinite(fnorm):
+            return PETSc.SNES.ConvergedReason.DIVERGED_FNORM_NAN
+        if fnorm <= self.newton.rtol * max(self._r0 * (it > 0), self._reference_residual):
+            return PETSc.SNES.ConvergedReason.CONVERGED_FNORM_ABS if it == 0 \
+                else PETSc.SNES.ConvergedReason.CONVERGED_FNORM_RELATIVE
+        if it >= snes.getTolerances()[3]:
+            return PETSc.SNES.ConvergedReason.DIVERGED_MAX_IT
+        return PETSc.SNES.ConvergedReason.ITERATING
+
+    # -- loads -------------------------------------------------------------------
+    def set_load(self, s: float) -> None:
+        """Put the boundary data of load factor s in place (no solve)."""
+        values = self.loading.boundary_values(s, self.size)
+        for key, v in values["displacement"].items():
+            self._displacement[key].value = v
+        for edge, v in values["traction"].items():
+            self._traction[edge].value = v
+        self.load = float(s)
+
+    def boundary_data(self) -> dict:
+        return {**{f"{e}.{'xy'[c]}": float(v.value) for (e, c), v in self._displacement.items()},
+                **{f"{e}.traction": float(v.value) for e, v in self._traction.items()}}
+
+    def _residual_norm(self) -> float:
+        b = self.problem.b
+        x = self.problem.x
+        self.state.x.petsc_vec.copy(x)
+        self._assemble_residual(self.problem.solver, x, b)
+        return b.norm()
+
+    def reference_residual(self) -> float:
+        """‖R‖ of the full load (s = 1) on the reference state, the scale of the tolerance."""
+        if self._reference_residual is None:
+            saved, load = self.state.x.array.copy(), self.load
+            self.state.x.array[:] = 0.0
+            self.state.x.scatter_forward()
+            self.set_load(1.0)
+            r = self._residual_norm()
+            self.state.x.array[:] = saved
+            self.state.x.scatter_forward()
+            self.set_load(load)
+            self._reference_residual = r if r > 0 else 1.0
+        return self._reference_residual
+
+    # -- solving -----------------------------------------------------------------
+    def _newton(self, report: SolveReport) -> bool:
+        snes = self.problem.solver
+        attempts = [("modified", self.newton.modified_max_it)] if (
+            self.newton.jacobian == "modified" and self._factorised) else []
+        attempts.append(("full", self.newton.max_it))
+        backup = self.state.x.array.copy()
+        for kind, max_it in attempts:
+            self._freeze_jacobian = kind == "modified"
+            snes.setTolerances(max_it=max_it)
+            self._history.clear()
+            jac0 = self._jacobians
+            with self.timings("newton"):
+                self.problem.solve()
+            report.iterations += snes.getIterationNumber()
+            report.jacobians += self._jacobians - jac0
+            report.residuals.append(list(self._history))
+            if snes.getConvergedReason() > 0:
+                report.skipped = report.skipped or snes.getIterationNumber() == 0
+                return True
             self.state.x.array[:] = backup
             self.state.x.scatter_forward()
-            loads = {f"{e}.{'xy'[c]}": float(v.value) for (e, c), v in self._values.items()}
-            raise MechanicsDiverged(
-                f"Newton did not converge (SNES reason {reason}) after {its} iterations"
-                + (f" at t = {t} ms" if t is not None else "")
-                + f"; boundary displacements {loads}; residual history "
-                + ", ".join(f"{r:.3e}" for r in self._history))
-        return its
+            self._factorised = False
+        self._freeze_jacobian = False
+        return False
 
-    # -- derived fields -------------------------------------------------------------
+    def solve(self, s: float | None = None, t: float | None = None) -> SolveReport:
+        """Equilibrium at load factor s (default: the current one), from the current state.
+
+        With continuation the increment from the last converged load is halved on
+        divergence, up to ``max_cuts`` times. Raises :class:`MechanicsDiverged` (state and
+        load restored to the last converged ones) when that does not help.
+        """
+        self.reference_residual()
+        target = self.load if s is None else float(s)
+        start = self.converged_load
+        report = SolveReport(load=target)
+        step, done, cuts = target - start, start, 0
+        while True:
+            trial = target if abs(target - done) <= abs(step) else done + step
+            self.set_load(trial)
+            if self._newton(report):
+                done = self.converged_load = trial
+                if done == target:
+                    report.cuts = cuts
+                    return report
+                continue
+            cuts += 1
+            if not self.newton.continuation or cuts > self.newton.max_cuts:
+                failed_at = self.boundary_data()
+                self.set_load(done)
+                self._freeze_jacobian = False
+                raise MechanicsDiverged(
+                    f"Newton did not converge"
+                    + (f" at t = {t} ms" if t is not None else "")
+                    + f": load factor {trial:.6g} of target {target:.6g} failed after {cuts} "
+                    f"increment cut(s) (last converged load factor {done:.6g}); boundary data "
+                    f"there {failed_at}; residual history "
+                    + " | ".join(", ".join(f"{r:.3e}" for r in h) for h in report.residuals[-2:]))
+            step = (trial - done) / 2
+
+    # -- derived fields ------------------------------------------------------------
     def displacement(self):
         return self.state.sub(0).collapse()
 
     def pressure(self):
         return self.state.sub(1).collapse()
 
-    def cauchy_at(self, point) -> np.ndarray | None:
+    @property
+    def C(self):
+        return self.F.T * self.F
+
+    @property
+    def fibre_stretch(self):
+        return ufl.sqrt(self.C[0, 0])
+
+    def cauchy_at(self, point) -> np.ndarray:
         """σ = J⁻¹ F S Fᵀ at a reference point (2 × 2), on every rank."""
-        F = self.F_expr
-        S = self.material.pk2(F, ufl.split(self.state)[1], self.Ta)
-        sigma = F * S * F.T / ufl.det(F)
-        return self.evaluate(ufl.as_vector([sigma[i, j] for i in range(2) for j in range(2)]),
+        s = self.sigma
+        return self.evaluate(ufl.as_vector([s[i, j] for i in range(2) for j in range(2)]),
                              point).reshape(2, 2)
 
     def evaluate(self, expr, point) -> np.ndarray:
-        """A UFL expression of the state at a reference point (collective)."""
+        """A UFL expression of the state at a reference point (collective). Where the point
+        lies on several cells (a vertex or an edge) the mean over those cells, so the value
+        does not depend on the partition even for a field discontinuous across cells."""
         mesh = self.mesh
         x = np.array([[point[0], point[1], 0.0]])
         tree = dolfinx.geometry.bb_tree(mesh, mesh.topology.dim)
         cand = dolfinx.geometry.compute_collisions_points(tree, x)
-        cells = dolfinx.geometry.compute_colliding_cells(mesh, cand, x)
-        local = None
-        if len(cells.links(0)):
-            cell = np.array([cells.links(0)[0]], dtype=np.int32)
-            g = mesh.geometry
-            nodes = g.x[g.dofmaps[0][cell[0]], : g.dim]
+        cells = dolfinx.geometry.compute_colliding_cells(mesh, cand, x).links(0)
+        cells = cells[cells < mesh.topology.index_map(mesh.topology.dim).size_local]
+        size = int(np.prod(ufl.shape(expr))) if ufl.shape(expr) else 1
+        total, count = np.zeros(size), len(cells)
+        g = mesh.geometry
+        for cell in cells:
+            nodes = g.x[g.dofmaps[0][cell], : g.dim]
             ref = g.cmaps[0].pull_back(x[:, : g.dim], nodes)
-            e = dolfinx.fem.Expression(expr, ref)
-            local = e.eval(mesh, cell).reshape(-1)
-        found = mesh.comm.allgather(local)
-        return next(v for v in found if v is not None)
+            e = dolfinx.fem.Expression(expr, ref, comm=MPI.COMM_SELF)  # only this rank compiles
+            total += e.eval(mesh, np.array([cell], dtype=np.int32)).reshape(-1)
+        total = mesh.comm.allreduce(total)
+        count = mesh.comm.allreduce(count)
+        if count == 0:
+            raise ValueError(f"point {tuple(point)} is outside the slab")
+        return total / count

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 import dolfinx
 
 
@@ -33,3 +35,40 @@ class FieldWriter:
         return {"fields": {"path": self.path.name, "format": "VTX (ADIOS2 BP4)",
                            "frames": self.frames, "interval_ms": self.interval,
                            "names": list(self.names)}}
+
+
+class DeformedGeometry:
+    """Moves the mesh geometry to x = X + φ(X) for the duration of a ``with`` block (to
+    write fields on the deformed slab), and back to X afterwards.
+
+    φ is a P1 vector field on the mesh; the geometry is P1, so each geometry node is a
+    vertex and gets φ at its dof.
+    """
+
+    def __init__(self, displacement: dolfinx.fem.Function):
+        self.phi = displacement
+        mesh = displacement.function_space.mesh
+        self.x = mesh.geometry.x
+        dofmap = displacement.function_space.dofmap.list
+        geo = mesh.geometry.dofmaps[0]
+        self.geo_to_dof = np.empty(len(self.x), dtype=np.int64)
+        self.geo_to_dof[geo.reshape(-1)] = dofmap.reshape(-1)
+        self.gdim = mesh.geometry.dim
+        self._reference = self.x[:, : self.gdim].copy()
+
+    def __enter__(self):
+        shift = self.phi.x.array.reshape(-1, self.gdim)[self.geo_to_dof]
+        self.x[:, : self.gdim] = self._reference + shift
+        return self
+
+    def __exit__(self, *exc):
+        self.x[:, : self.gdim] = self._reference
+
+
+def write_state(path: Path, displacement: dolfinx.fem.Function, functions, t: float = 0.0) -> None:
+    """One frame of P1 fields on the deformed slab (VTX), plus the displacement itself."""
+    mesh = displacement.function_space.mesh
+    with DeformedGeometry(displacement):
+        with dolfinx.io.VTXWriter(mesh.comm, Path(path), [displacement, *functions],
+                                  engine="BP4") as writer:
+            writer.write(t)

@@ -1,0 +1,119 @@
+"""Stress-assisted diffusion (SPEC §3).
+
+Spatial tensor, σ the Cauchy stress:
+
+    d = D0 I + D1 σ + D2 σ²                                   [cm²/ms]
+
+pulled back to the reference configuration, S the total second Piola–Kirchhoff stress:
+
+    exact:  D = J F⁻¹ d F⁻ᵀ = J D0 C⁻¹ + D1 S + (D2/J) S C S   (default)
+    paper:  D = D0 C⁻¹ + (D1/J) S + (D2/J²) S²                (the paper's eq., its typo
+                                                              D1 → D2 in the last term fixed)
+
+D1 in cm²/ms per stress unit, D2 per stress unit². d must stay symmetric positive definite;
+:func:`check_positive_definite` finds where it does not.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import ufl
+
+PULLBACKS = ("exact", "paper")
+D2_RULES = ("table", "tenth", "zero")
+
+
+@dataclass(frozen=True)
+class StressAssistedDiffusion:
+    d0: float = 1e-3
+    d1: float = 0.0
+    d2: float = 1e-5
+    pullback: str = "exact"
+
+    def __post_init__(self):
+        if self.pullback not in PULLBACKS:
+            raise ValueError(f"pull-back must be one of {PULLBACKS}, got {self.pullback!r}")
+        if not self.d0 > 0:
+            raise ValueError(f"D0 must be > 0, got {self.d0}")
+
+    @classmethod
+    def with_d2_rule(cls, d0: float, d1: float, rule: str = "table", d2: float = 1e-5,
+                     pullback: str = "exact") -> "StressAssistedDiffusion":
+        """D2 by the [choice] of SPEC §3: ``table`` (D2 as given, default +1e-5), ``tenth``
+        (D2 = D1/10, the text's "one order of magnitude smaller") or ``zero``."""
+        if rule not in D2_RULES:
+            raise ValueError(f"D2 rule must be one of {D2_RULES}, got {rule!r}")
+        value = {"table": d2, "tenth": d1 / 10, "zero": 0.0}[rule]
+        return cls(d0, d1, value, pullback)
+
+    @property
+    def is_stress_free(self) -> bool:
+        return self.d1 == 0.0 and self.d2 == 0.0
+
+    def spatial(self, sigma):
+        I = ufl.Identity(ufl.shape(sigma)[0])
+        return self.d0 * I + self.d1 * sigma + self.d2 * sigma * sigma
+
+    def reference(self, F, S):
+        C = F.T * F
+        J = ufl.det(F)
+        Cinv = ufl.inv(C)
+        if self.pullback == "exact":
+            return J * self.d0 * Cinv + self.d1 * S + (self.d2 / J) * S * C * S
+        return self.d0 * Cinv + (self.d1 / J) * S + (self.d2 / J ** 2) * S * S
+
+    def spatial_array(self, sigma: np.ndarray) -> np.ndarray:
+        """d for an array of 2 × 2 stresses (..., 2, 2)."""
+        I = np.eye(sigma.shape[-1])
+        return self.d0 * I + self.d1 * sigma + self.d2 * sigma @ sigma
+
+
+def symmetric_eigenvalues(T: np.ndarray) -> np.ndarray:
+    """Eigenvalues (ascending) of the symmetric parts of an array of 2 × 2 tensors."""
+    a, d = T[..., 0, 0], T[..., 1, 1]
+    b = 0.5 * (T[..., 0, 1] + T[..., 1, 0])
+    mean, radius = 0.5 * (a + d), np.hypot(0.5 * (a - d), b)
+    return np.stack([mean - radius, mean + radius], axis=-1)
+
+
+@dataclass(frozen=True)
+class Definiteness:
+    """The smallest eigenvalue of a tensor field, where it is, and how much of the domain
+    is indefinite."""
+
+    min_eigenvalue: float
+    location: tuple[float, float]
+    indefinite_fraction: float
+
+    @property
+    def ok(self) -> bool:
+        return self.min_eigenvalue > 0
+
+    def describe(self, what: str = "D") -> str:
+        x, y = self.location
+        return (f"{what} is not positive definite: smallest eigenvalue "
+                f"{self.min_eigenvalue:.4g} at ({x:.4g}, {y:.4g}) cm (reference), "
+                f"{100 * self.indefinite_fraction:.3g} % of the slab indefinite")
+
+
+class IndefiniteDiffusion(RuntimeError):
+    def __init__(self, result: Definiteness, t: float | None = None, what: str = "D"):
+        self.result, self.t = result, t
+        super().__init__(result.describe(what) + (f" at t = {t:g} ms" if t is not None else ""))
+
+
+def check_positive_definite(T: np.ndarray, midpoints: np.ndarray, areas: np.ndarray,
+                            comm=None) -> Definiteness:
+    """Over cells (owned ones only: pass those), collective when ``comm`` is given."""
+    lam = symmetric_eigenvalues(T)[..., 0] if len(T) else np.empty(0)
+    i = int(np.argmin(lam)) if len(lam) else -1
+    local = (float(lam[i]) if i >= 0 else np.inf,
+             tuple(map(float, midpoints[i, :2])) if i >= 0 else (np.nan, np.nan))
+    bad, total = float(areas[lam <= 0].sum()), float(areas.sum())
+    if comm is not None and comm.size > 1:
+        candidates = comm.allgather(local)
+        local = min(candidates, key=lambda c: c[0])
+        bad, total = comm.allreduce(bad), comm.allreduce(total)
+    return Definiteness(local[0], local[1], bad / total if total else 0.0)
