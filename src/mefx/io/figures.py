@@ -98,3 +98,62 @@ class Snapshots:
 
     def finish(self, sim):
         return {"snapshots": [f"{self.folder.name}/{n}" for n in self.written]}
+
+
+def mechanical_state(path: Path, coords, cells, displacement, panels: dict, title: str) -> None:
+    """Panels of P1 fields drawn on the deformed slab x = X + φ (``panels``: label → values)."""
+    x = coords + displacement
+    tri = mtri.Triangulation(x[:, 0], x[:, 1], cells)
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.9), dpi=110,
+                             squeeze=False)
+    for ax, (label, values) in zip(axes[0], panels.items()):
+        lo, hi = np.percentile(values, [1, 99])
+        im = ax.tripcolor(tri, values, shading="gouraud", cmap="viridis", vmin=lo, vmax=hi)
+        ax.plot(*_outline(coords).T, color="grey", lw=0.8, ls="--")
+        ax.set_aspect("equal")
+        ax.set_title(label, fontsize=9)
+        ax.set_xlabel("x (cm)")
+        fig.colorbar(im, ax=ax, shrink=0.8, extend="both")
+    axes[0, 0].set_ylabel("y (cm)")
+    fig.suptitle(f"{title} (deformed slab; dashed: reference; colour range 1st–99th percentile)",
+                 fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _outline(coords):
+    (x0, y0), (x1, y1) = coords.min(axis=0), coords.max(axis=0)
+    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]])
+
+
+def tip_trajectories(tracks, path: Path, size, frame: str = "reference",
+                     min_points: int = 2, title: str = "Spiral tip trajectories") -> None:
+    """Each trajectory (objects with ``t``, ``X`` reference, ``x`` deformed, ``tip_id``)
+    as a line coloured by time, over the outline of the reference slab of ``size`` (Lx, Ly);
+    a dot marks where each starts."""
+    from matplotlib.collections import LineCollection
+
+    lx, ly = size
+    tracks = [tr for tr in tracks if len(tr.t) >= min_points]
+    fig, ax = _axes(title + (" (deformed)" if frame == "deformed" else ""))
+    ax.plot([0, lx, lx, 0, 0], [0, 0, ly, ly, 0], color="k", lw=1.0)
+    if not tracks:
+        ax.text(0.5, 0.5, "no tips", transform=ax.transAxes, ha="center")
+    else:
+        t_all = np.concatenate([tr.t for tr in tracks])
+        norm = plt.Normalize(float(t_all.min()), float(max(t_all.max(), t_all.min() + 1e-9)))
+        for tr in tracks:
+            p = np.asarray(tr.X if frame == "reference" else tr.x)
+            seg = np.stack([p[:-1], p[1:]], axis=1)
+            lc = LineCollection(seg, cmap="viridis", norm=norm, linewidths=1.2)
+            lc.set_array(0.5 * (tr.t[:-1] + tr.t[1:]))
+            ax.add_collection(lc)
+            ax.plot(p[0, 0], p[0, 1], "o", ms=3, color=plt.cm.viridis(norm(tr.t[0])))
+        fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="viridis"), ax=ax, label="t (ms)")
+    pad = 0.03 * max(lx, ly)
+    ax.set_xlim(-pad, lx + pad)
+    ax.set_ylim(-pad, ly + pad)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
