@@ -130,7 +130,7 @@ def test_impossible_load_raises_a_clear_error():
     m = unit_square(preset("cv-static").with_(amplitude=3.0), n=4, max_it=3, continuation=False)
     before = m.state.x.array.copy()
     with pytest.raises(MechanicsDiverged,
-                       match=r"at t = 12\.5 ms.*load factor 1.*right\.x.*3\.0.*residual history"):
+                       match=r"at t = 12\.5 ms: load factor 0 -> 1 .*right\.x.*3\.0.*residual history"):
         m.solve(1.0, t=12.5)
     np.testing.assert_array_equal(m.state.x.array, before)  # never an unconverged state
     assert m.converged_load == 0.0

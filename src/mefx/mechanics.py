@@ -208,6 +208,7 @@ class Mechanics:
         self._reference_residual: float | None = None
         self.load = 0.0
         self.converged_load = 0.0
+        self._converged_Ta: np.ndarray | None = None
 
     # -- SNES callbacks ----------------------------------------------------------
     def _assemble_residual(self, snes, x, b):
@@ -301,39 +302,51 @@ class Mechanics:
         return False
 
     def solve(self, s: float | None = None, t: float | None = None) -> SolveReport:
-        """Equilibrium at load factor s (default: the current one), from the current state.
+        """Equilibrium at load factor s (default: the current one) and the current T_a,
+        from the current state.
 
-        With continuation the increment from the last converged load is halved on
-        divergence, up to ``max_cuts`` times. Raises :class:`MechanicsDiverged` (state and
-        load restored to the last converged ones) when that does not help.
+        Continuation walks a homotopy α ∈ (0, 1] from the last converged (load, T_a) to the
+        target, halving the step in α on divergence up to ``max_cuts`` times. Raises
+        :class:`MechanicsDiverged` (state, load and T_a restored to the last converged
+        ones) when that does not help.
         """
         self.reference_residual()
         target = self.load if s is None else float(s)
         start = self.converged_load
+        ta_target = self.Ta.x.array.copy()
+        ta_start = self._converged_Ta if self._converged_Ta is not None else ta_target
         report = SolveReport(load=target)
-        step, done, cuts = target - start, start, 0
+        done, step, cuts = 0.0, 1.0, 0
         while True:
-            trial = target if abs(target - done) <= abs(step) else done + step
-            self.set_load(trial)
+            alpha = min(done + step, 1.0)
+            self.set_load(start + alpha * (target - start))
+            self.Ta.x.array[:] = ta_start + alpha * (ta_target - ta_start)
             if self._newton(report):
-                done = self.converged_load = trial
-                if done == target:
+                done = alpha
+                self.converged_load = self.load
+                if done == 1.0:
+                    self._converged_Ta = ta_target
                     report.cuts = cuts
                     return report
                 continue
             cuts += 1
             if not self.newton.continuation or cuts > self.newton.max_cuts:
                 failed_at = self.boundary_data()
-                self.set_load(done)
+                reached = start + done * (target - start)
+                self.set_load(reached)
+                self.Ta.x.array[:] = ta_start + done * (ta_target - ta_start)
+                self._converged_Ta = self.Ta.x.array.copy()
+                self.converged_load = reached
                 self._freeze_jacobian = False
                 raise MechanicsDiverged(
                     f"Newton did not converge"
                     + (f" at t = {t} ms" if t is not None else "")
-                    + f": load factor {trial:.6g} of target {target:.6g} failed after {cuts} "
-                    f"increment cut(s) (last converged load factor {done:.6g}); boundary data "
-                    f"there {failed_at}; residual history "
+                    + f": load factor {start:.6g} -> {target:.6g} with max T_a "
+                    f"{np.abs(ta_target).max():.4g}: the step failed at fraction {alpha:.4g} "
+                    f"after {cuts} cut(s), reached fraction {done:.4g} (load factor "
+                    f"{reached:.6g}); boundary data there {failed_at}; residual history "
                     + " | ".join(", ".join(f"{r:.3e}" for r in h) for h in report.residuals[-2:]))
-            step = (trial - done) / 2
+            step = (alpha - done) / 2
 
     # -- derived fields ------------------------------------------------------------
     def displacement(self):
