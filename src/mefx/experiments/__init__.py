@@ -1,0 +1,1 @@
+"""Reproductions of the paper's experiments and the sweep engine that runs their cases."""

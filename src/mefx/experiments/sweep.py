@@ -1,0 +1,449 @@
+"""Run the cases of an experiment in parallel and resumably, on executors that already
+exist (no scheduler of our own).
+
+A *case* is one simulation: one (D1, G_s) point of a CV sweep, one t_S2 of a window
+search. :func:`run_cases` runs ``fn(params, case_dir)`` once per :class:`Case`, each in
+its own folder ``<folder>/<key>/``, and keeps what it returned in
+``<folder>/<key>/result.json`` (written to a temporary file, then renamed over, so the
+file is complete or absent), together with the params it was run with:
+
+* a rerun skips every case whose ``result.json`` holds the same params (compared as
+  canonical JSON) and reads its result back; one whose params differ is recomputed, with a
+  warning on the ``mefx.experiments.sweep`` logger;
+* a case that was killed (no ``result.json``) starts over: its folder is emptied before
+  ``fn`` runs, so ``fn`` always starts from an empty ``case_dir``;
+* a case that raises is kept as ``{"error", "traceback", ...}`` in
+  ``<folder>/<key>/error.json``, does not stop the others, and appears in the results as
+  ``{"failed": True, "error": ..., "traceback": ...}``; a rerun retries it.
+
+Where the cases run:
+
+* ``workers=1``: here, one after the other, no pool (for tests and debugging);
+* the program was started as ``mpiexec -n N ...`` with N > 1:
+  :class:`mpi4py.futures.MPICommExecutor` on ``MPI.COMM_WORLD``: rank 0 schedules and
+  writes the bookkeeping, ranks 1..N-1 run the cases (N-1 at a time; ``workers`` other
+  than 1 is ignored). Every rank must call :func:`run_cases`; it returns the results on
+  rank 0 and ``None`` on the others, once the sweep is over;
+* otherwise a :class:`concurrent.futures.ProcessPoolExecutor` of ``workers`` (default
+  ``os.cpu_count()``, never more than the cases to run) processes started with *spawn*:
+  dolfinx, PETSc and MPI do not survive ``fork``. A worker process is a fresh interpreter
+  (a singleton MPI process) that runs several cases in turn;
+* ``executor=``: the caller's own :class:`concurrent.futures.Executor`, used as it is and
+  left open.
+
+What this asks of ``fn``: a top-level function of an importable module (it is pickled by
+name; a script's own functions work when the script guards its body with
+``if __name__ == "__main__":``), taking the params (a JSON copy) and the case folder
+(it exists and is empty), writing only inside that folder, and returning a dict that JSON
+can hold (numpy scalars and arrays are turned into numbers and lists). It must build its
+meshes and solvers on ``MPI.COMM_SELF``: on a worker rank of an ``mpiexec`` run,
+``COMM_WORLD`` also holds the scheduler and the other workers, and a collective on it
+hangs. It should run without a progress bar of its own (the workers' bars would draw over
+the sweep's).
+
+One sweep folder is meant for one :func:`run_cases` at a time; two at once on the same
+folder would run, and empty, the same cases.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import json
+import logging
+import multiprocessing
+import os
+import pickle
+import re
+import shutil
+import socket
+import time
+import traceback
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import asdict, dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+
+from mpi4py import MPI
+from rich.console import Console
+from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                           TimeElapsedColumn, TimeRemainingColumn)
+
+__all__ = ["Case", "SweepResult", "SweepSummary", "run_cases", "RESULT_FILE", "ERROR_FILE"]
+
+log = logging.getLogger(__name__)
+
+RESULT_FILE = "result.json"
+ERROR_FILE = "error.json"
+
+_KEY = re.compile(r"[A-Za-z0-9][A-Za-z0-9._=+-]{0,199}")
+
+
+def _canonical(obj) -> str:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"))
+
+
+def _json_default(obj):
+    if hasattr(obj, "tolist"):  # numpy scalars and arrays
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"Object of type {type(obj).__name__} is not JSON serializable")
+
+
+def _now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+
+
+@dataclass(frozen=True)
+class Case:
+    """One simulation of a sweep.
+
+    ``key`` names the case and its folder: unique within the sweep (also ignoring case, for
+    case-insensitive file systems), 1–200 characters from ``A-Z a-z 0-9 . _ = + -``, the
+    first a letter or digit (e.g. ``"D1=0.05_Gs=0.2"``). ``params`` is what ``fn`` gets:
+    kept as its JSON round trip (tuples become lists, keys strings), so that a fresh run
+    and a rerun compare and see the same thing. Hashing uses the key only.
+    """
+
+    key: str
+    params: dict = field(default_factory=dict, hash=False)
+
+    def __post_init__(self):
+        if not isinstance(self.key, str) or not _KEY.fullmatch(self.key):
+            raise ValueError(f"case key {self.key!r} is not a safe folder name: use 1-200 "
+                             "characters from A-Z a-z 0-9 . _ = + -, starting with a letter "
+                             "or digit")
+        if not isinstance(self.params, Mapping):
+            raise TypeError(f"case {self.key!r}: params must be a dict, "
+                            f"not {type(self.params).__name__}")
+        try:
+            text = json.dumps(dict(self.params), allow_nan=True)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"case {self.key!r}: params are not JSON-serialisable: {exc}") from None
+        object.__setattr__(self, "params", json.loads(text))
+
+
+@dataclass(frozen=True)
+class SweepSummary:
+    """What one :func:`run_cases` call did. ``done``: cases run now that succeeded;
+    ``skipped``: cases read back from an earlier ``result.json`` with the same params;
+    ``failed``: cases run now that raised (or whose worker died); ``done + skipped + failed
+    == total``. ``changed``: keys of the cases that were run again because their params
+    differed from the stored ones (counted in ``done`` or ``failed``). ``workers``: how
+    many processes or ranks ran cases (0 when all were skipped; ``None`` for a caller's
+    executor of unknown size); ``executor``: ``"serial"``, ``"process-pool"``, ``"mpi"``
+    or the class name of the caller's executor. ``wall_s``: the call's wall-clock time."""
+
+    total: int
+    done: int
+    skipped: int
+    failed: int
+    changed: tuple[str, ...]
+    wall_s: float
+    workers: int | None
+    executor: str
+
+    @property
+    def ok(self) -> bool:
+        return self.failed == 0
+
+    def as_dict(self) -> dict:
+        return {**asdict(self), "changed": list(self.changed)}
+
+
+@dataclass(frozen=True)
+class SweepResult(Mapping):
+    """The sweep's results, a read-only mapping ``key -> result dict`` in the order of the
+    cases (a failed case maps to ``{"failed": True, "error": ..., "traceback": ...}``),
+    with ``.results`` (the plain dict) and ``.summary`` (:class:`SweepSummary`)."""
+
+    results: dict
+    summary: SweepSummary
+
+    def __getitem__(self, key: str) -> dict:
+        return self.results[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.results)
+
+    def __len__(self) -> int:
+        return len(self.results)
+
+    @property
+    def failed(self) -> dict:
+        """The failed cases, ``key -> {"failed": True, "error", "traceback"}``."""
+        return {k: v for k, v in self.results.items() if v.get("failed") is True}
+
+
+# ---------------------------------------------------------------- the worker's side
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "w") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _empty(folder: Path) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    for p in folder.iterdir():
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p)
+        else:
+            p.unlink()
+
+
+def _failure(exc: BaseException, tb: str | None = None) -> dict:
+    if tb is None:
+        tb = "".join(traceback.format_exception(exc))
+    return {"failed": True, "error": f"{type(exc).__name__}: {exc}", "traceback": tb}
+
+
+def _write_error(case_dir: Path, key: str, params: dict, failure: dict, extra: dict) -> None:
+    record = {"key": key, "params": params, "error": failure["error"],
+              "traceback": failure["traceback"], **extra}
+    case_dir.mkdir(parents=True, exist_ok=True)
+    _write_atomic(case_dir / ERROR_FILE, json.dumps(record, indent=1, default=repr))
+
+
+def _run_case(fn: Callable[[dict, Path], dict], key: str, params: dict, case_dir: str) -> dict:
+    """Runs one case where it is called (in-process, a pool process or a worker rank):
+    empties its folder, calls ``fn``, writes ``result.json`` or ``error.json``, and returns
+    ``{"ok": True, "result": ...}`` or ``{"ok": False, "failed": True, "error", "traceback"}``
+    (plus ``wall_s``)."""
+    path = Path(case_dir)
+    _empty(path)
+    where = {"host": socket.gethostname(), "pid": os.getpid(), "rank": MPI.COMM_WORLD.rank,
+             "started": _now()}
+    t0 = time.perf_counter()
+    try:
+        result = fn(json.loads(json.dumps(params)), path)
+        if not isinstance(result, Mapping):
+            raise TypeError(f"fn returned {type(result).__name__}, not a dict")
+        result = json.loads(json.dumps(dict(result), default=_json_default))
+        wall = time.perf_counter() - t0
+        text = json.dumps({"key": key, "params": params, "result": result, "wall_s": wall,
+                           **where, "finished": _now()}, indent=1)
+    except Exception as exc:
+        wall = time.perf_counter() - t0
+        failure = _failure(exc, traceback.format_exc())
+        _write_error(path, key, params, failure, {"wall_s": wall, **where, "finished": _now()})
+        return {"ok": False, **failure, "wall_s": wall}
+    _write_atomic(path / RESULT_FILE, text)
+    return {"ok": True, "result": result, "wall_s": wall}
+
+
+# ------------------------------------------------------------- the scheduler's side
+
+
+class _Sweep:
+    """The bookkeeping on the scheduling rank: what is stored, the bar, the counts."""
+
+    def __init__(self, cases: list[Case], folder: Path, progress: bool, label: str):
+        self.cases, self.folder = cases, folder
+        self.results: dict[str, dict] = {}
+        self.done = self.skipped = self.failed = 0
+        self.changed: list[str] = []
+        self.workers: int | None = 0
+        self.executor = ""
+        self._progress = progress and MPI.COMM_WORLD.rank == 0
+        self._label = label or "sweep"
+        self._bar = self._task = None
+        self._t0 = time.perf_counter()
+
+    def case_dir(self, case: Case) -> Path:
+        return self.folder / case.key
+
+    def scan(self) -> list[Case]:
+        """Reads back the cases already done with the same params; returns the others."""
+        self.folder.mkdir(parents=True, exist_ok=True)
+        todo = []
+        for case in self.cases:
+            path = self.case_dir(case) / RESULT_FILE
+            if not path.is_file():
+                todo.append(case)
+                continue
+            try:
+                stored = json.loads(path.read_text())
+                result, params = stored["result"], stored["params"]
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                log.warning("case %s: unreadable %s (%s): recomputing", case.key, path, exc)
+                todo.append(case)
+                continue
+            if _canonical(params) == _canonical(case.params):
+                self.results[case.key] = result
+                self.skipped += 1
+            else:
+                log.warning("case %s: params changed since %s was written: recomputing "
+                            "(was %s, now %s)", case.key, path, _canonical(params),
+                            _canonical(case.params))
+                self.changed.append(case.key)
+                todo.append(case)
+        return todo
+
+    @contextlib.contextmanager
+    def bar(self):
+        if not self._progress:
+            yield
+            return
+        columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                   TextColumn("cases  {task.fields[status]}"), TimeElapsedColumn(),
+                   TextColumn("eta"), TimeRemainingColumn())
+        with Progress(*columns, console=Console(stderr=True), transient=False) as bar:
+            self._bar = bar
+            self._task = bar.add_task(self._label, total=len(self.cases),
+                                      completed=self.skipped, status=self._status())
+            try:
+                yield
+            finally:
+                self._bar = None
+
+    def _status(self) -> str:
+        return f"{self.done} run · {self.skipped} skipped · {self.failed} failed"
+
+    def record(self, case: Case, outcome: dict) -> None:
+        if outcome.get("ok"):
+            self.results[case.key] = outcome["result"]
+            self.done += 1
+        else:
+            self.results[case.key] = {k: outcome[k] for k in ("failed", "error", "traceback")}
+            self.failed += 1
+            log.warning("case %s failed: %s", case.key, outcome["error"])
+        if self._bar is not None:
+            self._bar.update(self._task, advance=1, status=self._status())
+
+    def lost(self, case: Case, exc: BaseException) -> dict:
+        """A case whose future raised: the worker died, or fn/params did not pickle."""
+        failure = _failure(exc)
+        try:
+            _write_error(self.case_dir(case), case.key, case.params, failure,
+                         {"finished": _now(), "lost": True})
+        except OSError as err:
+            log.warning("case %s: could not write %s: %s", case.key, ERROR_FILE, err)
+        return {"ok": False, **failure}
+
+    def outcome(self) -> SweepResult:
+        ordered = {c.key: self.results[c.key] for c in self.cases}
+        summary = SweepSummary(total=len(self.cases), done=self.done, skipped=self.skipped,
+                               failed=self.failed, changed=tuple(self.changed),
+                               wall_s=time.perf_counter() - self._t0, workers=self.workers,
+                               executor=self.executor)
+        return SweepResult(ordered, summary)
+
+
+def _run_serial(sweep: _Sweep, fn, todo: list[Case]) -> None:
+    for case in todo:
+        sweep.record(case, _run_case(fn, case.key, case.params, str(sweep.case_dir(case))))
+
+
+def _run_on(sweep: _Sweep, fn, todo: list[Case], executor: cf.Executor) -> None:
+    futures = {executor.submit(_run_case, fn, c.key, c.params, str(sweep.case_dir(c))): c
+               for c in todo}
+    try:
+        for fut in cf.as_completed(futures):
+            case = futures[fut]
+            try:
+                outcome = fut.result()
+            except Exception as exc:  # BrokenProcessPool, a pickling error, ...
+                outcome = sweep.lost(case, exc)
+            sweep.record(case, outcome)
+    except BaseException:
+        for fut in futures:
+            fut.cancel()
+        raise
+
+
+def _check_picklable(fn) -> None:
+    try:
+        pickle.dumps(fn)
+    except Exception as exc:
+        raise TypeError(f"fn {fn!r} cannot be sent to worker processes ({exc}): pass a "
+                        "top-level function of an importable module, or workers=1") from None
+
+
+def _check_keys(cases: list[Case]) -> None:
+    seen: dict[str, str] = {}
+    for case in cases:
+        if not isinstance(case, Case):
+            raise TypeError(f"expected Case, got {type(case).__name__}")
+        other = seen.get(case.key.lower())
+        if other is not None:
+            raise ValueError(f"duplicate case key {case.key!r}"
+                             + ("" if other == case.key else f" (clashes with {other!r})"))
+        seen[case.key.lower()] = case.key
+
+
+def run_cases(cases: Iterable[Case], fn: Callable[[dict, Path], dict], folder: str | Path,
+              workers: int | None = None, executor: cf.Executor | None = None,
+              progress: bool = True, label: str = "") -> SweepResult | None:
+    """Runs ``fn(case.params, folder/case.key)`` for every case not already done, in
+    parallel, and returns a :class:`SweepResult` (results in the order of ``cases``, and a
+    :class:`SweepSummary`). See the module's docstring for the files, the resumption, the
+    executors and what ``fn`` must do.
+
+    ``workers``: 1 runs the cases here, serially; otherwise the size of the spawned process
+    pool (default ``os.cpu_count()``). Under ``mpiexec -n N`` (N > 1) every rank must call
+    this; ranks 1..N-1 run the cases, rank 0 gets the result and the others ``None``; with
+    ``workers=1`` rank 0 runs them all itself and the others return ``None`` at once.
+    ``executor``: run on this executor instead (left open). ``progress``: a bar of the
+    cases finished (skipped ones count as finished) on rank 0's stderr. ``label``: the
+    bar's title.
+    """
+    cases = list(cases)
+    _check_keys(cases)
+    folder = Path(folder)
+    comm = MPI.COMM_WORLD
+    sweep = _Sweep(cases, folder, progress, label)
+
+    if executor is not None:
+        sweep.executor = type(executor).__name__
+        todo = sweep.scan()
+        sweep.workers = getattr(executor, "_max_workers", None) if todo else 0
+        with sweep.bar():
+            _run_on(sweep, fn, todo, executor)
+        return sweep.outcome()
+
+    if workers == 1:
+        if comm.rank != 0:
+            return None
+        sweep.executor = "serial"
+        todo = sweep.scan()
+        sweep.workers = 1 if todo else 0
+        with sweep.bar():
+            _run_serial(sweep, fn, todo)
+        return sweep.outcome()
+
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers must be >= 1, not {workers}")
+    _check_picklable(fn)
+
+    if comm.size > 1:
+        from mpi4py.futures import MPICommExecutor
+
+        with MPICommExecutor(comm, root=0) as pool:
+            if pool is None:  # a worker rank: it served cases until rank 0 shut down
+                return None
+            sweep.executor = "mpi"
+            todo = sweep.scan()
+            sweep.workers = comm.size - 1 if todo else 0
+            with sweep.bar():
+                _run_on(sweep, fn, todo, pool)
+        return sweep.outcome()
+
+    sweep.executor = "process-pool"
+    todo = sweep.scan()
+    with sweep.bar():
+        if todo:
+            n = min(workers or os.cpu_count() or 1, len(todo))
+            sweep.workers = n
+            pool = cf.ProcessPoolExecutor(max_workers=n,
+                                          mp_context=multiprocessing.get_context("spawn"))
+            try:
+                _run_on(sweep, fn, todo, pool)
+            finally:
+                pool.shutdown(wait=True, cancel_futures=True)
+    return sweep.outcome()
