@@ -54,16 +54,35 @@ def _report(result: dict, as_json: bool, out: Path | None) -> None:
 def run(scenario: Annotated[Path, typer.Argument(help="scenario TOML file")],
         out: Annotated[Path, typer.Option("--out", "-o", help="output folder")] = Path("out/run"),
         as_json: Annotated[bool, typer.Option("--json", help="print one JSON line, no progress bar")] = False,
-        force: Annotated[bool, typer.Option("--force", help="overwrite a finished run in --out")] = False):
+        force: Annotated[bool, typer.Option("--force", help="overwrite a finished run in --out")] = False,
+        resume: Annotated[bool, typer.Option("--resume", help="continue from the last checkpoint in --out")] = False):
     """Run a scenario file and write fields, figures and summary.json to --out."""
     try:
         sc = scn.load(scenario)
     except scn.ScenarioError as e:
         _fail(str(e))
-    _check_out(out, force)
+    if resume:
+        if (out / "summary.json").exists():
+            _fail(f"--out {out}: the run is finished (summary.json); nothing to resume")
+    else:
+        _check_out(out, force)
     from mefx import runner
+    from mefx.io.checkpoint import CannotResume
 
-    _report(runner.run(sc, out, show_progress=not as_json), as_json, out)
+    try:
+        result = runner.run(sc, out, show_progress=not as_json, resume=resume)
+    except CannotResume as e:
+        _fail(str(e))
+    _report(result, as_json, out)
+    _exit_if_stopped(result)
+
+
+def _exit_if_stopped(result: dict) -> None:
+    """A run that stopped for a reason other than a recorded 'no propagation' is an error."""
+    stopped = MPI.COMM_WORLD.bcast(result.get("stopped") if _root else None, root=0)
+    recorded = MPI.COMM_WORLD.bcast(result.get("reason") if _root else None, root=0)
+    if stopped and not (recorded or "").startswith("no propagation"):
+        _fail(f"the run stopped at t = {stopped['t_ms']:g} ms: {stopped['message']}", code=4)
 
 
 @app.command()
@@ -87,33 +106,60 @@ def cv(n: Annotated[int, typer.Option(help="squares per side")] = 100,
        solver: Annotated[str, typer.Option(help="cg | lu")] = "cg",
        rtol: Annotated[float, typer.Option(help="CG relative tolerance")] = 1e-10,
        preset: Annotated[str, typer.Option(help="Fenton-Karma parameter set")] = "paper",
+       loading: Annotated[str, typer.Option(help="static loading (none: the unloaded slab)")] = "none",
+       case: Annotated[Optional[str], typer.Option(help="paper case A-D (sets d1, gs)")] = None,
+       d1: Annotated[Optional[float], typer.Option(help="SAD D1")] = None,
+       d2: Annotated[float, typer.Option(help="SAD D2 (with --d2-rule table)")] = 1e-5,
+       d2_rule: Annotated[str, typer.Option(help="table | tenth (D1/10) | zero")] = "table",
+       gs: Annotated[Optional[float], typer.Option(help="SAC conductance G_s")] = None,
+       pullback: Annotated[str, typer.Option(help="exact | paper")] = "exact",
+       trace: Annotated[str, typer.Option(help="plane-strain | 2d")] = "plane-strain",
+       record_indefinite: Annotated[bool, typer.Option(
+           help="for sweeps: an indefinite D is 'no propagation', not an error")] = False,
+       duration: Annotated[Optional[float], typer.Option(help="ms (default 60 ms per cm)")] = None,
        as_json: Annotated[bool, typer.Option("--json")] = False):
-    """Planar conduction velocity on the unloaded slab (S1 from the left edge)."""
+    """Planar conduction velocity (S1 from the left edge), unloaded or under a static
+    loading with SAD and SAC: deformed-frame (physical) and reference-frame CV."""
     data = {"name": "planar-cv", "mesh": {"length": length, "n": n},
-            "time": {"dt": dt, "duration": 60.0 * length},
+            "time": {"dt": dt, "duration": duration or 60.0 * length},
             "ionic": {"preset": preset},
             "monodomain": {"mass": mass, "solver": solver, "rtol": rtol},
             "stimulus": [{"region": "strip", "edge": "left", "cells": 3}],
             "output": {"fields": False}}
+    if loading != "none":
+        data["mechanics"] = {"loading": loading, "trace": trace}
+    mef = {"case": case, "d1": d1, "d2": d2, "d2_rule": d2_rule, "gs": gs, "pullback": pullback,
+           "on_indefinite": "record" if record_indefinite else "error"}
+    data["mef"] = {k: v for k, v in mef.items() if v is not None}
     try:
         sc = scn.from_dict(data, "mefx cv")
     except scn.ScenarioError as e:
         _fail(str(e).replace("mesh.", "--").replace("time.", "--").replace("monodomain.", "--")
-              .replace("ionic.", "--"))
+              .replace("ionic.", "--").replace("mef.", "--").replace("mechanics.", "--"))
     from mefx import runner
 
     result = runner.run(sc, None, show_progress=not as_json, stop_when_cv_measured=True)
+    _exit_if_stopped(result)
     if not _root:
         return
-    line = {"cv_m_per_s": result.get("cv_m_per_s"), "n": n, "h_cm": result["h_cm"], "dt_ms": dt,
+    line = {"cv_m_per_s": result.get("cv_m_per_s"),
+            "cv_reference_m_per_s": result.get("cv_reference_m_per_s"),
+            "propagated": result.get("propagated", False), "reason": result.get("reason"),
+            "loading": loading, "mef": sc.mef.values() | {"d2": sc.mef.sad(sc.diffusion.d0).d2,
+                                                          "pullback": pullback},
+            "mechanics": result.get("mechanics"), "n": n, "h_cm": result["h_cm"], "dt_ms": dt,
             "length_cm": length, "mass": mass, "solver": solver, "rtol": rtol, "preset": preset,
             "fit": result.get("planar_cv"), "steps": result["steps"], "wall_s": result["wall_s"],
             "ms_per_step": result["ms_per_step"], "ranks": result["ranks"]}
     if as_json:
         typer.echo(json.dumps(line))
+    elif not line["propagated"]:
+        typer.echo(line["reason"] if line["reason"].startswith("no propagation") else f"no propagation: {line['reason']}")
     else:
         typer.echo(f"planar CV = {line['cv_m_per_s']:.4f} m/s (n = {n}, h = {result['h_cm']:.4f} cm, "
-                   f"dt = {dt} ms, {mass} mass, {solver})")
+                   f"dt = {dt} ms, {mass} mass, {solver}, loading {loading})")
+        if loading != "none":
+            typer.echo(f"  reference-frame CV = {line['cv_reference_m_per_s']:.4f} m/s")
 
 
 @app.command()

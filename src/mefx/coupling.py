@@ -1,12 +1,14 @@
 """The staggered time loop of SPEC §5.
 
-Step 1  electrophysiology with D^n, λ^n: the reaction (I_ion, I_sac, I_ext, gates) explicit
-        at the nodes, the diffusion implicit;
+Step 1  electrophysiology with D^n, λ^n: I_ion, I_sac(λ^n, u^n), I_ext, the gates and T_a
+        explicit at the nodes, the diffusion implicit;
 Step 2  mechanics with T_a^{n+1} and the loading at t^{n+1};
-Step 3  D and λ from the new mechanical state.
+Step 3  D^{n+1} and λ^{n+1} from the new mechanical state.
 
 Without mechanics Steps 2–3 are empty and D stays what it was (plain EP). Observers
-(analysis, output) see the state after each step and never change it.
+(analysis, output) see the state after each step and never change it. A run that cannot go
+on (indefinite D, NaN, a solid that does not converge) stops cleanly: observers finish, the
+summary says when, where and why.
 """
 
 from __future__ import annotations
@@ -20,17 +22,51 @@ from mpi4py import MPI
 
 import dolfinx
 
+from mefx.diffusion import IndefiniteDiffusion, StressAssistedDiffusion, symmetric_eigenvalues
 from mefx.geometry import Slab
 from mefx.io.gather import P1Gatherer
 from mefx.ionic import FentonKarma, ReactionStep
+from mefx.kinematics import MechanicalFields
+from mefx.loading import Loading
+from mefx.mechanics import Mechanics, MechanicsDiverged, MooneyRivlin, NewtonSettings
+from mefx.mef import ActiveTension, FeedbackStep, StretchActivatedCurrent
 from mefx.monodomain import LinearSolver, Monodomain
 from mefx.stimulus import Stimulus, StimulusField
 from mefx.telemetry import Timings
 
+INDEFINITE_POLICIES = ("error", "record")
+
+
+@dataclass(frozen=True)
+class MechanicsSetup:
+    """The solid and the feedback. ``on_indefinite``: ``error`` stops the run with an error
+    naming time, place and eigenvalue; ``record`` (for sweeps) stops it cleanly as
+    "no propagation: indefinite diffusion"."""
+
+    loading: Loading
+    material: MooneyRivlin = MooneyRivlin()
+    newton: NewtonSettings = NewtonSettings()
+    sad: StressAssistedDiffusion = StressAssistedDiffusion()
+    sac: StretchActivatedCurrent = StretchActivatedCurrent()
+    active: ActiveTension = ActiveTension()
+    on_indefinite: str = "error"
+
+    def __post_init__(self):
+        if self.on_indefinite not in INDEFINITE_POLICIES:
+            raise ValueError(f"on_indefinite must be one of {INDEFINITE_POLICIES}")
+        if not self.loading.dirichlet_components() and self.material.active == "fibre":
+            raise ValueError(f"loading {self.loading.name!r} holds no edge: a fibre-directed "
+                             "active stress would move the slab rigidly")
+
+    @property
+    def solves_mechanics(self) -> bool:
+        """Free edges, no load and a hydrostatic T_a leave the slab in its reference state."""
+        return bool(self.loading.dirichlet_components()) or self.material.active == "fibre"
+
 
 @dataclass(frozen=True)
 class ElectroSetup:
-    """Everything that defines a plain EP run."""
+    """Everything that defines a run; ``mechanics`` None is plain EP."""
 
     slab: Slab = Slab()
     ionic: FentonKarma = FentonKarma()
@@ -39,6 +75,74 @@ class ElectroSetup:
     stimuli: tuple[Stimulus, ...] = ()
     mass: str = "consistent"
     solver: LinearSolver = field(default_factory=LinearSolver)
+    mechanics: MechanicsSetup | None = None
+
+
+class RunStopped(RuntimeError):
+    """A run that cannot go on; ``kind`` names why, ``where`` is a reference point or None."""
+
+    def __init__(self, kind: str, message: str, t: float, where=None):
+        super().__init__(message)
+        self.kind, self.t, self.where = kind, t, where
+
+    def as_dict(self) -> dict:
+        return {"kind": self.kind, "t_ms": self.t, "message": str(self),
+                "where_cm": None if self.where is None else list(map(float, self.where))}
+
+
+class MechanicalFeedback:
+    """Steps 2–3: the solid at t^{n+1} with T_a^{n+1}, then D (cell averages, a DG0 tensor
+    the monodomain assembles) and λ (nodal) from it."""
+
+    def __init__(self, setup: MechanicsSetup, slab: Slab, V: dolfinx.fem.FunctionSpace,
+                 timings: Timings):
+        self.setup, self.timings = setup, timings
+        mesh = V.mesh
+        self.mech = Mechanics(mesh, (slab.lx, slab.ly), setup.material, setup.loading,
+                              setup.newton, V1=V)
+        self.fields = MechanicalFields(self.mech, V)
+        T = dolfinx.fem.functionspace(mesh, ("DG", 0, (2, 2)))
+        self.D = dolfinx.fem.Function(T, name="D")
+        self._dg_dofs = T.dofmap.list[:, 0]
+        self.D.x.array.reshape(-1, 4)[:] = setup.sad.d0 * np.array([1.0, 0.0, 0.0, 1.0])
+        self.lam = dolfinx.fem.Function(V, name="lambda")
+        self.lam.x.array[:] = 1.0
+        self.Ta = self.mech.Ta
+        self.Ta.x.array[:] = setup.active.initial
+        self.definiteness = None
+        self.solves = 0
+        self.newton_iterations = 0
+        self._eig = dolfinx.fem.Function(dolfinx.fem.functionspace(mesh, ("DG", 0)))
+        assert np.array_equal(self._eig.function_space.dofmap.list[:, 0], self._dg_dofs)
+        self.output = {name: dolfinx.fem.Function(V, name=name) for name in
+                       ("J", "p", "D_min_eigenvalue", "D_max_eigenvalue")}
+
+    def refresh_output(self) -> None:
+        """Bring the output-only fields (J, p, eigenvalues of D, P1 displacement) up to date."""
+        f, proj = self.output, self.fields.project
+        proj("J", self.mech.J, f["J"])
+        f["p"].interpolate(self.mech.state.sub(1))
+        eig = symmetric_eigenvalues(self.D.x.array.reshape(-1, 2, 2))
+        for k, name in enumerate(("D_min_eigenvalue", "D_max_eigenvalue")):
+            self._eig.x.array[:] = eig[:, k]
+            proj(name, self._eig, f[name])
+        self.fields.displacement.interpolate(self.mech.state.sub(0))
+
+    def update(self, t: float) -> None:
+        """Equilibrium at the load of time t with the current T_a, then D and λ."""
+        tm = self.timings
+        with tm("mechanics"):
+            report = self.mech.solve(self.setup.loading.law.factor(t), t=t)
+        self.solves += 1
+        self.newton_iterations += report.iterations
+        with tm("d_assembly"):
+            cells = self.fields.diffusion_cells(self.setup.sad)
+            self.definiteness = self.fields.definiteness(cells)
+            if not self.definiteness.ok:
+                raise IndefiniteDiffusion(self.definiteness, t)
+            self.D.x.array.reshape(-1, 4)[self._dg_dofs] = cells.reshape(-1, 4)
+        with tm("stretch"):
+            self.fields.stretch(self.lam)
 
 
 class Simulation:
@@ -54,13 +158,32 @@ class Simulation:
         self.v = self._function("v", m.v_rest)
         self.w = self._function("w", m.w_rest)
         self._rhs = dolfinx.fem.Function(self.V)
+        self.i_ext = np.zeros_like(self.u.x.array)
         self.i_extra = np.zeros_like(self.u.x.array)
         self.reaction = ReactionStep(m)
         self.stimulus = StimulusField(setup.stimuli, self.coords)
-        self.monodomain = Monodomain(self.V, setup.diffusion, setup.dt, setup.mass, setup.solver)
         self.gatherer = P1Gatherer(self.V)
         self.t = 0.0
         self.n = 0
+        ms = setup.mechanics
+        self.feedback = None
+        self.stopped: RunStopped | None = None
+        if ms is not None and ms.solves_mechanics:
+            self.feedback = MechanicalFeedback(ms, setup.slab, self.V, self.timings)
+            try:
+                self.feedback.update(self.t)                  # D^0, λ^0: equilibrium at t = 0
+            except IndefiniteDiffusion as e:
+                self.stopped = RunStopped("indefinite-diffusion", str(e), e.t, e.result.location)
+            diffusion = self.feedback.D
+        else:
+            diffusion = ms.sad.d0 if ms is not None else setup.diffusion
+        self.monodomain = Monodomain(self.V, diffusion, setup.dt, setup.mass, setup.solver)
+        self.mef = (FeedbackStep(ms.sac, ms.active) if ms is not None else None)
+        self.lam = self.feedback.lam if self.feedback else self._function("lambda", 1.0)
+        self.Ta = self.feedback.Ta if self.feedback else self._function(
+            "T_a", ms.active.initial if ms else 0.0)
+        self.setup_split_s = dict(self.timings.total)
+        self.timings.reset()
 
     def _function(self, name, value):
         f = dolfinx.fem.Function(self.V, name=name)
@@ -71,43 +194,114 @@ class Simulation:
     def dt(self) -> float:
         return self.setup.dt
 
+    @property
+    def mechanics(self) -> Mechanics | None:
+        return self.feedback.mech if self.feedback else None
+
+    def output_functions(self, names) -> list:
+        known = {"u": self.u, "v": self.v, "w": self.w, "T_a": self.Ta, "lambda": self.lam}
+        if self.feedback is not None:
+            known |= self.feedback.output
+        missing = [n for n in names if n not in known]
+        if missing:
+            raise KeyError(f"no output field(s) {missing}; this run has {sorted(known)}")
+        return [known[n] for n in names]
+
+    def deformed_coords(self) -> np.ndarray | None:
+        """Node positions x = X + φ(X), gathered on rank 0 (X without mechanics). Collective."""
+        g = self.gatherer
+        if self.feedback is None:
+            return g.coords
+        phi = self.feedback.fields.displacement
+        phi.interpolate(self.feedback.mech.state.sub(0))
+        disp = phi.x.array.reshape(-1, 2)
+        parts = [g.gather(np.ascontiguousarray(disp[:, k])) for k in range(2)]
+        return None if not g.is_root else g.coords + np.column_stack(parts)
+
     def step(self) -> None:
         tm, dt = self.timings, self.dt
         with tm("reaction"):                          # Step 1, explicit part at t^n
-            self.stimulus.apply(self.t, self.i_extra)
-            self.reaction(self.u.x.array, self.v.x.array, self.w.x.array, self.i_extra,
+            self.stimulus.apply(self.t, self.i_ext)
+            if self.mef is not None:
+                self.mef(self.u.x.array, self.lam.x.array, self.Ta.x.array, self.i_ext, dt,
+                         self.i_extra)
+                i_extra = self.i_extra
+            else:
+                i_extra = self.i_ext
+            self.reaction(self.u.x.array, self.v.x.array, self.w.x.array, i_extra,
                           dt, self._rhs.x.array)
-        with tm("ep_solve"):                          # Step 1, implicit diffusion
+        with tm("ep_solve"):                          # Step 1, implicit diffusion with D^n
             self.monodomain.solve(self._rhs, self.u)
-        # Steps 2-3 (mechanics, D and λ) belong to the electromechanical run.
         self.n += 1
         self.t = self.n * dt
+        if self.feedback is not None:                 # Steps 2-3 at t^{n+1}
+            self.feedback.update(self.t)
+            with tm("d_assembly"):
+                self.monodomain.rebuild()
+
+    def check_finite(self) -> None:
+        for f in (self.v, self.w, self.Ta, self.lam, self.u):   # local ODE fields first: they say where
+            a = f.x.array
+            bad = np.flatnonzero(~np.isfinite(a[: self.gatherer.n_owned]))
+            where = self.coords[bad[0]] if len(bad) else None
+            found = self.comm.allgather(where)
+            where = next((w for w in found if w is not None), None)
+            if where is not None:
+                raise RunStopped("non-finite", f"{f.name} is not finite at t = {self.t:g} ms near "
+                                 f"({where[0]:.4g}, {where[1]:.4g}) cm (reference)", self.t, where)
 
     def run(self, t_end: float, observers: Sequence = (),
             progress: Callable[[float], None] | None = None,
             stop: Callable[["Simulation"], bool] | None = None,
-            stop_every: int = 20) -> dict:
+            stop_every: int = 20, check_every: int = 1, restore_states=None) -> dict:
         """Advance to t_end (or until ``stop(sim)``, checked every ``stop_every`` steps).
-        Returns the observers' numbers merged with the run's own."""
+        Returns the observers' numbers merged with the run's own; ``stopped`` in it (and
+        ``self.stopped``) when the run could not go on."""
         for obs in observers:
             obs.start(self)
-        steps = int(round((t_end - self.t) / self.dt))
+        if restore_states is not None:
+            stateful = [o for o in observers if hasattr(o, "state")]
+            if len(stateful) != len(restore_states):
+                raise ValueError("the observers differ from those of the checkpoint")
+            for obs, state in zip(stateful, restore_states):
+                obs.restore(state)
+        steps = 0 if self.stopped else int(round((t_end - self.t) / self.dt))
         wall0 = time.perf_counter()
-        for k in range(steps):
-            self.step()
-            for obs in observers:
-                with self.timings(getattr(obs, "category", "analysis")):
-                    obs.after_step(self)
-            if progress is not None:
-                progress(self.t)
-            if stop is not None and (k + 1) % stop_every == 0 and stop(self):
-                break
+        n0 = self.n
+        try:
+            for k in range(steps):
+                self.step()
+                if (k + 1) % check_every == 0:
+                    self.check_finite()
+                for obs in observers:
+                    with self.timings(getattr(obs, "category", "analysis")):
+                        obs.after_step(self)
+                if progress is not None:
+                    progress(self.t)
+                if stop is not None and (k + 1) % stop_every == 0 and stop(self):
+                    break
+        except IndefiniteDiffusion as e:
+            self.stopped = RunStopped("indefinite-diffusion", str(e), e.t, e.result.location)
+        except MechanicsDiverged as e:
+            self.stopped = RunStopped("mechanics-diverged", str(e), self.t)
+        except RunStopped as e:
+            self.stopped = e
         wall = time.perf_counter() - wall0
+        steps_done = max(self.n - n0, 1)
         summary = {"t_end_ms": self.t, "steps": self.n, "wall_s": wall,
-                   "ms_per_step": 1e3 * wall / max(self.n, 1),
-                   "split_ms_per_step": self.timings.per_step_ms(self.n),
+                   "ms_per_step": 1e3 * wall / steps_done,
+                   "split_ms_per_step": self.timings.per_step_ms(steps_done),
                    "linear_iterations_per_step": self.monodomain.iterations / max(self.n, 1),
-                   "ranks": self.comm.size, "dofs": self.V.dofmap.index_map.size_global}
+                   "ranks": self.comm.size, "dofs": self.V.dofmap.index_map.size_global,
+                   "setup_split_s": self.setup_split_s}
+        if self.feedback is not None:
+            fb = self.feedback
+            summary["mechanics"] = {"solves": fb.solves, "newton_iterations": fb.newton_iterations,
+                                    "load_factor": fb.mech.converged_load,
+                                    "D_min_eigenvalue": fb.definiteness.min_eigenvalue
+                                    if fb.definiteness else None}
+        if self.stopped is not None:
+            summary["stopped"] = self.stopped.as_dict()
         for obs in observers:
             summary.update(obs.finish(self))
         return summary

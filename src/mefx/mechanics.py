@@ -134,7 +134,8 @@ class Mechanics:
 
     def __init__(self, mesh: dolfinx.mesh.Mesh, size: tuple[float, float],
                  material: MooneyRivlin = MooneyRivlin(), loading: Loading = PRESETS["cv-static"],
-                 newton: NewtonSettings = NewtonSettings()):
+                 newton: NewtonSettings = NewtonSettings(),
+                 V1: dolfinx.fem.FunctionSpace | None = None):
         self.mesh, self.material, self.loading, self.newton = mesh, material, loading, newton
         self.size = tuple(size)
         self.timings = Timings()
@@ -143,7 +144,7 @@ class Mechanics:
         P1 = basix.ufl.element("Lagrange", mesh.basix_cell(), 1)
         self.W = dolfinx.fem.functionspace(mesh, basix.ufl.mixed_element([P2, P1]))
         self.state = dolfinx.fem.Function(self.W, name="mechanics")
-        self.V1 = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
+        self.V1 = V1 or dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
         self.Ta = dolfinx.fem.Function(self.V1, name="T_a")
         phi, p = ufl.split(self.state)
         psi, q = ufl.TestFunctions(self.W)
@@ -239,6 +240,10 @@ class Mechanics:
         if it >= snes.getTolerances()[3]:
             return PETSc.SNES.ConvergedReason.DIVERGED_MAX_IT
         return PETSc.SNES.ConvergedReason.ITERATING
+
+    def drop_factorisation(self) -> None:
+        """The next solve assembles and factorises a fresh Jacobian."""
+        self._factorised = False
 
     # -- loads -------------------------------------------------------------------
     def set_load(self, s: float) -> None:

@@ -13,18 +13,26 @@ from mefx import __version__
 from mefx.analysis.activation import ActivationTimes
 from mefx.analysis.apd import ProbeTrace
 from mefx.analysis.cv import centre_line_nodes, planar_cv
-from mefx.coupling import ElectroSetup, Simulation
-from mefx.io import figures
+from mefx.coupling import ElectroSetup, MechanicsSetup, Simulation
+from mefx.io import checkpoint, figures
 from mefx.io.fields import FieldWriter
 from mefx.progress import progress_bar
 from mefx.scenario import Scenario, StripStimulus
 from mefx.telemetry import machine
 
 
+def mechanics_setup(sc: Scenario) -> MechanicsSetup | None:
+    m = sc.mechanics
+    if m is None:
+        return None
+    return MechanicsSetup(m.build_loading(), m.material(), m.newton(), sc.mef.sad(sc.diffusion.d0),
+                          sc.mef.sac(), sc.mef.active_tension(), sc.mef.on_indefinite)
+
+
 def electro_setup(sc: Scenario) -> ElectroSetup:
     return ElectroSetup(slab=sc.mesh.slab(), ionic=sc.ionic.model(), diffusion=sc.diffusion.value(),
                         dt=sc.time.dt, stimuli=sc.stimuli(), mass=sc.monodomain.mass,
-                        solver=sc.monodomain.linear_solver())
+                        solver=sc.monodomain.linear_solver(), mechanics=mechanics_setup(sc))
 
 
 def has_planar_s1(sc: Scenario) -> bool:
@@ -36,11 +44,18 @@ def _write_json(path: Path, data: dict) -> None:
 
 
 def run(sc: Scenario, out: Path | None, show_progress: bool = True,
-        stop_when_cv_measured: bool = False, comm: MPI.Comm = MPI.COMM_WORLD) -> dict:
-    """Run one scenario. With ``out`` None nothing is written (measurements only)."""
+        stop_when_cv_measured: bool = False, comm: MPI.Comm = MPI.COMM_WORLD,
+        resume: bool = False) -> dict:
+    """Run one scenario. With ``out`` None nothing is written (measurements only). With
+    ``resume`` the run continues from the last checkpoint in ``out``."""
     t0 = time.perf_counter()
     sim = Simulation(electro_setup(sc), comm)
     setup_s = time.perf_counter() - t0
+    fp = checkpoint.fingerprint(sc.model_dump(mode="json"))
+    restore_states, resumed_from = None, None
+    if resume:
+        meta, restore_states = checkpoint.restore(sim, out, fp)
+        resumed_from = meta["t_ms"]
     slab = sim.setup.slab
     # one activation map per wave: crossings from a stimulus' start to the next one's
     starts = sorted({s.start for s in sim.setup.stimuli}) or [0.0]
@@ -57,7 +72,10 @@ def run(sc: Scenario, out: Path | None, show_progress: bool = True,
             out.mkdir(parents=True, exist_ok=True)
         comm.barrier()
         if sc.output.fields:
-            observers.append(FieldWriter(out / "fields.bp", ("u", "v", "w"), sc.output.field_interval))
+            names = ("u", "v", "w") if sim.feedback is None else (
+                "u", "v", "w", "T_a", "lambda", "J", "p", "D_min_eigenvalue", "D_max_eigenvalue")
+            name = "fields.bp" if resumed_from is None else f"fields-from-{resumed_from:g}ms.bp"
+            observers.append(FieldWriter(out / name, names, sc.output.field_interval))
         if sc.output.snapshots:
             observers.append(figures.Snapshots(out / "frames", sc.output.snapshots))
 
@@ -67,14 +85,34 @@ def run(sc: Scenario, out: Path | None, show_progress: bool = True,
         fit_nodes = centre_line_nodes(sim.coords, slab.lx, slab.ly)
         stop = lambda s: activation.all_activated(fit_nodes)  # noqa: E731
 
+    if out is not None and sc.output.checkpoint_interval:
+        observers.append(checkpoint.Checkpointer(out, sc.output.checkpoint_interval, fp, observers))
+
     with progress_bar(sc.time.duration, sc.name, show_progress) as update:
-        summary = sim.run(sc.time.duration, observers, progress=update, stop=stop)
+        summary = sim.run(sc.time.duration, observers, progress=update, stop=stop,
+                          restore_states=restore_states)
     summary["setup_s"] = setup_s
+    if resumed_from is not None:
+        summary["resumed_from_ms"] = resumed_from
 
     g = sim.gatherer
+    deformed = sim.deformed_coords()
+    final = {f.name: g.gather(f.x.array) for f in (sim.u, sim.v, sim.w, sim.Ta, sim.lam)}
     if want_cv and g.is_root:
-        summary["planar_cv"] = planar_cv(g.coords, activation.map, slab.lx, slab.ly).as_dict()
-        summary["cv_m_per_s"] = summary["planar_cv"]["cv_m_per_s"]
+        ref = planar_cv(g.coords, activation.map, slab.lx, slab.ly)
+        phys = planar_cv(g.coords, activation.map, slab.lx, slab.ly, positions=deformed)
+        summary["planar_cv"] = phys.as_dict()
+        summary["planar_cv_reference"] = ref.as_dict()
+        summary["cv_m_per_s"] = phys.cv_m_per_s
+        summary["cv_reference_m_per_s"] = ref.cv_m_per_s
+        summary["propagated"] = phys.cv_m_per_s is not None
+        if not summary["propagated"]:
+            summary["reason"] = phys.reason
+    stopped = summary.get("stopped")
+    if stopped and stopped["kind"] == "indefinite-diffusion" and sim.setup.mechanics \
+            and sim.setup.mechanics.on_indefinite == "record":
+        summary["propagated"] = False
+        summary["reason"] = "no propagation: indefinite diffusion"
     result = {"mefx": __version__, "scenario": sc.model_dump(mode="json"), **summary,
               "h_cm": slab.h, "machine": machine()}
     if out is not None and g.is_root:
@@ -85,8 +123,10 @@ def run(sc: Scenario, out: Path | None, show_progress: bool = True,
         figures.trace(out / "probe.png", probe.t, probe.u, sc.analysis.apd_threshold,
                       f"u at the node nearest ({probe.node[0]:.3f}, {probe.node[1]:.3f}) cm")
         np.savez_compressed(out / "activation.npz", coords=g.coords, cells=g.cells,
-                            activation_ms=activation.map,
+                            activation_ms=activation.map, deformed_coords=deformed,
                            **{f"activation_{k}_ms": m.map for k, m in enumerate(maps) if k})
+        np.savez_compressed(out / "final.npz", coords=g.coords, deformed_coords=deformed,
+                            t_ms=sim.t, **final)
         result["files"] = sorted(str(p.relative_to(out)) for p in out.iterdir())
         _write_json(out / "summary.json", result)
     return result if g.is_root else {}

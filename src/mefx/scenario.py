@@ -15,7 +15,11 @@ from typing import Annotated, Literal, Union
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from mefx import ionic
+from mefx import loading as ld
+from mefx.diffusion import D2_RULES, PULLBACKS, StressAssistedDiffusion
 from mefx.geometry import DIAGONALS, Slab
+from mefx.mechanics import ACTIVE_TERMS, TRACES, MooneyRivlin, NewtonSettings
+from mefx.mef import CASES, ActiveTension, StretchActivatedCurrent
 from mefx.monodomain import MASS_KINDS, SOLVERS, LinearSolver
 from mefx import stimulus as stim
 
@@ -176,6 +180,7 @@ class OutputConfig(_Section):
     field_interval: PositiveFloat = 2.0
     snapshots: tuple[NonNegFloat, ...] = ()
     isochrone_step: PositiveFloat = 10.0
+    checkpoint_interval: PositiveFloat | None = 100.0
 
 
 class AnalysisConfig(_Section):
@@ -183,6 +188,119 @@ class AnalysisConfig(_Section):
     probe: tuple[float, float] | None = None
     apd_threshold: float = Field(0.1, gt=0, lt=1)
     planar_cv: bool = True
+
+
+class TimeLawConfig(_Section):
+    """Load factor in time: constant | step | sin2 | rise, τ = t − t2 unless ``absolute``."""
+
+    kind: Literal[ld.LAWS] = "constant"
+    t2: NonNegFloat = 250.0
+    period: PositiveFloat = 400.0
+    tau: PositiveFloat = 5.0
+    absolute: bool = False
+
+
+class DisplacedConfig(_Section):
+    edge: Literal[ld.EDGE_NAMES]
+    x: float | None = 0.0
+    y: float | None = 0.0
+
+
+class TractionConfig(_Section):
+    edge: Literal[ld.EDGE_NAMES]
+    scale: float = 1.0
+
+
+class MechanicsConfig(_Section):
+    """The solid: a ``loading`` preset (``mefx mechanics --list``) or ``custom`` with
+    ``clamped`` / ``displaced`` / ``tractions``; ``amplitude`` and ``law`` override the
+    preset's. Material and Newton options with SPEC §4's defaults."""
+
+    loading: str = "cv-static"
+    amplitude: float | None = None
+    law: TimeLawConfig | None = None
+    clamped: tuple[str, ...] | None = None
+    displaced: tuple[DisplacedConfig, ...] | None = None
+    tractions: tuple[TractionConfig, ...] | None = None
+    c1: PositiveFloat = 6.0
+    c2: NonNegFloat = 2.0
+    trace: Literal[TRACES] = "plane-strain"
+    active: Literal[ACTIVE_TERMS] = "J-Cinv"
+    linear: Literal["mumps", "bicgstab-ilu"] = "mumps"
+    jacobian: Literal["modified", "full"] = "modified"
+    rtol: float = Field(1e-6, gt=0, lt=1)
+    continuation: bool = True
+    max_cuts: int = Field(8, ge=0)
+
+    @field_validator("loading")
+    @classmethod
+    def _known_loading(cls, v):
+        if v != "custom" and v not in ld.PRESETS:
+            raise ValueError(f"unknown loading; known: {', '.join(ld.PRESETS)}, custom")
+        return v
+
+    @model_validator(mode="after")
+    def _buildable(self):
+        try:
+            self.build_loading()
+        except ValueError as e:
+            raise ValueError(str(e)) from None
+        return self
+
+    def build_loading(self) -> ld.Loading:
+        base = ld.Loading("custom") if self.loading == "custom" else ld.PRESETS[self.loading]
+        changes = {}
+        if self.amplitude is not None:
+            changes["amplitude"] = self.amplitude
+        if self.law is not None:
+            changes["law"] = ld.TimeLaw(**self.law.model_dump())
+        if self.clamped is not None:
+            changes["clamped"] = tuple(self.clamped)
+        if self.displaced is not None:
+            changes["displaced"] = tuple(ld.Displaced(**d.model_dump()) for d in self.displaced)
+        if self.tractions is not None:
+            changes["tractions"] = tuple(ld.Traction(**t.model_dump()) for t in self.tractions)
+        return base.with_(**changes) if changes else base
+
+    def material(self) -> MooneyRivlin:
+        return MooneyRivlin(self.c1, self.c2, self.trace, self.active)
+
+    def newton(self) -> NewtonSettings:
+        return NewtonSettings(rtol=self.rtol, linear=self.linear, jacobian=self.jacobian,
+                              continuation=self.continuation, max_cuts=self.max_cuts)
+
+
+class MefConfig(_Section):
+    """Mechano-electric feedback. ``case`` (A–D of the paper) sets d1 and gs unless they
+    are given. D0 is ``diffusion.d0``. ``d2_rule``: table (D2 = d2, default +1e-5) |
+    tenth (D2 = D1/10) | zero. ``on_indefinite``: error | record (sweeps)."""
+
+    case: Literal[tuple(CASES)] | None = None
+    d1: float | None = None
+    d2: float = 1e-5
+    d2_rule: Literal[D2_RULES] = "table"
+    pullback: Literal[PULLBACKS] = "exact"
+    gs: NonNegFloat | None = None
+    u_sac: float = 0.4
+    k_ta: float = 9.58
+    eps0: PositiveFloat = 0.1
+    ta0: float = 0.2
+    on_indefinite: Literal["error", "record"] = "error"
+
+    def values(self) -> dict:
+        base = CASES[self.case] if self.case else {"d1": 0.0, "gs": 0.0}
+        return {"d1": base["d1"] if self.d1 is None else self.d1,
+                "gs": base["gs"] if self.gs is None else self.gs}
+
+    def sad(self, d0: float) -> StressAssistedDiffusion:
+        return StressAssistedDiffusion.with_d2_rule(d0, self.values()["d1"], self.d2_rule,
+                                                    self.d2, self.pullback)
+
+    def sac(self) -> StretchActivatedCurrent:
+        return StretchActivatedCurrent(self.values()["gs"], self.u_sac)
+
+    def active_tension(self) -> ActiveTension:
+        return ActiveTension(self.k_ta, self.eps0, initial=self.ta0)
 
 
 class Scenario(_Section):
@@ -196,6 +314,15 @@ class Scenario(_Section):
     stimulus: tuple[StimulusConfig, ...] = ()
     output: OutputConfig = OutputConfig()
     analysis: AnalysisConfig = AnalysisConfig()
+    mechanics: MechanicsConfig | None = None
+    mef: MefConfig = MefConfig()
+
+    @model_validator(mode="after")
+    def _isotropic_with_mechanics(self):
+        if self.mechanics is not None and self.diffusion.tensor is not None:
+            raise ValueError("diffusion.tensor cannot be combined with [mechanics]: stress-"
+                             "assisted diffusion starts from an isotropic diffusion.d0")
+        return self
 
     def stimuli(self) -> tuple[stim.Stimulus, ...]:
         slab = self.mesh.slab()

@@ -43,6 +43,13 @@ class ActivationTimes:
             _record_crossings(self._u_old, u, sim.t - sim.dt, sim.dt, self.threshold, self.times)
         self._u_old[:] = u
 
+    def state(self) -> dict:
+        return {"times": self.times.copy(), "u_old": self._u_old.copy()}
+
+    def restore(self, state: dict) -> None:
+        self.times[:] = state["times"]
+        self._u_old[:] = state["u_old"]
+
     def all_activated(self, nodes: np.ndarray) -> bool:
         """Whether every one of these local nodes has activated, on all ranks (collective)."""
         done = bool(np.all(~np.isnan(self.times[nodes])))

@@ -48,6 +48,12 @@ class ProbeTrace:
     def after_step(self, sim):
         self._record(sim)
 
+    def state(self) -> dict:
+        return {"t": list(self.t), "u": list(self.u)}
+
+    def restore(self, state: dict) -> None:
+        self.t, self.u = list(state["t"]), list(state["u"])
+
     def finish(self, sim):
         comm = sim.V.mesh.comm
         trace = comm.bcast((self.t, self.u) if comm.rank == self.owner else None, root=self.owner)

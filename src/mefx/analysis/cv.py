@@ -34,10 +34,15 @@ def centre_line_nodes(coords: np.ndarray, lx: float, ly: float,
 
 
 def planar_cv(coords: np.ndarray, times: np.ndarray, lx: float, ly: float,
-              fraction: tuple[float, float] = (1 / 3, 2 / 3)) -> PlanarCV:
-    """CV in m/s from activation times (ms) at node coordinates (cm)."""
+              fraction: tuple[float, float] = (1 / 3, 2 / 3),
+              positions: np.ndarray | None = None) -> PlanarCV:
+    """CV in m/s from activation times (ms) at node coordinates (cm).
+
+    The nodes are chosen on the reference centre line; the slope is fitted against
+    ``positions`` (the deformed x = X + φ: the physical CV) when given, else against X
+    (the reference-frame CV)."""
     nodes = centre_line_nodes(coords, lx, ly, fraction)
-    x, t = coords[nodes, 0], times[nodes]
+    x, t = (coords if positions is None else positions)[nodes, 0], times[nodes]
     xr = (float(fraction[0] * lx), float(fraction[1] * lx))
     y = float(coords[nodes[0], 1]) if len(nodes) else 0.5 * ly
     if len(nodes) < 2:

@@ -19,22 +19,38 @@ class FieldWriter:
         self._writer = None
 
     def start(self, sim):
-        funcs = [getattr(sim, n) for n in self.names]
+        funcs = sim.output_functions(self.names)
+        fb = sim.feedback
+        if fb is not None:          # on the deformed slab, with the displacement for reference
+            funcs.append(fb.fields.displacement)
+            self._deformed = DeformedGeometry(fb.fields.displacement)
+        else:
+            self._deformed = None
+        self._feedback = fb
         self._writer = dolfinx.io.VTXWriter(sim.comm, self.path, funcs, engine="BP4")
         self._every = max(1, int(round(self.interval / sim.dt)))
-        self._writer.write(sim.t)
-        self.frames = 1
+        self.frames = 0
+        self._write(sim)
+
+    def _write(self, sim):
+        if self._deformed is None:
+            self._writer.write(sim.t)
+        else:
+            self._feedback.refresh_output()
+            with self._deformed:
+                self._writer.write(sim.t)
+        self.frames += 1
 
     def after_step(self, sim):
         if sim.n % self._every == 0:
-            self._writer.write(sim.t)
-            self.frames += 1
+            self._write(sim)
 
     def finish(self, sim):
         self._writer.close()
         return {"fields": {"path": self.path.name, "format": "VTX (ADIOS2 BP4)",
                            "frames": self.frames, "interval_ms": self.interval,
-                           "names": list(self.names)}}
+                           "names": list(self.names),
+                           "geometry": "deformed" if self._deformed else "reference"}}
 
 
 class DeformedGeometry:

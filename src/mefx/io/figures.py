@@ -96,6 +96,12 @@ class Snapshots:
     def after_step(self, sim):
         self._maybe(sim)
 
+    def state(self) -> dict:
+        return {"written": list(self.written)}
+
+    def restore(self, state: dict) -> None:
+        self.written = list(state["written"])
+
     def finish(self, sim):
         return {"snapshots": [f"{self.folder.name}/{n}" for n in self.written]}
 

@@ -1,0 +1,77 @@
+"""Mechano-electric feedback at the nodes: the stretch-activated current and the active
+tension (SPEC §3, §4), advanced with the ionic model in Step 1 of SPEC §5.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+
+@dataclass(frozen=True)
+class StretchActivatedCurrent:
+    r"""I_sac = G_s H(λ − 1) (λ − 1) (u_sac − u)   [1/ms, nondimensional u]
+
+    λ = √C11 the fibre stretch, G_s ∈ [0, 0.25] (paper), u_sac = 0.4.
+    """
+
+    gs: float = 0.0
+    u_sac: float = 0.4
+
+    def __post_init__(self):
+        if self.gs < 0:
+            raise ValueError(f"G_s must be >= 0, got {self.gs}")
+
+    def current(self, lam: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return self.gs * np.maximum(lam - 1.0, 0.0) * (self.u_sac - u)
+
+
+@dataclass(frozen=True)
+class ActiveTension:
+    r"""dT_a/dt = ε(u) (k_Ta u − T_a),  ε = ε0 for u < u_switch, 10 ε0 otherwise
+
+    k_Ta = 9.58 (stress units), ε0 = 0.1 /ms, u_switch = 0.005, T_a(0) = 0.2. Forward
+    Euler from the values at t^n.
+    """
+
+    k_ta: float = 9.58
+    eps0: float = 0.1
+    u_switch: float = 0.005
+    initial: float = 0.2
+
+
+@numba.njit(cache=True, nogil=True)
+def _mef_step(u, lam, ta, i_ext, dt, gs, u_sac, k_ta, eps0, u_switch, i_extra):
+    """i_extra = I_ext + I_sac(λ^n, u^n); T_a advanced in place."""
+    for i in range(u.shape[0]):
+        ui = u[i]
+        stretch = lam[i] - 1.0
+        i_extra[i] = i_ext[i] + (gs * stretch * (u_sac - ui) if stretch > 0.0 else 0.0)
+        eps = eps0 if ui < u_switch else 10.0 * eps0
+        ta[i] += dt * eps * (k_ta * ui - ta[i])
+
+
+class FeedbackStep:
+    """The MEF part of Step 1 (compiled once): adds I_sac to the applied current and
+    advances T_a, both from u^n and λ^n."""
+
+    def __init__(self, sac: StretchActivatedCurrent, active: ActiveTension):
+        self.sac, self.active = sac, active
+        self._args = (float(sac.gs), float(sac.u_sac), float(active.k_ta), float(active.eps0),
+                      float(active.u_switch))
+        one = np.ones(1)
+        _mef_step(one, one.copy(), one.copy(), one.copy(), 0.1, *self._args, one.copy())
+
+    def __call__(self, u, lam, ta, i_ext, dt, i_extra) -> None:
+        _mef_step(u, lam, ta, i_ext, dt, *self._args, i_extra)
+
+
+CASES: dict[str, dict[str, float]] = {
+    "A": {"d1": 0.0, "gs": 0.0},
+    "B": {"d1": -0.75e-4, "gs": 0.0},
+    "C": {"d1": 0.0, "gs": 0.125},
+    "D": {"d1": -0.75e-4, "gs": 0.125},
+}
+"""The paper's cases (SPEC §9, S1-S2 table): SAD strength D1 and SAC conductance G_s."""

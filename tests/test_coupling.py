@@ -1,0 +1,220 @@
+"""The coupled electromechanical loop (SPEC §3, §5, §6) against independent truth."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from conftest import ROOT, mefx_cmd
+from mefx.analysis.activation import ActivationTimes
+from mefx.coupling import ElectroSetup, MechanicsSetup, Simulation
+from mefx.diffusion import StressAssistedDiffusion
+from mefx.geometry import Slab
+from mefx.loading import TimeLaw, preset
+from mefx.mef import ActiveTension, FeedbackStep, StretchActivatedCurrent
+from mefx.monodomain import Monodomain
+from mefx.stimulus import Stimulus, strip
+
+
+def cv(*args):
+    r = mefx_cmd("cv", "--json", *args)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+def test_geometry_alone_keeps_the_physical_speed():
+    """D1 = D2 = G_s = 0 under cv-static: D = J D0 C⁻¹ is isotropic D0 on the deformed
+    slab, so the physical CV is the unloaded one (within 1 %, on a slab fine enough that
+    the stretched cells do not add visible mesh error: 1.55 cm, h = 0.031), while the
+    reference-frame CV is smaller by the mean stretch on the fit line (~1.3)."""
+    unloaded = cv("--n", "50", "--length", "1.55")
+    loaded = cv("--n", "50", "--length", "1.55", "--loading", "cv-static", "--d2-rule", "zero")
+    assert loaded["cv_m_per_s"] == pytest.approx(unloaded["cv_m_per_s"], rel=0.01)
+    ratio = loaded["cv_m_per_s"] / loaded["cv_reference_m_per_s"]
+    assert 1.2 < ratio < 1.35
+
+
+def test_stretch_activated_current_is_the_formula_pointwise():
+    rng = np.random.default_rng(1)
+    u, lam = rng.uniform(-0.1, 1.2, 1000), rng.uniform(0.8, 1.4, 1000)
+    i_ext = rng.uniform(0, 1, 1000)
+    sac, act = StretchActivatedCurrent(gs=0.2, u_sac=0.4), ActiveTension()
+    ta = rng.uniform(0, 5, 1000)
+    ta0, out = ta.copy(), np.empty(1000)
+    FeedbackStep(sac, act)(u, lam, ta, i_ext, 0.1, out)
+    expected = i_ext + np.where(lam > 1, 0.2 * (lam - 1) * (0.4 - u), 0.0)
+    np.testing.assert_allclose(out, expected, rtol=1e-14, atol=1e-15)
+    assert np.all(out[lam < 1] == i_ext[lam < 1])
+    eps = np.where(u < 0.005, 0.1, 1.0)
+    np.testing.assert_allclose(ta, ta0 + 0.1 * eps * (9.58 * u - ta0), rtol=1e-14)
+
+
+def _s1(slab):
+    return (Stimulus(strip("left", 3 * slab.h, slab.lx, slab.ly), 0.0, 2.0, 2.0),)
+
+
+def _coupled_vs_deformed_mesh(n):
+    slab = Slab.square(3.1, n)
+    ms = MechanicsSetup(preset("cv-static"), sad=StressAssistedDiffusion(d2=0.0))
+    coupled = Simulation(ElectroSetup(slab=slab, stimuli=_s1(slab), mechanics=ms))
+    a = ActivationTimes()
+    coupled.run(130.0, [a])
+
+    plain = Simulation(ElectroSetup(slab=slab, stimuli=_s1(slab)))
+    phi = coupled.feedback.fields.displacement          # P1 at the vertices
+    phi.interpolate(coupled.mechanics.state.sub(0))
+    x, geo = plain.mesh.geometry.x, plain.mesh.geometry.dofmaps[0]
+    node_dof = np.empty(len(x), dtype=np.int64)     # same mesh construction, same numbering
+    node_dof[geo.reshape(-1)] = phi.function_space.dofmap.list.reshape(-1)
+    x[:, :2] += phi.x.array.reshape(-1, 2)[node_dof]
+    plain.monodomain = Monodomain(plain.V, 1e-3, plain.dt)
+    b = ActivationTimes()
+    plain.run(130.0, [b])
+    assert np.all(~np.isnan(a.times)) and np.all(~np.isnan(b.times))
+    return np.abs(a.times - b.times), b.times
+
+
+def test_coupled_run_equals_plain_ep_on_the_deformed_mesh():
+    """G_s = D1 = D2 = 0: the coupled run (reference mesh, D = J D0 C⁻¹ of the P2
+    displacement) against plain EP with D0 on the mesh moved to x = X + φ (P1 geometry).
+    They differ by how the geometry is represented, an error that vanishes with h. On a
+    3.1 cm slab (activation over ~90 ms), measured: 24² max 0.59 ms / mean 0.087 ms,
+    48² max 0.18 ms / mean 0.015 ms; an unloaded slab is ~25 ms off."""
+    coarse, _ = _coupled_vs_deformed_mesh(24)
+    fine, deformed_times = _coupled_vs_deformed_mesh(48)
+    print(f"max/mean |coupled - deformed mesh|: 24² {coarse.max():.3f}/{coarse.mean():.4f} ms, "
+          f"48² {fine.max():.3f}/{fine.mean():.4f} ms")
+    assert fine.max() < 0.3 and fine.mean() < 0.03
+    assert fine.max() < coarse.max() / 2.5 and fine.mean() < coarse.mean() / 4
+    slab = Slab.square(3.1, 48)
+    unloaded = Simulation(ElectroSetup(slab=slab, stimuli=_s1(slab)))
+    c = ActivationTimes()
+    unloaded.run(130.0, [c])
+    assert np.nanmax(np.abs(c.times - deformed_times)) > 50 * fine.max()
+
+
+def test_indefinite_diffusion_stops_with_where_and_when():
+    args = ("cv", "--n", "20", "--loading", "cv-static", "--d1", "-7.5e-5", "--d2-rule", "tenth")
+    r = mefx_cmd(*args)
+    assert r.returncode == 4
+    assert "not positive definite: smallest eigenvalue -" in r.stderr and "at t = 0 ms" in r.stderr
+    assert "cm (reference)" in r.stderr
+    r = mefx_cmd(*args, "--record-indefinite", "--json")
+    assert r.returncode == 0, r.stderr
+    line = json.loads(r.stdout)
+    assert line["propagated"] is False and "indefinite diffusion" in line["reason"]
+
+
+def test_a_non_finite_field_stops_the_run_and_says_where():
+    slab = Slab.square(1.0, 8)
+    sim = Simulation(ElectroSetup(slab=slab, stimuli=_s1(slab)))
+    sim.v.x.array[17] = np.nan
+    summary = sim.run(1.0)
+    stop = summary["stopped"]
+    assert stop["kind"] == "non-finite" and stop["t_ms"] == pytest.approx(0.1)
+    assert stop["message"].startswith("v is not finite")
+    np.testing.assert_allclose(stop["where_cm"], sim.coords[17])
+    assert summary["steps"] == 1
+
+
+def test_dynamic_traction_follows_its_law_and_reports_the_cost_split():
+    law = TimeLaw("sin2", t2=2.0, period=40.0)
+    slab = Slab.square(2.0, 10)
+    ms = MechanicsSetup(preset("dynamic-traction").with_(law=law))
+    sim = Simulation(ElectroSetup(slab=slab, stimuli=_s1(slab), mechanics=ms))
+
+    class LoadSeen:
+        def start(self, sim):
+            self.seen = []
+
+        def after_step(self, sim):
+            self.seen.append((sim.t, sim.mechanics.boundary_data()["right.traction"]))
+
+        def finish(self, sim):
+            return {}
+
+    obs = LoadSeen()
+    summary = sim.run(30.0, [obs])
+    t, traction = np.array(obs.seen).T
+    expected = np.where(t >= 2.0, 9.0 * np.sin(np.pi * (t - 2.0) / 40.0) ** 2, 0.0)
+    np.testing.assert_allclose(traction, expected, atol=1e-12)
+    assert sim.mechanics.converged_load == pytest.approx(np.sin(np.pi * 28 / 40) ** 2)
+    split = summary["split_ms_per_step"]
+    assert {"reaction", "ep_solve", "mechanics", "d_assembly", "analysis"} <= set(split)
+    assert summary["mechanics"]["solves"] == 1 + 300      # the equilibrium at t = 0, then each step
+
+
+COUPLED = """
+name = "coupled-short"
+[mesh]
+length = 2.0
+n = 12
+[time]
+duration = {duration}
+[mechanics]
+loading = "dynamic-traction"
+law = {{ kind = "sin2", t2 = 2.0, period = 40.0 }}
+[mef]
+case = "D"
+[[stimulus]]
+region = "strip"
+cells = 3
+[output]
+field_interval = 5.0
+checkpoint_interval = 5.0
+"""
+
+
+@pytest.mark.mpi
+def test_two_ranks_match_one_on_a_coupled_run(tmp_path):
+    (tmp_path / "s.toml").write_text(COUPLED.format(duration=20.0))
+    final = {}
+    for ranks in (1, 2):
+        out = tmp_path / f"n{ranks}"
+        r = mefx_cmd("run", tmp_path / "s.toml", "--out", out, "--json", ranks=ranks)
+        assert r.returncode == 0, r.stderr
+        final[ranks] = np.load(out / "final.npz")
+    a, b = final[1], final[2]
+    dist, idx = cKDTree(b["coords"]).query(a["coords"])
+    assert dist.max() < 1e-12
+    for name in ("u", "v", "w", "T_a", "lambda"):
+        diff = np.abs(a[name] - b[name][idx]).max()
+        print(f"{name}: max |1 rank - 2 ranks| = {diff:.2e}")
+        assert diff < 1e-8, name
+    np.testing.assert_allclose(a["deformed_coords"], b["deformed_coords"][idx], atol=1e-8)
+
+
+def test_resume_after_a_kill_ends_with_the_same_fields(tmp_path):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(COUPLED.format(duration=30.0))
+    whole = tmp_path / "whole"
+    assert mefx_cmd("run", scenario, "--out", whole, "--json").returncode == 0
+
+    cut = tmp_path / "cut"
+    proc = subprocess.Popen([sys.executable, "-m", "mefx", "run", str(scenario), "--out", str(cut),
+                             "--json"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    meta = cut / "checkpoint" / "meta.json"
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        if meta.exists() and json.loads(meta.read_text())["t_ms"] >= 10.0:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (cut / "summary.json").exists(), "the run finished before it could be killed"
+    r = mefx_cmd("run", scenario, "--out", cut, "--resume", "--json")
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((cut / "summary.json").read_text())
+    assert summary["resumed_from_ms"] >= 10.0
+    a, b = np.load(whole / "final.npz"), np.load(cut / "final.npz")
+    for name in ("u", "v", "w", "T_a", "lambda", "deformed_coords"):
+        np.testing.assert_allclose(b[name], a[name], atol=1e-12, rtol=0, err_msg=name)
+    w = json.loads((whole / "summary.json").read_text())
+    np.testing.assert_allclose(summary["activation"]["last_ms"], w["activation"]["last_ms"], atol=1e-12)
+    r = mefx_cmd("run", scenario, "--out", cut, "--resume")
+    assert r.returncode == 2 and "finished" in r.stderr
