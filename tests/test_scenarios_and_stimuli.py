@@ -56,3 +56,22 @@ def test_stimuli_compose_additively():
     field.apply(1.5, out)
     np.testing.assert_array_equal(out, [3.0, 1.0, 0.0])
     assert not field.apply(50.0, out) and not out.any()
+
+
+def test_paper_scenario_files_are_current_and_valid():
+    import importlib.util
+
+    from mefx import runner, scenario
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "make_scenarios.py"
+    spec = importlib.util.spec_from_file_location("make_scenarios", path)
+    gen = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(gen)
+    expected = gen.files()
+    on_disk = {p.name: p.read_text() for p in gen.FOLDER.glob("*.toml")}
+    assert on_disk == expected, "scenarios/paper is stale: run scripts/make_scenarios.py"
+    assert len(expected) == 4 + 16 + 5
+    for name in expected:
+        sc = scenario.load(gen.FOLDER / name)
+        setup = runner.electro_setup(sc)
+        assert setup.mechanics is not None and setup.mechanics.loading.name == sc.mechanics.loading

@@ -120,6 +120,9 @@ def run(sc: Scenario, out: Path | None, show_progress: bool = True,
             name = "activation.png" if k == 0 else f"activation_{k}.png"
             figures.isochrones(out / name, g.coords, g.cells, m.map, sc.output.isochrone_step,
                                f"Activation from t = {m.t_from:g} ms")
+        if sim.feedback is not None:
+            figures.isochrones(out / "activation_deformed.png", deformed, g.cells, activation.map,
+                               sc.output.isochrone_step, "Activation on the deformed slab")
         figures.trace(out / "probe.png", probe.t, probe.u, sc.analysis.apd_threshold,
                       f"u at the node nearest ({probe.node[0]:.3f}, {probe.node[1]:.3f}) cm")
         np.savez_compressed(out / "activation.npz", coords=g.coords, cells=g.cells,

@@ -25,8 +25,11 @@ def _axes(title):
     return fig, ax
 
 
-def potential(path: Path, coords, cells, u, t: float) -> None:
-    fig, ax = _axes(f"u at t = {t:.1f} ms")
+def potential(path: Path, coords, cells, u, t: float, deformed: bool = False) -> None:
+    fig, ax = _axes(f"u at t = {t:.1f} ms" + (" (deformed slab)" if deformed else ""))
+    if deformed:
+        ax.set_xlabel("x (cm)")
+        ax.set_ylabel("y (cm)")
     im = ax.tripcolor(_triangulation(coords, cells), u, shading="gouraud", cmap="inferno",
                       vmin=0.0, vmax=1.0)
     fig.colorbar(im, ax=ax, label="u (nondimensional)")
@@ -87,10 +90,12 @@ class Snapshots:
     def _maybe(self, sim):
         if sim.n in self._steps:
             u = sim.gatherer.gather(sim.u.x.array)
+            coords = sim.deformed_coords()          # the reference slab without mechanics
             if sim.gatherer.is_root:
                 self.folder.mkdir(parents=True, exist_ok=True)
                 name = f"u_{sim.t:08.1f}ms.png"
-                potential(self.folder / name, sim.gatherer.coords, sim.gatherer.cells, u, sim.t)
+                potential(self.folder / name, coords, sim.gatherer.cells, u, sim.t,
+                          deformed=sim.feedback is not None)
                 self.written.append(name)
 
     def after_step(self, sim):
