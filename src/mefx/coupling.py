@@ -35,13 +35,19 @@ from mefx.stimulus import Stimulus, StimulusField
 from mefx.telemetry import Timings
 
 INDEFINITE_POLICIES = ("error", "record")
+SCHEMES = ("auto", "literal", "load-path")
 
 
 @dataclass(frozen=True)
 class MechanicsSetup:
     """The solid and the feedback. ``on_indefinite``: ``error`` stops the run with an error
     naming time, place and eigenvalue; ``record`` (for sweeps) stops it cleanly as
-    "no propagation: indefinite diffusion"."""
+    "no propagation: indefinite diffusion".
+
+    ``scheme``: ``literal`` solves the solid and reassembles D every step (the paper's
+    scheme); ``load-path`` reuses states tabulated along the load path (valid when the
+    state is a function of the load factor alone: a hydrostatic active term); ``auto``
+    (default) takes ``load-path`` where it is valid, else ``literal``."""
 
     loading: Loading
     material: MooneyRivlin = MooneyRivlin()
@@ -50,10 +56,13 @@ class MechanicsSetup:
     sac: StretchActivatedCurrent = StretchActivatedCurrent()
     active: ActiveTension = ActiveTension()
     on_indefinite: str = "error"
+    scheme: str = "auto"
 
     def __post_init__(self):
         if self.on_indefinite not in INDEFINITE_POLICIES:
             raise ValueError(f"on_indefinite must be one of {INDEFINITE_POLICIES}")
+        if self.scheme not in SCHEMES:
+            raise ValueError(f"scheme must be one of {SCHEMES}, got {self.scheme!r}")
         if not self.loading.dirichlet_components() and self.material.active == "fibre":
             raise ValueError(f"loading {self.loading.name!r} holds no edge: a fibre-directed "
                              "active stress would move the slab rigidly")

@@ -26,7 +26,7 @@ def mechanics_setup(sc: Scenario) -> MechanicsSetup | None:
     if m is None:
         return None
     return MechanicsSetup(m.build_loading(), m.material(), m.newton(), sc.mef.sad(sc.diffusion.d0),
-                          sc.mef.sac(), sc.mef.active_tension(), sc.mef.on_indefinite)
+                          sc.mef.sac(), sc.mef.active_tension(), sc.mef.on_indefinite, m.scheme)
 
 
 def electro_setup(sc: Scenario) -> ElectroSetup:

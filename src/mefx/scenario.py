@@ -231,6 +231,7 @@ class MechanicsConfig(_Section):
     rtol: float = Field(1e-6, gt=0, lt=1)
     continuation: bool = True
     max_cuts: int = Field(8, ge=0)
+    scheme: Literal["auto", "literal", "load-path"] = "auto"
 
     @field_validator("loading")
     @classmethod
