@@ -80,3 +80,38 @@ def _mult(M, f):
     y = M.createVecLeft()
     M.mult(f.x.petsc_vec, y)
     return y
+
+
+@pytest.mark.parametrize("kind", ["cg", "lu"])
+def test_operator_written_in_place_equals_an_assembled_one(kind):
+    """The load-path scheme writes interpolated operator values straight into the solver's
+    matrix: the solve must be the one of a freshly assembled operator with that D (with LU
+    a stale factorisation would give another answer)."""
+    mesh = Slab.square(1.0, 12).create_mesh()
+    V = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
+    Da, Db = np.array([[1e-3, 2e-4], [2e-4, 3e-3]]), np.array([[4e-3, -1e-4], [-1e-4, 1e-3]])
+    mid = 0.3 * Da + 0.7 * Db
+    a, b = Monodomain(V, Da, 0.1), Monodomain(V, Db, 0.1)
+    fresh = Monodomain(V, mid, 0.1, solver=LinearSolver(rtol=1e-13))
+    mixed = Monodomain(V, Da, 0.1, solver=LinearSolver(kind, rtol=1e-13))
+    mixed.solve(_bump(V), dolfinx.fem.Function(V))          # so its preconditioner is set up
+    mixed.set_operator_values(0.3 * a.operator_values() + 0.7 * b.operator_values())
+    u1, u2 = dolfinx.fem.Function(V), dolfinx.fem.Function(V)
+    fresh.solve(_bump(V), u1)
+    mixed.solve(_bump(V), u2)
+    np.testing.assert_allclose(u2.x.array, u1.x.array, atol=1e-12)
+    view = mixed.operator_view()
+    if view is not None:                                    # serial: in place, then notify
+        view *= 0.0
+        view += b.operator_values()
+        mixed.operator_changed()
+        ub, ub_ref = dolfinx.fem.Function(V), dolfinx.fem.Function(V)
+        mixed.solve(_bump(V), ub)
+        Monodomain(V, Db, 0.1, solver=LinearSolver(rtol=1e-13)).solve(_bump(V), ub_ref)
+        np.testing.assert_allclose(ub.x.array, ub_ref.x.array, atol=1e-12)
+
+
+def _bump(V):
+    f = dolfinx.fem.Function(V)
+    f.interpolate(lambda x: np.exp(-20 * ((x[0] - 0.4) ** 2 + (x[1] - 0.6) ** 2)))
+    return f

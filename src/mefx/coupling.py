@@ -22,56 +22,16 @@ from mpi4py import MPI
 
 import dolfinx
 
-from mefx.diffusion import IndefiniteDiffusion, StressAssistedDiffusion, symmetric_eigenvalues
+from mefx.diffusion import IndefiniteDiffusion
+from mefx.feedback import MechanicsSetup, make_feedback
 from mefx.geometry import Slab
 from mefx.io.gather import P1Gatherer
 from mefx.ionic import FentonKarma, ReactionStep
-from mefx.kinematics import MechanicalFields
-from mefx.loading import Loading
-from mefx.mechanics import Mechanics, MechanicsDiverged, MooneyRivlin, NewtonSettings
-from mefx.mef import ActiveTension, FeedbackStep, StretchActivatedCurrent
+from mefx.mechanics import Mechanics, MechanicsDiverged
+from mefx.mef import FeedbackStep
 from mefx.monodomain import LinearSolver, Monodomain
 from mefx.stimulus import Stimulus, StimulusField
 from mefx.telemetry import Timings
-
-INDEFINITE_POLICIES = ("error", "record")
-SCHEMES = ("auto", "literal", "load-path")
-
-
-@dataclass(frozen=True)
-class MechanicsSetup:
-    """The solid and the feedback. ``on_indefinite``: ``error`` stops the run with an error
-    naming time, place and eigenvalue; ``record`` (for sweeps) stops it cleanly as
-    "no propagation: indefinite diffusion".
-
-    ``scheme``: ``literal`` solves the solid and reassembles D every step (the paper's
-    scheme); ``load-path`` reuses states tabulated along the load path (valid when the
-    state is a function of the load factor alone: a hydrostatic active term); ``auto``
-    (default) takes ``load-path`` where it is valid, else ``literal``."""
-
-    loading: Loading
-    material: MooneyRivlin = MooneyRivlin()
-    newton: NewtonSettings = NewtonSettings()
-    sad: StressAssistedDiffusion = StressAssistedDiffusion()
-    sac: StretchActivatedCurrent = StretchActivatedCurrent()
-    active: ActiveTension = ActiveTension()
-    on_indefinite: str = "error"
-    scheme: str = "auto"
-
-    def __post_init__(self):
-        if self.on_indefinite not in INDEFINITE_POLICIES:
-            raise ValueError(f"on_indefinite must be one of {INDEFINITE_POLICIES}")
-        if self.scheme not in SCHEMES:
-            raise ValueError(f"scheme must be one of {SCHEMES}, got {self.scheme!r}")
-        if not self.loading.dirichlet_components() and self.material.active == "fibre":
-            raise ValueError(f"loading {self.loading.name!r} holds no edge: a fibre-directed "
-                             "active stress would move the slab rigidly")
-
-    @property
-    def solves_mechanics(self) -> bool:
-        """Free edges, no load and a hydrostatic T_a leave the slab in its reference state."""
-        return bool(self.loading.dirichlet_components()) or self.material.active == "fibre"
-
 
 @dataclass(frozen=True)
 class ElectroSetup:
@@ -99,61 +59,6 @@ class RunStopped(RuntimeError):
                 "where_cm": None if self.where is None else list(map(float, self.where))}
 
 
-class MechanicalFeedback:
-    """Steps 2–3: the solid at t^{n+1} with T_a^{n+1}, then D (cell averages, a DG0 tensor
-    the monodomain assembles) and λ (nodal) from it."""
-
-    def __init__(self, setup: MechanicsSetup, slab: Slab, V: dolfinx.fem.FunctionSpace,
-                 timings: Timings):
-        self.setup, self.timings = setup, timings
-        mesh = V.mesh
-        self.mech = Mechanics(mesh, (slab.lx, slab.ly), setup.material, setup.loading,
-                              setup.newton, V1=V)
-        self.fields = MechanicalFields(self.mech, V)
-        T = dolfinx.fem.functionspace(mesh, ("DG", 0, (2, 2)))
-        self.D = dolfinx.fem.Function(T, name="D")
-        self._dg_dofs = T.dofmap.list[:, 0]
-        self.D.x.array.reshape(-1, 4)[:] = setup.sad.d0 * np.array([1.0, 0.0, 0.0, 1.0])
-        self.lam = dolfinx.fem.Function(V, name="lambda")
-        self.lam.x.array[:] = 1.0
-        self.Ta = self.mech.Ta
-        self.Ta.x.array[:] = setup.active.initial
-        self.definiteness = None
-        self.solves = 0
-        self.newton_iterations = 0
-        self._eig = dolfinx.fem.Function(dolfinx.fem.functionspace(mesh, ("DG", 0)))
-        assert np.array_equal(self._eig.function_space.dofmap.list[:, 0], self._dg_dofs)
-        self.output = {name: dolfinx.fem.Function(V, name=name) for name in
-                       ("J", "p", "D_min_eigenvalue", "D_max_eigenvalue")}
-
-    def refresh_output(self) -> None:
-        """Bring the output-only fields (J, p, eigenvalues of D, P1 displacement) up to date."""
-        f, proj = self.output, self.fields.project
-        proj("J", self.mech.J, f["J"])
-        f["p"].interpolate(self.mech.state.sub(1))
-        eig = symmetric_eigenvalues(self.D.x.array.reshape(-1, 2, 2))
-        for k, name in enumerate(("D_min_eigenvalue", "D_max_eigenvalue")):
-            self._eig.x.array[:] = eig[:, k]
-            proj(name, self._eig, f[name])
-        self.fields.displacement.interpolate(self.mech.state.sub(0))
-
-    def update(self, t: float) -> None:
-        """Equilibrium at the load of time t with the current T_a, then D and λ."""
-        tm = self.timings
-        with tm("mechanics"):
-            report = self.mech.solve(self.setup.loading.law.factor(t), t=t)
-        self.solves += 1
-        self.newton_iterations += report.iterations
-        with tm("d_assembly"):
-            cells = self.fields.diffusion_cells(self.setup.sad)
-            self.definiteness = self.fields.definiteness(cells)
-            if not self.definiteness.ok:
-                raise IndefiniteDiffusion(self.definiteness, t)
-            self.D.x.array.reshape(-1, 4)[self._dg_dofs] = cells.reshape(-1, 4)
-        with tm("stretch"):
-            self.fields.stretch(self.lam)
-
-
 class Simulation:
     def __init__(self, setup: ElectroSetup, comm: MPI.Comm = MPI.COMM_WORLD):
         self.setup = setup
@@ -178,15 +83,16 @@ class Simulation:
         self.feedback = None
         self.stopped: RunStopped | None = None
         if ms is not None and ms.solves_mechanics:
-            self.feedback = MechanicalFeedback(ms, setup.slab, self.V, self.timings)
-            try:
-                self.feedback.update(self.t)                  # D^0, λ^0: equilibrium at t = 0
-            except IndefiniteDiffusion as e:
-                self.stopped = RunStopped("indefinite-diffusion", str(e), e.t, e.result.location)
+            self.feedback = make_feedback(ms, setup.slab, self.V, self.timings)
             diffusion = self.feedback.D
         else:
             diffusion = ms.sad.d0 if ms is not None else setup.diffusion
         self.monodomain = Monodomain(self.V, diffusion, setup.dt, setup.mass, setup.solver)
+        if self.feedback is not None:
+            try:
+                self.feedback.update(self.t, self.monodomain)   # D^0, λ^0: equilibrium at t = 0
+            except IndefiniteDiffusion as e:
+                self.stopped = RunStopped("indefinite-diffusion", str(e), e.t, e.result.location)
         self.mef = (FeedbackStep(ms.sac, ms.active) if ms is not None else None)
         self.lam = self.feedback.lam if self.feedback else self._function("lambda", 1.0)
         self.Ta = self.feedback.Ta if self.feedback else self._function(
@@ -205,6 +111,8 @@ class Simulation:
 
     @property
     def mechanics(self) -> Mechanics | None:
+        """The solid. Under the load-path scheme its ``state`` is that of the current step
+        only after ``feedback.prepare_output()`` (output and ``deformed_coords`` call it)."""
         return self.feedback.mech if self.feedback else None
 
     def output_functions(self, names) -> list:
@@ -221,6 +129,7 @@ class Simulation:
         g = self.gatherer
         if self.feedback is None:
             return g.coords
+        self.feedback.prepare_output()
         phi = self.feedback.fields.displacement
         phi.interpolate(self.feedback.mech.state.sub(0))
         disp = phi.x.array.reshape(-1, 2)
@@ -244,9 +153,7 @@ class Simulation:
         self.n += 1
         self.t = self.n * dt
         if self.feedback is not None:                 # Steps 2-3 at t^{n+1}
-            self.feedback.update(self.t)
-            with tm("d_assembly"):
-                self.monodomain.rebuild()
+            self.feedback.update(self.t, self.monodomain)
 
     def check_finite(self) -> None:
         for f in (self.v, self.w, self.Ta, self.lam, self.u):   # local ODE fields first: they say where
@@ -304,11 +211,7 @@ class Simulation:
                    "ranks": self.comm.size, "dofs": self.V.dofmap.index_map.size_global,
                    "setup_split_s": self.setup_split_s}
         if self.feedback is not None:
-            fb = self.feedback
-            summary["mechanics"] = {"solves": fb.solves, "newton_iterations": fb.newton_iterations,
-                                    "load_factor": fb.mech.converged_load,
-                                    "D_min_eigenvalue": fb.definiteness.min_eigenvalue
-                                    if fb.definiteness else None}
+            summary["mechanics"] = self.feedback.summary()
         if self.stopped is not None:
             summary["stopped"] = self.stopped.as_dict()
         for obs in observers:

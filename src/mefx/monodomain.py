@@ -80,6 +80,19 @@ class Monodomain:
         self.M.assemble()
         self.A = dolfinx.fem.petsc.assemble_matrix(self._a_form)
         self.A.assemble()
+        # The solver's operator. In serial it shares its values with a numpy array, so an
+        # operator interpolated between tabulated ones is written in place (15 µs) instead
+        # of through MatSetValuesCSR (~0.4 ms at 100²).
+        ai, aj, av = self.A.getValuesCSR()
+        self._csr = (ai, aj)
+        if comm.size == 1:
+            self._values = av.copy()
+            self.operator = PETSc.Mat().createAIJWithArrays(self.A.getSizes(), (ai, aj, self._values),
+                                                           comm=comm)
+            self.operator.assemble()
+        else:
+            self._values = None
+            self.operator = self.A
         self._b = dolfinx.fem.Function(V)
         self._correction = np.zeros_like(self._b.x.array)
 
@@ -96,7 +109,7 @@ class Monodomain:
             pc = self.ksp.getPC()
             pc.setType(PETSc.PC.Type.LU)
             pc.setFactorSolverType("mumps")
-        self.ksp.setOperators(self.A)
+        self.ksp.setOperators(self.operator)
         self.ksp.setFromOptions()
         self.iterations = 0
 
@@ -113,7 +126,34 @@ class Monodomain:
         self.A.zeroEntries()
         dolfinx.fem.petsc.assemble_matrix(self.A, self._a_form)
         self.A.assemble()
-        self.ksp.setOperators(self.A)
+        if self._values is not None:
+            self._values[:] = self.A.getValuesCSR()[2]
+        self.operator_changed()
+
+    def operator_values(self) -> np.ndarray:
+        """A copy of the local CSR values of M + Δt K (for a caller that tabulates them)."""
+        return self._values.copy() if self._values is not None else self.A.getValuesCSR()[2].copy()
+
+    def operator_view(self) -> np.ndarray | None:
+        """The operator's values themselves (serial only; None in parallel): write them,
+        then call :meth:`operator_changed`."""
+        return self._values
+
+    def operator_changed(self) -> None:
+        if self._values is not None:
+            self.operator.stateIncrease()
+        self.ksp.setOperators(self.operator)
+
+    def set_operator_values(self, values: np.ndarray) -> None:
+        """Replace the operator's values (same sparsity as ``operator_values``): an operator
+        interpolated between tabulated ones, without assembly."""
+        if self._values is not None:
+            self._values[:] = values
+        else:
+            ai, aj = self._csr
+            self.A.setValuesCSR(ai, aj, values)
+            self.A.assemble()
+        self.operator_changed()
 
     def solve(self, rhs: dolfinx.fem.Function, u: dolfinx.fem.Function) -> int:
         """u ← (M + Δt K)⁻¹ M rhs, where ``rhs`` holds u^n + Δt f^n at the nodes."""

@@ -135,7 +135,8 @@ def restore(sim, out: Path, fingerprint: str) -> tuple[dict, list]:
         fb.mech.drop_factorisation()
         fb.mech.state.x.scatter_forward()
         fb.D.x.scatter_forward()
-        sim.monodomain.rebuild()
     sim.monodomain.iterations = payload["iterations"]
     sim.n, sim.t = meta["n"], meta["n"] * sim.dt
+    if fb is not None:
+        fb.after_restore(sim.monodomain, sim.t)
     return meta, payload["observers"]

@@ -1,0 +1,110 @@
+#!/usr/bin/env python
+"""The 4 s spiral of the paper's drift study at paper resolution, all included.
+
+S1 (left strip, 0 ms) and S2 (lower-left quadrant, ``--t-s2``) on the unloaded slab make
+the spiral; the loading (default dynamic traction) starts at t2 = 250 ms; case C (D1 = 0,
+G_s = 0.125) by default. Spiral tips are tracked (every 1 ms) and u, v, w, T_a, λ, J, p and
+the eigenvalues of D written for ParaView every ``--field-interval`` ms, as a user's run
+would. Prints one JSON line: wall_s, steps, ms_per_step, the split per step (reaction, EP
+solve, mechanics, D assembly, stretch, analysis, output), the memory peak, and
+speedup_vs_literal: the literal scheme's cost per step (solid + D reassembly every step,
+measured in this same process on ``--literal-steps`` steps of a loaded slab), divided by
+ours.
+
+    .venv/bin/python benchmarks/spiral.py [--n 100] [--duration 4000] [--loading dynamic-traction]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import tempfile
+import time
+from pathlib import Path
+
+import mefx  # noqa: F401
+from mpi4py import MPI
+
+from mefx.analysis.tips import SpiralTips
+from mefx.coupling import ElectroSetup, Simulation
+from mefx.feedback import MechanicsSetup
+from mefx.geometry import Slab
+from mefx.io.fields import FieldWriter
+from mefx.loading import preset
+from mefx.mef import CASES, StretchActivatedCurrent
+from mefx.diffusion import StressAssistedDiffusion
+from mefx.stimulus import Stimulus, quadrant, strip
+from mefx.telemetry import machine
+
+
+def setup(n: int, loading: str, case: str, t_s2: float, scheme: str, t2: float | None = None):
+    slab = Slab.square(6.2, n)
+    L = slab.lx
+    load = preset(loading)
+    if t2 is not None:
+        load = load.with_(law=load.law.__class__(load.law.kind, t2, load.law.period,
+                                                 load.law.tau, load.law.absolute))
+    c = CASES[case]
+    ms = MechanicsSetup(load, sad=StressAssistedDiffusion(d1=c["d1"]),
+                        sac=StretchActivatedCurrent(c["gs"]), scheme=scheme)
+    stimuli = (Stimulus(strip("left", 3 * slab.h, L, L), 0.0, 2.0, 2.0),
+               Stimulus(quadrant("lower-left", L, L), t_s2, 2.0, 2.0))
+    return ElectroSetup(slab=slab, stimuli=stimuli, mechanics=ms)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n", type=int, default=100)
+    ap.add_argument("--duration", type=float, default=4000.0)
+    ap.add_argument("--loading", default="dynamic-traction")
+    ap.add_argument("--case", default="C", choices=list(CASES))
+    ap.add_argument("--t-s2", type=float, default=230.0)
+    ap.add_argument("--field-interval", type=float, default=10.0)
+    ap.add_argument("--literal-steps", type=int, default=100)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    comm = MPI.COMM_WORLD
+
+    t0 = time.perf_counter()
+    sim = Simulation(setup(args.n, args.loading, args.case, args.t_s2, "auto"), comm)
+    setup_s = time.perf_counter() - t0
+    folder = Path(tempfile.mkdtemp(prefix="mefx-spiral-")) if comm.rank == 0 else None
+    folder = Path(comm.bcast(str(folder) if folder else None, root=0))
+    observers = [SpiralTips(every=10, t_from=args.t_s2),
+                 FieldWriter(folder / "fields.bp", ("u", "v", "w", "T_a", "lambda", "J", "p",
+                                                    "D_min_eigenvalue", "D_max_eigenvalue"),
+                             args.field_interval)]
+    summary = sim.run(args.duration, observers)
+    ours = summary["ms_per_step"]
+
+    literal = Simulation(setup(args.n, args.loading, args.case, args.t_s2, "literal", t2=0.0), comm)
+    literal.run(args.literal_steps * literal.dt)
+    literal_ms = 1e3 * sum(literal.timings.total.values()) / args.literal_steps
+
+    tips = summary["spiral_tips"]
+    result = {"benchmark": "spiral", "n": args.n, "duration_ms": args.duration,
+              "loading": args.loading, "case": args.case, "t_s2_ms": args.t_s2,
+              "scheme": summary["mechanics"]["scheme"], "setup_s": setup_s,
+              "wall_s": summary["wall_s"], "steps": summary["steps"], "ms_per_step": ours,
+              "split_ms_per_step": summary["split_ms_per_step"],
+              "table_nodes": summary["mechanics"].get("table_nodes"),
+              "fallback": summary["mechanics"].get("fallback"),
+              "literal_ms_per_step": literal_ms,
+              "literal_split_ms_per_step": literal.timings.per_step_ms(args.literal_steps),
+              "speedup_vs_literal": literal_ms / ours,
+              "memory_peak_mib": comm.allreduce(
+                  resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, op=MPI.MAX),
+              "tips_last": tips["tips_last"], "fraction_with_tips": tips["fraction_with_tips"],
+              "ranks": comm.size, "machine": machine()}
+    if comm.rank:
+        return
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for k, v in result.items():
+            print(f"{k}: {v}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,372 @@
+"""Steps 2–3 of SPEC §5: from the solid at t^{n+1} to the D^{n+1} and λ^{n+1} the
+electrophysiology uses next.
+
+Two schemes, the same answers:
+
+- :class:`MechanicalFeedback` (``literal``, the paper's): solve the solid every step with
+  T_a^{n+1} and the load at t^{n+1}, evaluate D (cell averages) and λ, reassemble the
+  diffusion operator.
+- :class:`LoadPathFeedback` (``load-path``): with a hydrostatic active term (T_a J C⁻¹, a
+  Cauchy T_a I) T_a only shifts the solver's pressure — the displacement, the total S,
+  D and λ are functions of the load factor s alone. So they are tabulated along the load
+  path once (solved from rest, deterministically), the table refined until linear
+  interpolation in s meets a tolerance, and each step interpolates the diffusion operator's
+  values and λ: no solve, no assembly. Where the assumption does not hold (another active
+  term) ``auto`` picks ``literal``; where the tolerance cannot be met the run falls back to
+  ``literal`` and says so.
+"""
+
+from __future__ import annotations
+
+import bisect
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+from mpi4py import MPI
+
+import dolfinx
+
+from mefx.diffusion import IndefiniteDiffusion, StressAssistedDiffusion, check_positive_definite, symmetric_eigenvalues
+from mefx.geometry import Slab
+from mefx.kinematics import MechanicalFields
+from mefx.loading import Loading
+from mefx.mechanics import Mechanics, MooneyRivlin, NewtonSettings
+from mefx.mef import ActiveTension, StretchActivatedCurrent
+from mefx.telemetry import Timings
+
+log = logging.getLogger(__name__)
+
+INDEFINITE_POLICIES = ("error", "record")
+SCHEMES = ("auto", "literal", "load-path")
+
+
+@dataclass(frozen=True)
+class MechanicsSetup:
+    """The solid and the feedback. ``on_indefinite``: ``error`` stops the run with an error
+    naming time, place and eigenvalue; ``record`` (for sweeps) stops it cleanly as
+    "no propagation: indefinite diffusion".
+
+    ``scheme``: ``literal`` solves the solid and reassembles D every step (the paper's
+    scheme); ``load-path`` reuses states tabulated along the load path (valid when the
+    state is a function of the load factor alone: a hydrostatic active term); ``auto``
+    (default) takes ``load-path`` where it is valid, else ``literal``."""
+
+    loading: Loading
+    material: MooneyRivlin = MooneyRivlin()
+    newton: NewtonSettings = NewtonSettings()
+    sad: StressAssistedDiffusion = StressAssistedDiffusion()
+    sac: StretchActivatedCurrent = StretchActivatedCurrent()
+    active: ActiveTension = ActiveTension()
+    on_indefinite: str = "error"
+    scheme: str = "auto"
+
+    def __post_init__(self):
+        if self.scheme == "load-path" and self.material.active != "J-Cinv":
+            raise ValueError(f"the load-path scheme needs the hydrostatic active term J-Cinv "
+                             f"(T_a does not move the solid); {self.material.active!r} does")
+        if self.on_indefinite not in INDEFINITE_POLICIES:
+            raise ValueError(f"on_indefinite must be one of {INDEFINITE_POLICIES}")
+        if self.scheme not in SCHEMES:
+            raise ValueError(f"scheme must be one of {SCHEMES}, got {self.scheme!r}")
+        if not self.loading.dirichlet_components() and self.material.active == "fibre":
+            raise ValueError(f"loading {self.loading.name!r} holds no edge: a fibre-directed "
+                             "active stress would move the slab rigidly")
+
+    @property
+    def effective_scheme(self) -> str:
+        if self.scheme != "auto":
+            return self.scheme
+        return "load-path" if self.material.active == "J-Cinv" else "literal"
+
+    @property
+    def solves_mechanics(self) -> bool:
+        """Free edges, no load and a hydrostatic T_a leave the slab in its reference state."""
+        return bool(self.loading.dirichlet_components()) or self.material.active == "fibre"
+
+
+class MechanicalFeedback:
+    """Steps 2–3: the solid at t^{n+1} with T_a^{n+1}, then D (cell averages, a DG0 tensor
+    the monodomain assembles) and λ (nodal) from it."""
+
+    def __init__(self, setup: MechanicsSetup, slab: Slab, V: dolfinx.fem.FunctionSpace,
+                 timings: Timings):
+        self.setup, self.timings = setup, timings
+        mesh = V.mesh
+        self.mech = Mechanics(mesh, (slab.lx, slab.ly), setup.material, setup.loading,
+                              setup.newton, V1=V)
+        self.fields = MechanicalFields(self.mech, V)
+        T = dolfinx.fem.functionspace(mesh, ("DG", 0, (2, 2)))
+        self.D = dolfinx.fem.Function(T, name="D")
+        self._dg_dofs = T.dofmap.list[:, 0]
+        self.D.x.array.reshape(-1, 4)[:] = setup.sad.d0 * np.array([1.0, 0.0, 0.0, 1.0])
+        self.lam = dolfinx.fem.Function(V, name="lambda")
+        self.lam.x.array[:] = 1.0
+        self.Ta = self.mech.Ta
+        self.Ta.x.array[:] = setup.active.initial
+        self.definiteness = None
+        self.solves = 0
+        self.newton_iterations = 0
+        self._eig = dolfinx.fem.Function(dolfinx.fem.functionspace(mesh, ("DG", 0)))
+        assert np.array_equal(self._eig.function_space.dofmap.list[:, 0], self._dg_dofs)
+        self.output = {name: dolfinx.fem.Function(V, name=name) for name in
+                       ("J", "p", "D_min_eigenvalue", "D_max_eigenvalue")}
+
+    def refresh_output(self) -> None:
+        """Bring the output-only fields (J, p, eigenvalues of D, P1 displacement) up to date."""
+        self.prepare_output()
+        f, proj = self.output, self.fields.project
+        proj("J", self.mech.J, f["J"])
+        f["p"].interpolate(self.mech.state.sub(1))
+        eig = symmetric_eigenvalues(self.D.x.array.reshape(-1, 2, 2))
+        for k, name in enumerate(("D_min_eigenvalue", "D_max_eigenvalue")):
+            self._eig.x.array[:] = eig[:, k]
+            proj(name, self._eig, f[name])
+        self.fields.displacement.interpolate(self.mech.state.sub(0))
+
+    scheme = "literal"
+
+    def update(self, t: float, monodomain) -> None:
+        """Equilibrium at the load of time t with the current T_a, then D, λ and the
+        diffusion operator."""
+        tm = self.timings
+        with tm("mechanics"):
+            report = self.mech.solve(self.setup.loading.law.factor(t), t=t)
+        self.solves += 1
+        self.newton_iterations += report.iterations
+        with tm("d_assembly"):
+            self._set_diffusion(self.fields.diffusion_cells(self.setup.sad), t)
+            monodomain.rebuild()
+        with tm("stretch"):
+            self.fields.stretch(self.lam)
+
+    def _set_diffusion(self, cells: np.ndarray, t: float) -> None:
+        self.definiteness = self.fields.definiteness(cells)
+        if not self.definiteness.ok:
+            raise IndefiniteDiffusion(self.definiteness, t)
+        self.D.x.array.reshape(-1, 4)[self._dg_dofs] = cells.reshape(-1, 4)
+
+    def prepare_output(self) -> None:
+        """Make ``mech.state`` the state of the current step (it already is)."""
+
+    def after_restore(self, monodomain, t: float) -> None:
+        monodomain.rebuild()
+
+    def summary(self) -> dict:
+        return {"scheme": self.scheme, "solves": self.solves,
+                "newton_iterations": self.newton_iterations,
+                "load_factor": self.mech.converged_load,
+                "D_min_eigenvalue": self.definiteness.min_eigenvalue if self.definiteness else None}
+
+
+
+@dataclass
+class _Node:
+    """The solid at load factor s (solved with T_a = 0) and what the EP takes from it."""
+
+    s: float
+    state: np.ndarray
+    lam: np.ndarray
+    D: np.ndarray
+    A: np.ndarray
+    positive_definite: bool
+
+
+@dataclass(frozen=True)
+class LoadPathSettings:
+    """Refine an interval of the table while linear interpolation at its midpoint misses
+    the solved midpoint by more than ``tol_D`` (max over cells of |ΔD| / max(|D|, D0)) or
+    ``tol_lambda`` (max |Δλ|), down to intervals of 2^-max_depth."""
+
+    initial_nodes: int = 9
+    tol_D: float = 1e-3
+    tol_lambda: float = 1e-4
+    max_depth: int = 10
+
+
+class LoadPathFeedback(MechanicalFeedback):
+    scheme = "load-path"
+
+    def __init__(self, setup: MechanicsSetup, slab: Slab, V, timings: Timings,
+                 settings: LoadPathSettings = LoadPathSettings()):
+        super().__init__(setup, slab, V, timings)
+        self.settings = settings
+        self._nodes: list[_Node] = []
+        self._s_of_node: list[float] = []
+        self._s: float | None = None
+        self._bracket_now: tuple[_Node, _Node, float] | None = None
+        self.fallback_reason: str | None = None
+        self.table_s = 0.0
+        self._difference = None
+        W = self.mech.W
+        self._Vp, self._p_dofs = W.sub(1).collapse()
+        self._p_extra = dolfinx.fem.Function(self._Vp)
+
+    # -- the table ---------------------------------------------------------------
+    def _solve_node(self, s: float, start: np.ndarray, s_start: float, monodomain) -> _Node:
+        mech = self.mech
+        mech.state.x.array[:] = start
+        mech.state.x.scatter_forward()
+        mech.converged_load = s_start
+        mech.Ta.x.array[:] = 0.0
+        mech._converged_Ta = np.zeros_like(mech.Ta.x.array)
+        report = mech.solve(s)
+        self.solves += 1
+        self.newton_iterations += report.iterations
+        cells = self.fields.diffusion_cells(self.setup.sad)
+        n = self.fields.n_owned_cells
+        pd = check_positive_definite(cells[:n], self.fields.midpoints[:n], self.fields.areas[:n],
+                                     mech.mesh.comm)
+        self.D.x.array.reshape(-1, 4)[self._dg_dofs] = cells.reshape(-1, 4)
+        monodomain.rebuild()
+        lam = self.fields.stretch(self.lam).x.array.copy()
+        return _Node(s, mech.state.x.array.copy(), lam, cells, monodomain.operator_values(), pd.ok)
+
+    def _insert(self, node: _Node) -> None:
+        k = bisect.bisect_left(self._s_of_node, node.s)
+        self._s_of_node.insert(k, node.s)
+        self._nodes.insert(k, node)
+
+    def _interpolation_error(self, a: _Node, b: _Node, mid: _Node) -> tuple[float, float]:
+        theta = (mid.s - a.s) / (b.s - a.s)
+        D = a.D + theta * (b.D - a.D)
+        scale = np.maximum(np.abs(mid.D).max(axis=(1, 2)), self.setup.sad.d0)
+        err_D = float((np.abs(D - mid.D).max(axis=(1, 2)) / scale).max(initial=0.0))
+        lam = a.lam + theta * (b.lam - a.lam)
+        err_lam = float(np.abs(lam - mid.lam).max(initial=0.0))
+        comm = self.mech.mesh.comm
+        return comm.allreduce(err_D, op=MPI.MAX), comm.allreduce(err_lam, op=MPI.MAX)
+
+    def _build(self, monodomain, continuous: bool, s: float) -> None:
+        """Solve from rest, the same way whatever the run did before (restarts agree)."""
+        mech = self.mech
+        saved = (mech.state.x.array.copy(), mech.Ta.x.array.copy(), mech.converged_load,
+                 mech._converged_Ta, mech.load)
+        zero = np.zeros_like(mech.state.x.array)
+        try:
+            if not continuous:
+                self._insert(self._solve_node(s, zero, 0.0, monodomain))
+                return
+            cfg = self.settings
+            grid = np.linspace(0.0, 1.0, cfg.initial_nodes)
+            previous, s_prev = zero, 0.0
+            for sk in grid:
+                node = self._solve_node(float(sk), previous, s_prev, monodomain)
+                self._insert(node)
+                previous, s_prev = node.state, node.s
+            pending = [(a, b, 1) for a, b in zip(self._nodes[:-1], self._nodes[1:])]
+            while pending:
+                a, b, depth = pending.pop()
+                mid = self._solve_node(0.5 * (a.s + b.s), a.state, a.s, monodomain)
+                self._insert(mid)
+                err_D, err_lam = self._interpolation_error(a, b, mid)
+                if err_D <= cfg.tol_D and err_lam <= cfg.tol_lambda:
+                    continue
+                if depth >= cfg.max_depth:
+                    raise _ToleranceNotMet(
+                        f"load-path table: interpolation error {err_D:.2e} (D), {err_lam:.2e} "
+                        f"(λ) on s ∈ [{a.s:.6g}, {b.s:.6g}] after {depth} refinements")
+                pending += [(a, mid, depth + 1), (mid, b, depth + 1)]
+        finally:
+            state, ta, conv, conv_ta, load = saved
+            mech.state.x.array[:] = state
+            mech.state.x.scatter_forward()
+            mech.Ta.x.array[:] = ta
+            mech.converged_load, mech._converged_Ta = conv, conv_ta
+            mech.set_load(load)
+            mech.drop_factorisation()
+
+    def _bracket(self, s: float, monodomain) -> tuple[_Node, _Node, float]:
+        continuous = self.setup.loading.law.kind in ("sin2", "rise")
+        if continuous and not self._nodes:
+            self._build(monodomain, True, s)
+        if not continuous and s not in self._s_of_node:
+            self._build(monodomain, False, s)
+        k = bisect.bisect_left(self._s_of_node, s)
+        if k < len(self._nodes) and self._s_of_node[k] == s:
+            return self._nodes[k], self._nodes[k], 0.0
+        a, b = self._nodes[k - 1], self._nodes[k]
+        return a, b, (s - a.s) / (b.s - a.s)
+
+    # -- per step ------------------------------------------------------------------
+    def update(self, t: float, monodomain) -> None:
+        if self.fallback_reason is not None:
+            return super().update(t, monodomain)
+        s = self.setup.loading.law.factor(t)
+        if s == self._s:
+            return
+        tm = self.timings
+        try:
+            with tm("mechanics"):
+                a, b, theta = self._bracket(s, monodomain)
+        except _ToleranceNotMet as e:
+            self.fallback_reason = str(e)
+            log.warning("%s: falling back to the literal scheme", e)
+            self.mech.solve(self.mech.converged_load)
+            return super().update(t, monodomain)
+        with tm("d_assembly"):
+            if not (a.positive_definite and b.positive_definite):
+                self._set_diffusion(a.D + theta * (b.D - a.D), t)
+            self._interpolate_operator(a, b, theta, monodomain)
+        with tm("stretch"):
+            lam = self.lam.x.array
+            if theta == 0.0:
+                lam[:] = a.lam
+            else:
+                np.add(a.lam, theta * (b.lam - a.lam), out=lam)
+        self._s, self._bracket_now = s, (a, b, theta)
+        self.table_s = s
+
+    def _interpolate_operator(self, a: _Node, b: _Node, theta: float, monodomain) -> None:
+        view = monodomain.operator_view()
+        if theta == 0.0:
+            if view is None:
+                monodomain.set_operator_values(a.A)
+                return
+            view[:] = a.A
+        else:
+            if self._difference is None or self._difference[0] is not a:
+                self._difference = (a, b.A - a.A)
+            dA = self._difference[1]
+            if view is None:
+                monodomain.set_operator_values(a.A + theta * dA)
+                return
+            np.multiply(dA, theta, out=view)
+            view += a.A
+        monodomain.operator_changed()
+
+    def after_restore(self, monodomain, t: float) -> None:
+        self._s = None
+        self.update(t, monodomain)
+
+    def prepare_output(self) -> None:
+        """Put the interpolated state (and its D) into the solid, p shifted by T_a."""
+        if self.fallback_reason is not None or self._bracket_now is None:
+            return
+        a, b, theta = self._bracket_now
+        mech = self.mech
+        mech.state.x.array[:] = a.state + theta * (b.state - a.state)
+        self._p_extra.interpolate(self.Ta)
+        mech.state.x.array[self._p_dofs] += self._p_extra.x.array
+        mech.state.x.scatter_forward()
+        D = a.D + theta * (b.D - a.D)
+        self.D.x.array.reshape(-1, 4)[self._dg_dofs] = D.reshape(-1, 4)
+
+    def summary(self) -> dict:
+        out = super().summary()
+        out |= {"load_factor": self._s, "table_nodes": len(self._nodes),
+                "table_load_factors": [float(s) for s in self._s_of_node],
+                "fallback": self.fallback_reason,
+                "tolerances": {"D": self.settings.tol_D, "lambda": self.settings.tol_lambda}}
+        return out
+
+
+class _ToleranceNotMet(RuntimeError):
+    pass
+
+
+
+def make_feedback(setup: MechanicsSetup, slab: Slab, V, timings: Timings) -> MechanicalFeedback:
+    if setup.effective_scheme == "load-path":
+        return LoadPathFeedback(setup, slab, V, timings)
+    return MechanicalFeedback(setup, slab, V, timings)
