@@ -9,7 +9,8 @@ would. Prints one JSON line: wall_s, steps, ms_per_step, the split per step (rea
 solve, mechanics, D assembly, stretch, analysis, output), the memory peak, and
 speedup_vs_literal: the literal scheme's cost per step (solid + D reassembly every step,
 measured in this same process on ``--literal-steps`` steps of a loaded slab), divided by
-ours.
+ours. feedback_speedup compares Steps 2–3 alone (solid, D, λ).
+The load-path table is built during set-up (setup_s; wall_with_setup_s adds it).
 
     .venv/bin/python benchmarks/spiral.py [--n 100] [--duration 4000] [--loading dynamic-traction]
 """
@@ -36,6 +37,9 @@ from mefx.mef import CASES, StretchActivatedCurrent
 from mefx.diffusion import StressAssistedDiffusion
 from mefx.stimulus import Stimulus, quadrant, strip
 from mefx.telemetry import machine
+
+
+FEEDBACK = ("mechanics", "d_assembly", "stretch")   # Steps 2-3 of SPEC §5
 
 
 def setup(n: int, loading: str, case: str, t_s2: float, scheme: str, t2: float | None = None):
@@ -93,6 +97,11 @@ def main():
               "literal_ms_per_step": literal_ms,
               "literal_split_ms_per_step": literal.timings.per_step_ms(args.literal_steps),
               "speedup_vs_literal": literal_ms / ours,
+              "wall_with_setup_s": summary["wall_s"] + setup_s,
+              "feedback_speedup": (sum(literal.timings.per_step_ms(args.literal_steps).get(k, 0.0)
+                                       for k in FEEDBACK) /
+                                   max(sum(summary["split_ms_per_step"].get(k, 0.0)
+                                           for k in FEEDBACK), 1e-12)),
               "memory_peak_mib": comm.allreduce(
                   resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, op=MPI.MAX),
               "tips_last": tips["tips_last"], "fraction_with_tips": tips["fraction_with_tips"],
