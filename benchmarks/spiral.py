@@ -9,7 +9,8 @@ would. Prints one JSON line: wall_s, steps, ms_per_step, the split per step (rea
 solve, mechanics, D assembly, stretch, analysis, output), the memory peak, and
 speedup_vs_literal: the literal scheme's cost per step (solid + D reassembly every step,
 measured in this same process on ``--literal-steps`` steps of a loaded slab), divided by
-ours. feedback_speedup compares Steps 2–3 alone (solid, D, λ).
+ours (the literal scheme with mefx's chord Newton; and with a full Newton step, the
+paper's). feedback_speedup compares Steps 2–3 alone (solid, D, λ).
 The load-path table is built during set-up (setup_s; wall_with_setup_s adds it).
 
     .venv/bin/python benchmarks/spiral.py [--n 100] [--duration 4000] [--loading dynamic-traction]
@@ -33,6 +34,7 @@ from mefx.feedback import MechanicsSetup
 from mefx.geometry import Slab
 from mefx.io.fields import FieldWriter
 from mefx.loading import preset
+from mefx.mechanics import NewtonSettings
 from mefx.mef import CASES, StretchActivatedCurrent
 from mefx.diffusion import StressAssistedDiffusion
 from mefx.stimulus import Stimulus, quadrant, strip
@@ -42,7 +44,8 @@ from mefx.telemetry import machine
 FEEDBACK = ("mechanics", "d_assembly", "stretch")   # Steps 2-3 of SPEC §5
 
 
-def setup(n: int, loading: str, case: str, t_s2: float, scheme: str, t2: float | None = None):
+def setup(n: int, loading: str, case: str, t_s2: float, scheme: str, t2: float | None = None,
+          jacobian: str = "modified"):
     slab = Slab.square(6.2, n)
     L = slab.lx
     load = preset(loading)
@@ -50,7 +53,8 @@ def setup(n: int, loading: str, case: str, t_s2: float, scheme: str, t2: float |
         load = load.with_(law=load.law.__class__(load.law.kind, t2, load.law.period,
                                                  load.law.tau, load.law.absolute))
     c = CASES[case]
-    ms = MechanicsSetup(load, sad=StressAssistedDiffusion(d1=c["d1"]),
+    ms = MechanicsSetup(load, newton=NewtonSettings(jacobian=jacobian),
+                        sad=StressAssistedDiffusion(d1=c["d1"]),
                         sac=StretchActivatedCurrent(c["gs"]), scheme=scheme)
     stimuli = (Stimulus(strip("left", 3 * slab.h, L, L), 0.0, 2.0, 2.0),
                Stimulus(quadrant("lower-left", L, L), t_s2, 2.0, 2.0))
@@ -85,6 +89,12 @@ def main():
     literal = Simulation(setup(args.n, args.loading, args.case, args.t_s2, "literal", t2=0.0), comm)
     literal.run(args.literal_steps * literal.dt)
     literal_ms = 1e3 * sum(literal.timings.total.values()) / args.literal_steps
+    # the literal scheme with a full Newton step (Jacobian and factorisation every step)
+    full = Simulation(setup(args.n, args.loading, args.case, args.t_s2, "literal", t2=0.0,
+                            jacobian="full"), comm)
+    full_steps = max(args.literal_steps // 5, 5)
+    full.run(full_steps * full.dt)
+    full_ms = 1e3 * sum(full.timings.total.values()) / full_steps
 
     tips = summary["spiral_tips"]
     result = {"benchmark": "spiral", "n": args.n, "duration_ms": args.duration,
@@ -97,6 +107,8 @@ def main():
               "literal_ms_per_step": literal_ms,
               "literal_split_ms_per_step": literal.timings.per_step_ms(args.literal_steps),
               "speedup_vs_literal": literal_ms / ours,
+              "literal_full_newton_ms_per_step": full_ms,
+              "speedup_vs_literal_full_newton": full_ms / ours,
               "wall_with_setup_s": summary["wall_s"] + setup_s,
               "feedback_speedup": (sum(literal.timings.per_step_ms(args.literal_steps).get(k, 0.0)
                                        for k in FEEDBACK) /
