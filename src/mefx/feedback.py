@@ -249,15 +249,21 @@ class LoadPathFeedback(MechanicalFeedback):
                 return
             cfg = self.settings
             grid = np.linspace(0.0, 1.0, cfg.initial_nodes)
-            previous, s_prev = zero, 0.0
-            for sk in grid:
-                node = self._solve_node(float(sk), previous, s_prev, monodomain)
+            for sk in grid:                 # each from the secant prediction of the last two
+                known = self._nodes[-2:]
+                if len(known) == 2:
+                    (p, q), w = known, (sk - known[1].s) / (known[1].s - known[0].s)
+                    guess = q.state + w * (q.state - p.state)
+                else:
+                    guess = known[-1].state if known else zero
+                node = self._solve_node(float(sk), guess, known[-1].s if known else 0.0,
+                                        monodomain)
                 self._insert(node)
-                previous, s_prev = node.state, node.s
             pending = [(a, b, 1) for a, b in zip(self._nodes[:-1], self._nodes[1:])]
             while pending:
-                a, b, depth = pending.pop()
-                mid = self._solve_node(0.5 * (a.s + b.s), a.state, a.s, monodomain)
+                a, b, depth = pending.pop()       # from the interpolated state: near the answer
+                mid = self._solve_node(0.5 * (a.s + b.s), 0.5 * (a.state + b.state), a.s,
+                                       monodomain)
                 self._insert(mid)
                 err_D, err_lam = self._interpolation_error(a, b, mid)
                 if err_D <= cfg.tol_D and err_lam <= cfg.tol_lambda:
