@@ -223,6 +223,38 @@ def mechanics(loading: Annotated[str, typer.Option(help="loading preset (mefx me
         _fail(line["error"], code=3)
 
 
+@app.command()
+def reproduce(name: Annotated[str, typer.Argument(help="baseline-cv | cv-sweep | s1s2 | point | corners | "
+                                                 "spiral-drift | chirality | ambiguities | all")],
+              out: Annotated[Path, typer.Option("--out", "-o", help="reproduction folder")] = Path("out/reproduce"),
+              quick: Annotated[bool, typer.Option("--quick", help="coarse mesh, short runs: every step, in minutes")] = False,
+              workers: Annotated[Optional[int], typer.Option(
+                  help="processes running cases (default: the cores; 1: here, serially)")] = None):
+    """Reproduce an experiment of the paper (SPEC §9): DIR/NAME/results.json, figures, and
+    DIR/report.md over everything run so far. Resumable: a rerun skips finished cases.
+    Under mpiexec the cases run on the ranks."""
+    from mefx import experiments
+
+    if name not in experiments.NAMES:
+        _fail(f"unknown experiment {name!r}; known: {', '.join(experiments.NAMES)}")
+    if workers is not None and workers < 1:
+        _fail("--workers must be >= 1")
+    if out.exists() and not out.is_dir():
+        _fail(f"--out {out}: exists and is not a folder")
+    done = experiments.reproduce(name, out, quick=quick, workers=workers)
+    if done is None:
+        return
+    for exp, res in done.items():
+        bad = sum(r["verdict"] == "mismatch" for r in res["rows"])
+        ok = sum(r["verdict"] == "match" for r in res["rows"])
+        typer.echo(f"{exp}: {ok} match, {bad} mismatch, {res['wall_s']:.0f} s -> {out / exp}/results.json"
+                   + (f"  FAILED: {res['error']}" if res.get("error") else ""))
+    typer.echo(f"report: {out / 'report.md'}")
+    failed = [exp for exp, res in done.items() if res.get("error")]
+    if failed:
+        _fail(f"failed: {', '.join(failed)} (tracebacks in their results.json)", code=4)
+
+
 def main() -> None:
     try:
         app()

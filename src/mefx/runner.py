@@ -13,6 +13,8 @@ from mefx import __version__
 from mefx.analysis.activation import ActivationTimes
 from mefx.analysis.apd import ProbeTrace
 from mefx.analysis.cv import centre_line_nodes, planar_cv
+from mefx.analysis.tips import SpiralTips, write_tips_csv
+from mefx.analysis.wavelength import WavelengthAt
 from mefx.coupling import ElectroSetup, MechanicsSetup, Simulation
 from mefx.io import checkpoint, figures
 from mefx.io.fields import FieldWriter
@@ -39,15 +41,47 @@ def has_planar_s1(sc: Scenario) -> bool:
     return any(isinstance(s, StripStimulus) and s.edge == "left" for s in sc.stimulus)
 
 
+def local_displacement(sim) -> np.ndarray:
+    """The displacement φ at this rank's P1 nodes, (n_local, 2); zero without a solid."""
+    fb = sim.feedback
+    if fb is None:
+        return np.zeros((len(sim.u.x.array), 2))
+    prepare = getattr(fb, "prepare_output", None)
+    if prepare is not None:
+        prepare()
+    phi = fb.fields.displacement
+    phi.interpolate(fb.mech.state.sub(0))
+    return phi.x.array.reshape(-1, 2)
+
+
+def analysis_observers(sc: Scenario) -> list:
+    """The optional observers of ``[analysis]``: spiral tips, AP wavelength."""
+    a, out = sc.analysis, []
+    if a.spiral_tips:
+        out.append(SpiralTips(every=a.tips_every, t_from=a.tips_from_ms,
+                              displacement=local_displacement))
+    if a.wavelength_at_ms is not None:
+        out.append(WavelengthAt(a.wavelength_at_ms, a.wavelength_threshold, local_displacement))
+        out.append(WavelengthAt(a.wavelength_at_ms, a.wavelength_threshold,
+                                label="wavelength_reference"))
+    return out
+
+
 def _write_json(path: Path, data: dict) -> None:
     path.write_text(json.dumps(data, indent=2, default=float) + "\n")
 
 
 def run(sc: Scenario, out: Path | None, show_progress: bool = True,
         stop_when_cv_measured: bool = False, comm: MPI.Comm = MPI.COMM_WORLD,
-        resume: bool = False) -> dict:
+        resume: bool = False, extra_observers=(), start_from: Path | None = None) -> dict:
     """Run one scenario. With ``out`` None nothing is written (measurements only). With
-    ``resume`` the run continues from the last checkpoint in ``out``."""
+    ``resume`` the run continues from the last checkpoint in ``out``.
+
+    ``extra_observers`` watch the run besides the scenario's own. ``start_from``: a
+    folder holding a checkpoint written by *another* run whose state this scenario shares
+    at that time (the S1 wave before S2 starts, the unloaded slab before t2): the run
+    starts from that state, not from rest; its observers start fresh. The caller vouches
+    for the sharing (see :mod:`mefx.experiments.prefix`)."""
     t0 = time.perf_counter()
     sim = Simulation(electro_setup(sc), comm)
     setup_s = time.perf_counter() - t0
@@ -56,6 +90,11 @@ def run(sc: Scenario, out: Path | None, show_progress: bool = True,
     if resume:
         meta, restore_states = checkpoint.restore(sim, out, fp)
         resumed_from = meta["t_ms"]
+    elif start_from is not None:
+        meta = checkpoint.read_meta(start_from)
+        if meta is None:
+            raise checkpoint.CannotResume(f"{start_from}: no complete checkpoint to start from")
+        checkpoint.restore(sim, start_from, meta["fingerprint"])
     slab = sim.setup.slab
     # one activation map per wave: crossings from a stimulus' start to the next one's
     starts = sorted({s.start for s in sim.setup.stimuli}) or [0.0]
@@ -65,7 +104,8 @@ def run(sc: Scenario, out: Path | None, show_progress: bool = True,
             for k, (a, b) in enumerate(zip(starts, starts[1:] + [np.inf]))]
     activation = maps[0]
     probe = ProbeTrace(sc.analysis.probe or slab.centre, sc.analysis.apd_threshold)
-    observers = [*maps, probe]
+    extra = [*analysis_observers(sc), *extra_observers]
+    observers = [*maps, probe, *extra]
     if out is not None:
         out = Path(out)
         if comm.rank == 0:
@@ -94,6 +134,8 @@ def run(sc: Scenario, out: Path | None, show_progress: bool = True,
     summary["setup_s"] = setup_s
     if resumed_from is not None:
         summary["resumed_from_ms"] = resumed_from
+    if start_from is not None and not resume:
+        summary["started_from"] = {"folder": str(start_from), "t_ms": meta["t_ms"]}
 
     g = sim.gatherer
     deformed = sim.deformed_coords()
@@ -123,6 +165,11 @@ def run(sc: Scenario, out: Path | None, show_progress: bool = True,
         if sim.feedback is not None:
             figures.isochrones(out / "activation_deformed.png", deformed, g.cells, activation.map,
                                sc.output.isochrone_step, "Activation on the deformed slab")
+        for obs in extra:
+            if isinstance(obs, SpiralTips):
+                write_tips_csv(out / "tips.csv", obs.trajectories)
+                figures.tip_trajectories(obs.trajectories, out / "tips.png",
+                                         (slab.lx, slab.ly))
         figures.trace(out / "probe.png", probe.t, probe.u, sc.analysis.apd_threshold,
                       f"u at the node nearest ({probe.node[0]:.3f}, {probe.node[1]:.3f}) cm")
         np.savez_compressed(out / "activation.npz", coords=g.coords, cells=g.cells,

@@ -184,10 +184,20 @@ class OutputConfig(_Section):
 
 
 class AnalysisConfig(_Section):
+    """What a run measures. ``spiral_tips``: track the tips (u = 0.5, ∂u/∂t = 0, SPEC §8)
+    every ``tips_every`` steps from ``tips_from_ms`` on (tips.csv, tips.png).
+    ``wavelength_at_ms``: the AP wavelength (u > ``wavelength_threshold`` on the centre
+    line, SPEC §8) at that time, deformed and reference."""
+
     activation_threshold: float = Field(0.5, gt=0, lt=1)
     probe: tuple[float, float] | None = None
     apd_threshold: float = Field(0.1, gt=0, lt=1)
     planar_cv: bool = True
+    spiral_tips: bool = False
+    tips_every: int = Field(10, ge=1)
+    tips_from_ms: NonNegFloat = 0.0
+    wavelength_at_ms: NonNegFloat | None = None
+    wavelength_threshold: float = Field(0.1, gt=0, lt=1)
 
 
 class TimeLawConfig(_Section):

@@ -1,0 +1,156 @@
+"""Where and how the reproductions run: the output folder, the mode, and one executor for
+the whole session (a spawned process pool over the machine's cores, the ranks of an
+``mpiexec`` launch, or here, serially), on which every sweep runs its cases."""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import json
+import multiprocessing
+import os
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mpi4py import MPI
+
+from mefx.experiments import cases as case_fn
+from mefx.experiments.display import LiveProgress
+from mefx.experiments.modes import Mode
+from mefx.experiments.sweep import Case, SweepResult, SweepSummary, run_cases
+
+WORKER_RANK = object()
+"""What :func:`session_executor` yields on an ``mpiexec`` rank that only serves cases."""
+
+
+CASES_PER_PROCESS = 8
+"""A coupled case does not free all it allocates (≈ 240 MB per 100² cv-static case, none
+for plain EP; measured, dolfinx 0.11), so the pool's processes are replaced once they
+have run about this many cases each: sweeps are run in chunks of this many cases per
+process, with fresh processes between chunks. (``max_tasks_per_child`` would do it, but
+it hangs the pool on Python 3.12.1.)"""
+
+
+class RenewingPool(cf.Executor):
+    """A spawned process pool (dolfinx, PETSc and MPI do not survive ``fork``) that can be
+    replaced between sweeps (:meth:`renew`), and starts afresh when it is broken: a worker
+    that died takes its cases with it (the sweep records them as failed), but must not
+    refuse every later sweep of the session."""
+
+    def __init__(self, workers: int):
+        self._max_workers = workers
+        self.submitted = 0
+        self._pool = self._new()
+
+    def _new(self) -> cf.ProcessPoolExecutor:
+        return cf.ProcessPoolExecutor(max_workers=self._max_workers,
+                                      mp_context=multiprocessing.get_context("spawn"))
+
+    def renew(self) -> None:
+        """New processes (call with nothing in flight)."""
+        self._pool.shutdown(wait=True)
+        self._pool = self._new()
+        self.submitted = 0
+
+    def submit(self, fn, /, *args, **kwargs):
+        self.submitted += 1
+        try:
+            return self._pool.submit(fn, *args, **kwargs)
+        except BrokenProcessPool:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = self._new()
+            return self._pool.submit(fn, *args, **kwargs)
+
+    def shutdown(self, wait=True, *, cancel_futures=False):
+        self._pool.shutdown(wait=wait, cancel_futures=cancel_futures)
+
+
+@contextlib.contextmanager
+def session_executor(workers: int | None):
+    """``workers`` 1: None (serial). Under ``mpiexec -n N`` (N > 1): an
+    :class:`mpi4py.futures.MPICommExecutor` on rank 0 (ranks 1..N−1 run the cases and get
+    :data:`WORKER_RANK`). Otherwise a :class:`RenewingPool` of ``workers`` processes
+    (default: the machine's cores)."""
+    comm = MPI.COMM_WORLD
+    if comm.size > 1:
+        from mpi4py.futures import MPICommExecutor
+
+        with MPICommExecutor(comm, root=0) as pool:
+            yield WORKER_RANK if pool is None else pool
+        return
+    if workers == 1:
+        yield None
+        return
+    pool = RenewingPool(workers or os.cpu_count() or 1)
+    try:
+        yield pool
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _merge(parts: list[SweepResult]) -> SweepResult:
+    """One result of a sweep run in consecutive chunks."""
+    if len(parts) == 1:
+        return parts[0]
+    results = {k: v for p in parts for k, v in p.results.items()}
+    s = [p.summary for p in parts]
+    summary = SweepSummary(total=sum(x.total for x in s), done=sum(x.done for x in s),
+                           skipped=sum(x.skipped for x in s), failed=sum(x.failed for x in s),
+                           changed=tuple(c for x in s for c in x.changed),
+                           wall_s=sum(x.wall_s for x in s),
+                           workers=max((x.workers or 0) for x in s), executor=s[0].executor)
+    return SweepResult(results, summary)
+
+
+@dataclass
+class Context:
+    """``out``: the reproduction folder (``out/NAME/`` per experiment; planar-CV cases
+    shared by all of them in ``out/cases/planar-cv-MODE/``). ``executor`` None runs cases here.
+    ``tally``: per sweep label, the cases and the wall time they took when they ran (read
+    back from their result.json, so a rerun's skipped cases count with their first run)."""
+
+    out: Path
+    mode: Mode
+    executor: cf.Executor | None = None
+    progress: bool = True
+    tally: dict = field(default_factory=dict)
+
+    def folder(self, name: str) -> Path:
+        path = self.out / name
+        path.mkdir(parents=True, exist_ok=True)
+        return path
+
+    @property
+    def cv_store(self) -> Path:
+        return self.out / "cases" / f"planar-cv-{self.mode.name}"
+
+    def sweep(self, cases: list[Case], folder: Path, label: str) -> SweepResult:
+        """Run the cases (skipping finished ones) with a bar for the sweep and one per
+        running case."""
+        folder = Path(folder)
+        with LiveProgress(folder, [c.key for c in cases], label, self.progress and bool(cases)):
+            if self.executor is None:
+                res = run_cases(cases, case_fn.run, folder, workers=1, progress=False, label=label)
+            elif not isinstance(self.executor, RenewingPool):
+                res = run_cases(cases, case_fn.run, folder, executor=self.executor,
+                                progress=False, label=label)
+            else:
+                pool, parts = self.executor, []
+                step = CASES_PER_PROCESS * pool._max_workers
+                for k in range(0, len(cases), step):
+                    if pool.submitted >= step:
+                        pool.renew()
+                    parts.append(run_cases(cases[k:k + step], case_fn.run, folder,
+                                           executor=pool, progress=False, label=label))
+                res = _merge(parts)
+        walls = []
+        for c in cases:
+            try:
+                walls.append(json.loads((folder / c.key / "result.json").read_text())["wall_s"])
+            except (OSError, ValueError, KeyError):
+                pass
+        self.tally[label] = {"cases": len(cases), "run_now": res.summary.done,
+                             "skipped": res.summary.skipped, "failed": res.summary.failed,
+                             "case_wall_s": sum(walls), "sweep_wall_s": res.summary.wall_s}
+        return res

@@ -1,0 +1,161 @@
+"""Figures of the reproductions (PNG): the CV heat map of Fig. 3.1, the vulnerable
+windows against the paper's, frame montages, tip trajectories by loading and case, and
+isochrone panels."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.tri as mtri  # noqa: E402
+import numpy as np  # noqa: E402
+
+CASE_COLOURS = {"A": "tab:blue", "B": "black", "C": "tab:red", "D": "tab:green"}
+
+
+def cv_heatmap(path: Path, d1s, gss, cv, marks: dict, title: str) -> None:
+    """``cv`` (len(d1s), len(gss)), NaN = no propagation (drawn as ×, as in the paper).
+    Cells are the grid's categories (the grid need not be even); ``marks``: label →
+    (d1, gs) of the paper's cases."""
+    cv = np.asarray(cv, float)
+    fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=120)
+    finite = cv[np.isfinite(cv)]
+    vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    im = ax.imshow(np.ma.masked_invalid(cv.T), origin="lower", cmap="viridis", aspect="auto",
+                   vmin=vmin, vmax=max(vmax, vmin + 1e-6))
+    for i in range(len(d1s)):
+        for j in range(len(gss)):
+            if np.isfinite(cv[i, j]):
+                ax.text(i, j, f"{cv[i, j]:.2f}", ha="center", va="center", fontsize=6.5,
+                        color="white" if cv[i, j] < 0.5 * (vmin + vmax) else "black")
+            else:
+                ax.plot(i, j, "x", color="crimson", ms=10, mew=2)
+    for label, (d1, gs) in marks.items():
+        i = int(np.argmin(np.abs(np.asarray(d1s) - d1)))
+        j = int(np.argmin(np.abs(np.asarray(gss) - gs)))
+        if abs(d1s[i] - d1) < 1e-12 and abs(gss[j] - gs) < 1e-12:
+            ax.add_patch(plt.Rectangle((i - 0.5, j - 0.5), 1, 1, fill=False, ec="orange", lw=2))
+            ax.text(i - 0.45, j + 0.3, label, color="orange", fontsize=9, weight="bold")
+    ax.set_xticks(range(len(d1s)), [f"{d * 1e4:g}" for d in d1s])
+    ax.set_yticks(range(len(gss)), [f"{g:g}" for g in gss])
+    ax.set_xlabel("D1 (×1e−4 cm²/ms per stress unit)")
+    ax.set_ylabel("G_s")
+    ax.set_title(title, fontsize=9)
+    fig.colorbar(im, ax=ax, label="CV (m/s)")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def windows(path: Path, per_case: dict, title: str) -> None:
+    """``per_case``: case → {"evaluations": [(t_S2, spiral)], "ours": (lo, hi) | None,
+    "paper": (lo, hi)}: every t_S2 tried (filled: spiral), our window and the paper's."""
+    fig, ax = plt.subplots(figsize=(7, 0.8 + 0.7 * len(per_case)), dpi=120)
+    ours_labelled = False
+    for k, (case, d) in enumerate(per_case.items()):
+        y = len(per_case) - 1 - k
+        lo, hi = d["paper"]
+        ax.plot([lo, hi], [y + 0.18] * 2, color="grey", lw=6, solid_capstyle="butt",
+                label="paper" if k == 0 else None)
+        if d["ours"] is not None:
+            ax.plot(d["ours"], [y - 0.05] * 2, color=CASE_COLOURS.get(case, "k"), lw=6,
+                    marker="s", ms=6, solid_capstyle="butt", label=None if ours_labelled else "ours")
+            ours_labelled = True
+        for t, ok in d["evaluations"]:
+            ax.plot(t, y - 0.25, "o", ms=4, color=CASE_COLOURS.get(case, "k"),
+                    mfc=CASE_COLOURS.get(case, "k") if ok else "white")
+    ax.set_yticks(range(len(per_case)), list(per_case)[::-1])
+    ax.set_xlabel("t_S2 (ms)   (dots: runs; filled: spiral by the stated criterion)")
+    ax.set_title(title, fontsize=9)
+    ax.legend(loc="upper left", fontsize=7)
+    ax.set_ylim(-0.6, len(per_case) - 0.4)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def montage(path: Path, rows: list[tuple[str, list[tuple[Path | None, str]]]], title: str) -> None:
+    """A grid of existing PNG frames: ``rows`` of (row label, [(png or None, column label)])."""
+    ncol = max((len(r[1]) for r in rows), default=1)
+    fig, axes = plt.subplots(len(rows), ncol, figsize=(2.6 * ncol, 2.4 * len(rows)), dpi=110,
+                             squeeze=False)
+    for i, (label, cells) in enumerate(rows):
+        for j in range(ncol):
+            ax = axes[i, j]
+            ax.axis("off")
+            if j >= len(cells):
+                continue
+            png, col = cells[j]
+            if png is not None and Path(png).exists():
+                ax.imshow(plt.imread(png))
+            else:
+                ax.text(0.5, 0.5, "no frame", ha="center", transform=ax.transAxes)
+            ax.set_title(f"{label}: {col}", fontsize=7)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def tip_panels(path: Path, panels: list[tuple[str, list[tuple[str, list, str]]]], size,
+               title: str, frame: str = "reference") -> None:
+    """One panel per entry (title, [(label, trajectories, colour)]): each trajectory (with
+    ``t``, ``X``, ``x``) drawn as a line, a dot where it starts, a square where it ends."""
+    lx, ly = size
+    ncol = min(len(panels), 2) or 1
+    nrow = int(np.ceil(len(panels) / ncol)) or 1
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 4.0 * nrow), dpi=110, squeeze=False)
+    for ax in axes.flat:
+        ax.axis("off")
+    for ax, (ptitle, series) in zip(axes.flat, panels):
+        ax.axis("on")
+        ax.set_aspect("equal")
+        ax.plot([0, lx, lx, 0, 0], [0, 0, ly, ly, 0], color="grey", lw=0.8)
+        for label, tracks, colour in series:
+            first = True
+            for tr in tracks:
+                p = np.asarray(tr.X if frame == "reference" else tr.x)
+                if len(p) < 2:
+                    continue
+                ax.plot(p[:, 0], p[:, 1], color=colour, lw=0.9, label=label if first else None)
+                ax.plot(*p[0], "o", color=colour, ms=3)
+                ax.plot(*p[-1], "s", color=colour, ms=3)
+                first = False
+        ax.set_title(ptitle, fontsize=8)
+        pad = 0.03 * max(lx, ly)
+        ax.set_xlim(-pad, lx + pad)
+        ax.set_ylim(-pad, ly + pad)
+        if any(len(s[1]) for s in series):
+            ax.legend(fontsize=6, loc="upper right")
+    fig.suptitle(title + f" ({frame} frame; ● start, ■ end)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def isochrone_panels(path: Path, panels: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]],
+                     step_ms: float, title: str) -> None:
+    """Activation isochrones on the deformed slab, one panel per (title, x, cells, t)."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.3 * len(panels), 3.4), dpi=110,
+                             squeeze=False)
+    finite = np.concatenate([t[np.isfinite(t)] for _, _, _, t in panels] or [np.zeros(1)])
+    hi = float(finite.max()) if finite.size else 1.0
+    levels = np.arange(0.0, hi + step_ms, step_ms)
+    for ax, (ptitle, x, cells, t) in zip(axes[0], panels):
+        tri = mtri.Triangulation(x[:, 0], x[:, 1], cells)
+        ok = np.isfinite(t)
+        tri.set_mask(~np.all(ok[cells], axis=1))
+        if ok.any() and len(levels) > 1:
+            cs = ax.tricontourf(tri, np.where(ok, t, hi), levels=levels, cmap="viridis")
+            ax.tricontour(tri, np.where(ok, t, hi), levels=levels, colors="k", linewidths=0.4)
+        ax.set_aspect("equal")
+        ax.set_title(ptitle, fontsize=7)
+        ax.tick_params(labelsize=6)
+    if len(levels) > 1 and finite.size:
+        fig.colorbar(cs, ax=list(axes[0]), label="activation time (ms)", shrink=0.8)
+    fig.suptitle(title, fontsize=9)
+    fig.savefig(path, bbox_inches="tight")
+    plt.close(fig)
