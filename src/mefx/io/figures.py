@@ -42,11 +42,12 @@ def isochrones(path: Path, coords, cells, times, step_ms: float = 10.0, title="A
     tri = _triangulation(coords, cells)
     fig, ax = _axes(f"{title} (isochrones every {step_ms:g} ms)")
     ok = ~np.isnan(times)
-    if not ok.any():
-        ax.text(0.5, 0.5, "no activation", transform=ax.transAxes, ha="center")
+    mask = ~np.all(ok[tri.triangles], axis=1)
+    if mask.all():
+        message = "no activation" if not ok.any() else "no triangle fully activated"
+        ax.text(0.5, 0.5, message, transform=ax.transAxes, ha="center")
     else:
         t = np.where(ok, times, np.nanmax(times) + step_ms)
-        mask = ~np.all(ok[tri.triangles], axis=1)
         tri.set_mask(mask)
         levels = np.arange(np.floor(np.nanmin(times)), np.nanmax(times) + step_ms, step_ms)
         cs = ax.tricontourf(tri, t, levels=max(len(levels), 2) * 2, cmap="viridis")
