@@ -210,7 +210,8 @@ def test_two_ranks_match_one_on_a_coupled_run(tmp_path):
 
 def test_resume_after_a_kill_ends_with_the_same_fields(tmp_path):
     scenario = tmp_path / "s.toml"
-    scenario.write_text(COUPLED.format(duration=30.0))
+    analysis = "[analysis]\nspiral_tips = true\ntips_every = 5\nwavelength_at_ms = 5.0\n"
+    scenario.write_text(COUPLED.format(duration=30.0) + analysis)
     whole = tmp_path / "whole"
     assert mefx_cmd("run", scenario, "--out", whole, "--json").returncode == 0
 
@@ -235,5 +236,10 @@ def test_resume_after_a_kill_ends_with_the_same_fields(tmp_path):
         np.testing.assert_allclose(b[name], a[name], atol=1e-12, rtol=0, err_msg=name)
     w = json.loads((whole / "summary.json").read_text())
     np.testing.assert_allclose(summary["activation"]["last_ms"], w["activation"]["last_ms"], atol=1e-12)
+    assert len(w["spiral_tips"]["series"]["t"]) == 30 * 10 // 5
+    assert summary["spiral_tips"]["series"] == w["spiral_tips"]["series"]
+    assert summary["spiral_tips"]["tracks"] == w["spiral_tips"]["tracks"]
+    assert w["wavelength"] is not None and w["wavelength"]["wavelength_cm"] > 0
+    assert summary["wavelength"] == w["wavelength"]
     r = mefx_cmd("run", scenario, "--out", cut, "--resume")
     assert r.returncode == 2 and "finished" in r.stderr

@@ -11,6 +11,7 @@ X; with a nodal displacement φ the same weights give the deformed x = X + φ(X)
 
 from __future__ import annotations
 
+import copy
 import csv
 from dataclasses import dataclass
 from pathlib import Path
@@ -265,6 +266,13 @@ class TipTracker:
         self._live = still + ids.tolist()
         return ids
 
+    def state(self) -> dict:
+        return {"tracks": copy.deepcopy(self._tracks), "live": list(self._live)}
+
+    def restore(self, state: dict) -> None:
+        self._tracks = copy.deepcopy(state["tracks"])
+        self._live = list(state["live"])
+
     @property
     def trajectories(self) -> list[Trajectory]:
         return [Trajectory(k, np.array(tr["t"]), np.array(tr["X"]).reshape(-1, 2),
@@ -302,6 +310,17 @@ class SpiralTips:
             p = gth.coords[gth.cells]
             self.cluster = 2.0 * float(np.linalg.norm(p - np.roll(p, 1, axis=1), axis=2).max())
         self.cluster = sim.comm.bcast(self.cluster, root=0)
+
+    def state(self) -> dict:
+        return {"u_old": self._u_old.copy(), "frames": list(self.frames),
+                "series": {k: list(v) for k, v in self.series.items()},
+                "tracker": self.tracker.state()}
+
+    def restore(self, state: dict) -> None:
+        self._u_old[:] = state["u_old"]
+        self.frames = list(state["frames"])
+        self.series = {k: list(v) for k, v in state["series"].items()}
+        self.tracker.restore(state["tracker"])
 
     def after_step(self, sim):
         u = sim.u.x.array

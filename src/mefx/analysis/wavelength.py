@@ -96,6 +96,12 @@ class WavelengthAt:
         self._step = int(round(self.t_ms / sim.dt))
         self.after_step(sim)
 
+    def state(self) -> dict:
+        return {"result": self.result}
+
+    def restore(self, state: dict) -> None:
+        self.result = state["result"]
+
     def after_step(self, sim):
         if sim.n != self._step or self.result is not None:
             return
