@@ -50,6 +50,7 @@ def solver_run(slab: Slab, jacobian: str, increments: int, ds: float) -> dict:
     cold = timed_solve(mech, 1.0)
     warm = [timed_solve(mech, 1.0 + ds * (k + 1)) for k in range(increments)]
     unchanged = timed_solve(mech, mech.converged_load)
+    mech.close()
     return {"setup_s": setup, "cold": cold, "warm": warm, "unchanged": unchanged,
             "dofs": mech.W.dofmap.index_map.size_global}
 
@@ -82,6 +83,7 @@ def active_tension_effect(slab: Slab, ta_max: float = 9.58) -> dict:
                            "iterations": report.iterations, "cuts": report.cuts}
         except Exception as e:      # report, do not hide: the paper's literal term may fail
             out[active] = {"error": str(e)[:300]}
+        mech.close()
     return out
 
 

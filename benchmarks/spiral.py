@@ -85,16 +85,19 @@ def main():
                              args.field_interval)]
     summary = sim.run(args.duration, observers)
     ours = summary["ms_per_step"]
+    sim.close()
 
     literal = Simulation(setup(args.n, args.loading, args.case, args.t_s2, "literal", t2=0.0), comm)
     literal.run(args.literal_steps * literal.dt)
     literal_ms = 1e3 * sum(literal.timings.total.values()) / args.literal_steps
+    literal.close()
     # the literal scheme with a full Newton step (Jacobian and factorisation every step)
     full = Simulation(setup(args.n, args.loading, args.case, args.t_s2, "literal", t2=0.0,
                             jacobian="full"), comm)
     full_steps = max(args.literal_steps // 5, 5)
     full.run(full_steps * full.dt)
     full_ms = 1e3 * sum(full.timings.total.values()) / full_steps
+    full.close()
 
     tips = summary["spiral_tips"]
     result = {"benchmark": "spiral", "n": args.n, "duration_ms": args.duration,

@@ -1,10 +1,12 @@
 """The coupled electromechanical loop (SPEC §3, §5, §6) against independent truth."""
 
+import gc
 import json
 import signal
 import subprocess
 import sys
 import time
+import weakref
 
 import numpy as np
 import pytest
@@ -131,6 +133,20 @@ def test_a_non_finite_field_stops_the_run_and_says_where():
     assert stop["message"].startswith("v is not finite")
     np.testing.assert_allclose(stop["where_cm"], sim.coords[17])
     assert summary["steps"] == 1
+
+
+@pytest.mark.parametrize("scheme", ["literal", "load-path"])
+def test_a_closed_simulation_frees_its_solid(scheme):
+    """A sweep runs many coupled cases in one process: the solid (its SNES refers back to
+    it through PETSc, a cycle the collector cannot see) must go when the run does."""
+    slab = Slab.square(2.0, 6)
+    ms = MechanicsSetup(preset("cv-static"), scheme=scheme)
+    with Simulation(ElectroSetup(slab=slab, stimuli=_s1(slab), mechanics=ms)) as sim:
+        sim.run(0.5)
+        solid = weakref.ref(sim.mechanics)
+    del sim
+    gc.collect()
+    assert solid() is None
 
 
 @pytest.mark.parametrize("scheme", ["literal", "load-path"])

@@ -156,21 +156,19 @@ def test_cv_sweep_over_d0_is_monotone_and_a_dead_wave_ends_early(tmp_path):
     assert ctx.sweep(todo, tmp_path / "sweep", "d0").summary.skipped == 4
 
 
-def test_a_pool_session_runs_sweeps_in_chunks_on_fresh_processes(tmp_path, monkeypatch):
+def test_a_pool_session_runs_a_sweep_on_worker_processes(tmp_path):
     from mefx.experiments import context
 
-    monkeypatch.setattr(context, "CASES_PER_PROCESS", 1)       # chunks of 2 cases on 2 workers
     todo = [Case(f"d0={d0:g}", {"scenario": {
         "name": "cv", "mesh": {"length": 1.0, "n": 8}, "time": {"duration": 2.0},
         "diffusion": {"d0": d0}, "output": {"fields": False, "checkpoint_interval": None},
         "stimulus": [{"region": "strip", "cells": 1}]}}) for d0 in (1e-3, 2e-3, 3e-3, 4e-3, 5e-3)]
     with context.session_executor(2) as pool:
         ctx = Context(tmp_path, TINY, pool, progress=False)
-        res = ctx.sweep(todo, tmp_path / "s", "chunks")
-        assert pool.submitted == 1                              # renewed before the last chunk
+        res = ctx.sweep(todo, tmp_path / "s", "pool")
     assert list(res) == [c.key for c in todo] and res.summary.done == 5
     assert all(r["steps"] == 20 for r in res.values())
-    assert ctx.tally["chunks"]["run_now"] == 5
+    assert ctx.tally["pool"]["run_now"] == 5
 
 
 def test_window_search_finds_the_window_where_a_spiral_is_forced(tmp_path):

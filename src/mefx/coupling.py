@@ -100,6 +100,19 @@ class Simulation:
         self.setup_split_s = dict(self.timings.total)
         self.timings.reset()
 
+    def close(self) -> None:
+        """Free the PETSc objects of the solvers (a sweep runs many simulations in one
+        process; see :meth:`Mechanics.close`)."""
+        if self.feedback is not None:
+            self.feedback.mech.close()
+        self.monodomain.close()
+
+    def __enter__(self) -> "Simulation":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
     def _function(self, name, value):
         f = dolfinx.fem.Function(self.V, name=name)
         f.x.array[:] = value

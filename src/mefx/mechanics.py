@@ -211,6 +211,18 @@ class Mechanics:
         self.converged_load = 0.0
         self._converged_Ta: np.ndarray | None = None
 
+    def close(self) -> None:
+        """Free the solver's PETSc objects now. The SNES holds callbacks bound to this
+        object, a reference cycle through PETSc that Python's collector cannot break, so
+        without this every Mechanics would stay in memory (~50 MB at 50², 240 MB at 100²)."""
+        problem = self.__dict__.pop("problem", None)
+        if problem is None:
+            return
+        for obj in (problem.solver, problem.A, problem.P_mat, problem.b, problem.x):
+            if obj is not None:
+                obj.destroy()
+        self._jacobian_ctx = self._residual_ctx = None
+
     # -- SNES callbacks ----------------------------------------------------------
     def _assemble_residual(self, snes, x, b):
         with self.timings("assembly"):

@@ -113,6 +113,10 @@ class Monodomain:
         self.ksp.setFromOptions()
         self.iterations = 0
 
+    def close(self) -> None:
+        for obj in {id(o): o for o in (self.ksp, self.operator, self.A, self.M)}.values():
+            obj.destroy()
+
     @property
     def dt(self) -> float:
         return float(self._dt.value)

@@ -83,8 +83,14 @@ def run(sc: Scenario, out: Path | None, show_progress: bool = True,
     starts from that state, not from rest; its observers start fresh. The caller vouches
     for the sharing (see :mod:`mefx.experiments.prefix`)."""
     t0 = time.perf_counter()
-    sim = Simulation(electro_setup(sc), comm)
-    setup_s = time.perf_counter() - t0
+    with Simulation(electro_setup(sc), comm) as sim:
+        return _run(sim, sc, out, time.perf_counter() - t0, show_progress, stop_when_cv_measured,
+                    resume, extra_observers, start_from)
+
+
+def _run(sim: Simulation, sc: Scenario, out: Path | None, setup_s: float, show_progress: bool,
+         stop_when_cv_measured: bool, resume: bool, extra_observers, start_from) -> dict:
+    comm = sim.comm
     fp = checkpoint.fingerprint(sc.model_dump(mode="json"))
     restore_states, resumed_from = None, None
     if resume:

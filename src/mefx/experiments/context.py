@@ -18,43 +18,26 @@ from mpi4py import MPI
 from mefx.experiments import cases as case_fn
 from mefx.experiments.display import LiveProgress
 from mefx.experiments.modes import Mode
-from mefx.experiments.sweep import Case, SweepResult, SweepSummary, run_cases
+from mefx.experiments.sweep import Case, SweepResult, run_cases
 
 WORKER_RANK = object()
 """What :func:`session_executor` yields on an ``mpiexec`` rank that only serves cases."""
 
 
-CASES_PER_PROCESS = 8
-"""A coupled case does not free all it allocates (≈ 240 MB per 100² cv-static case, none
-for plain EP; measured, dolfinx 0.11), so the pool's processes are replaced once they
-have run about this many cases each: sweeps are run in chunks of this many cases per
-process, with fresh processes between chunks. (``max_tasks_per_child`` would do it, but
-it hangs the pool on Python 3.12.1.)"""
-
-
 class RenewingPool(cf.Executor):
-    """A spawned process pool (dolfinx, PETSc and MPI do not survive ``fork``) that can be
-    replaced between sweeps (:meth:`renew`), and starts afresh when it is broken: a worker
-    that died takes its cases with it (the sweep records them as failed), but must not
-    refuse every later sweep of the session."""
+    """A spawned process pool (dolfinx, PETSc and MPI do not survive ``fork``) that starts
+    afresh when it is broken: a worker that died takes its cases with it (the sweep records
+    them as failed), but must not refuse every later sweep of the session."""
 
     def __init__(self, workers: int):
         self._max_workers = workers
-        self.submitted = 0
         self._pool = self._new()
 
     def _new(self) -> cf.ProcessPoolExecutor:
         return cf.ProcessPoolExecutor(max_workers=self._max_workers,
                                       mp_context=multiprocessing.get_context("spawn"))
 
-    def renew(self) -> None:
-        """New processes (call with nothing in flight)."""
-        self._pool.shutdown(wait=True)
-        self._pool = self._new()
-        self.submitted = 0
-
     def submit(self, fn, /, *args, **kwargs):
-        self.submitted += 1
         try:
             return self._pool.submit(fn, *args, **kwargs)
         except BrokenProcessPool:
@@ -89,20 +72,6 @@ def session_executor(workers: int | None):
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _merge(parts: list[SweepResult]) -> SweepResult:
-    """One result of a sweep run in consecutive chunks."""
-    if len(parts) == 1:
-        return parts[0]
-    results = {k: v for p in parts for k, v in p.results.items()}
-    s = [p.summary for p in parts]
-    summary = SweepSummary(total=sum(x.total for x in s), done=sum(x.done for x in s),
-                           skipped=sum(x.skipped for x in s), failed=sum(x.failed for x in s),
-                           changed=tuple(c for x in s for c in x.changed),
-                           wall_s=sum(x.wall_s for x in s),
-                           workers=max((x.workers or 0) for x in s), executor=s[0].executor)
-    return SweepResult(results, summary)
-
-
 @dataclass
 class Context:
     """``out``: the reproduction folder (``out/NAME/`` per experiment; planar-CV cases
@@ -132,18 +101,9 @@ class Context:
         with LiveProgress(folder, [c.key for c in cases], label, self.progress and bool(cases)):
             if self.executor is None:
                 res = run_cases(cases, case_fn.run, folder, workers=1, progress=False, label=label)
-            elif not isinstance(self.executor, RenewingPool):
+            else:
                 res = run_cases(cases, case_fn.run, folder, executor=self.executor,
                                 progress=False, label=label)
-            else:
-                pool, parts = self.executor, []
-                step = CASES_PER_PROCESS * pool._max_workers
-                for k in range(0, len(cases), step):
-                    if pool.submitted >= step:
-                        pool.renew()
-                    parts.append(run_cases(cases[k:k + step], case_fn.run, folder,
-                                           executor=pool, progress=False, label=label))
-                res = _merge(parts)
         walls = []
         for c in cases:
             try:
