@@ -169,7 +169,13 @@ class Simulation:
             self.feedback.update(self.t, self.monodomain)
 
     def check_finite(self) -> None:
-        for f in (self.v, self.w, self.Ta, self.lam, self.u):   # local ODE fields first: they say where
+        fields = (self.v, self.w, self.Ta, self.lam, self.u)   # local ODE fields first: they say where
+        owned = self.gatherer.n_owned
+        # a NaN or inf anywhere makes the sum non-finite: one pass per field, then one reduction
+        finite = all(np.isfinite(np.add.reduce(f.x.array[:owned])) for f in fields)
+        if self.comm.allreduce(finite, op=MPI.LAND):
+            return
+        for f in fields:
             a = f.x.array
             bad = np.flatnonzero(~np.isfinite(a[: self.gatherer.n_owned]))
             where = self.coords[bad[0]] if len(bad) else None

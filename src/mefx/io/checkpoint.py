@@ -34,7 +34,8 @@ def fingerprint(scenario_json: dict) -> str:
 def _arrays(sim) -> dict:
     a = {name: f.x.array for name, f in (("u", sim.u), ("v", sim.v), ("w", sim.w),
                                          ("T_a", sim.Ta), ("lambda", sim.lam))}
-    a["ep_correction"] = sim.monodomain._correction
+    a["ep_corrections"] = sim.monodomain._corrections
+    a["ep_corrections_known"] = sim.monodomain._known
     fb = sim.feedback
     if fb is not None:
         a["D"] = fb.D.x.array
