@@ -252,7 +252,7 @@ def test_cli_reproduce_quick_and_bad_names(tmp_path):
     assert r.returncode == 0, r.stderr
     res = json.loads((tmp_path / "q" / "baseline-cv" / "results.json").read_text())
     assert res["mode"]["name"] == "quick" and res["mode"]["n"] == QUICK.n
-    assert res["rows"][0]["ours"] is not None                # the unloaded wave propagates at 24²
+    assert res["rows"][0]["ours"] is not None                # the unloaded wave propagates
     assert "report:" in r.stdout and (tmp_path / "q" / "report.md").exists()
 
 

@@ -47,6 +47,10 @@ PAIRS = (  # (a, b, map taking a onto b, what the pair compares)
 APART_CM = 0.5
 
 
+
+def _cm(value) -> str:
+    return "— (no common samples)" if value is None else f"{value:.3g} cm"
+
 def field_times(ctx: Context) -> tuple[float, float]:
     """When the fields of the protocols are compared: as S2 starts, and as the load does."""
     return (ctx.mode.spiral_s2_ms, paper.SPIRAL_T2_MS)
@@ -101,11 +105,11 @@ def run(ctx: Context) -> dict:
     claims = [
         results.claim(c["chirality-differs"], None if sa["max_cm"] is None else sa["max_cm"] > APART_CM,
                       f"mirrored trajectories more than {APART_CM:g} cm apart at some time.",
-                      f"max {sa['max_cm']} cm. The loading is mirror-symmetric, so any difference "
+                      f"max {_cm(sa['max_cm'])}. The loading is mirror-symmetric, so any difference "
                       "is the mesh's (its diagonal breaks the mirror symmetry)."),
         results.claim(c["origin-differs"], None if sb["max_cm"] is None else sb["max_cm"] > APART_CM,
                       f"half-turned trajectories more than {APART_CM:g} cm apart at some time.",
-                      f"max {sb['max_cm']} cm. Bottom and top initiation of one chirality are "
+                      f"max {_cm(sb['max_cm'])}. Bottom and top initiation of one chirality are "
                       "half-turn images, a symmetry of the loading and of the mesh: the model "
                       "predicts the same trajectory."),
     ]

@@ -60,10 +60,10 @@ class Mode:
 
 
 FULL = Mode("full", n=100)
-QUICK = Mode("quick", n=24, gs_grid=(0.0, 0.05, 0.1, 0.125, 0.15, 0.25),
+QUICK = Mode("quick", n=50, gs_grid=(0.0, 0.05, 0.1, 0.125, 0.15, 0.25),
              window=(20.0, 272.0, 36.0), resolution=18.0, spiral_ms=450.0, chirality_ms=450.0,
              point_ms=100.0, corners_ms=120.0, tips_every=20, frames_after_s2=(50.0, 100.0))
-"""Coarse (h = 0.26 cm: CV and wavelengths are far from converged, see SPEC §10), short
-(spirals for 200 ms after the load starts), a 7 × 6 CV grid, windows found to ±18 ms:
-every step of the pipeline, ``all`` in about 10 minutes on 2 cores with the literal
-coupled scheme."""
+"""Half the paper's resolution (h = 0.124 cm: the unloaded CV is 0.40 m/s against 0.45 at
+100², SPEC §10), short runs (spirals for 200 ms after the load starts), a 7 × 6 CV grid,
+windows found to ±18 ms: every step of the pipeline; ``all`` takes about 2.5 minutes on
+2 cores (measured: 142 s; 24² took 123 s, since start-up, JIT and table builds dominate)."""
