@@ -172,10 +172,12 @@ def test_a_pool_session_runs_a_sweep_on_worker_processes(tmp_path):
 
 
 def test_window_search_finds_the_window_where_a_spiral_is_forced(tmp_path):
-    """Plain EP, 24² on the 6.2 cm slab: S2 on the S1 wave's tail makes a spiral (t_S2 =
-    200, 250), too early (150) the S2 wave dies, too late (300) it follows S1 out. The
-    search's verdicts, from the shared S1 prefix, equal runs from rest."""
-    mode = TINY.with_(n=24, window=(150.0, 300.0, 50.0), resolution=25.0, window_delay_ms=100.0)
+    """Plain EP, 50² on the 6.2 cm slab: S2 on the S1 wave's tail makes a spiral (t_S2 =
+    200, 225), too early (175) the S2 wave dies, too late (250) it follows S1 out. The
+    search's verdicts, from the shared S1 prefix, equal runs from rest. (Not 24²: there the
+    front barely propagates and round-off grows from 1e-6 to 0.1 within 40 ms, so the
+    verdicts are the solver's round-off, not the model's.)"""
+    mode = TINY.with_(n=50, window=(150.0, 300.0, 50.0), resolution=25.0, window_delay_ms=100.0)
     ctx = Context(tmp_path, mode, None, progress=False)
     prefix = build.scenario(mode, "s1", 300.0, [build.S1])
 
@@ -186,7 +188,7 @@ def test_window_search_finds_the_window_where_a_spiral_is_forced(tmp_path):
     out = search(ctx, [Family("EP", prefix, target)], tmp_path / "w", crit, "w")["EP"]
     w = out.window
     assert w.found and not (w.open_lower or w.open_upper)
-    assert 150.0 < w.lower <= 200.0 and 250.0 <= w.upper < 300.0
+    assert 175.0 < w.lower <= 200.0 and 225.0 <= w.upper < 250.0
     assert w.calls == 6                               # 4 scan points, one bisection each side
     for t, verdict in out.verdicts.items():
         sc = target(t)
