@@ -3,9 +3,10 @@ same fields as a run that was never interrupted.
 
 Each rank writes its local arrays (u, v, w, T_a, λ, D, the solid's state, the CG predictor)
 and the state of every observer that has ``state()`` / ``restore()`` to
-``checkpoint/rank<k>.pkl``; rank 0 then writes ``checkpoint/meta.json`` last, so a
-checkpoint without its meta (killed while writing) is never used. A resume needs the same
-scenario and the same number of ranks.
+``checkpoint/rank<k>-<step>.pkl``; once every rank has, rank 0 replaces
+``checkpoint/meta.json`` (atomically) with one naming that step, and only then are the
+previous step's files removed. A run killed at any moment leaves a meta.json naming a
+complete set. A resume needs the same scenario and the same number of ranks.
 
 After a checkpoint the solid's next solve refactors its Jacobian (in the uninterrupted run
 as in the resumed one), so both take the same arithmetic path.
@@ -67,10 +68,6 @@ class Checkpointer:
 
     def write(self, sim) -> None:
         comm = sim.comm
-        meta_path = self.folder / "meta.json"
-        if comm.rank == 0 and meta_path.exists():
-            meta_path.unlink()
-        comm.barrier()
         fb = sim.feedback
         payload = {"arrays": {k: np.array(v) for k, v in _arrays(sim).items()},
                    "observers": [o.state() for o in self.observers],
@@ -79,7 +76,7 @@ class Checkpointer:
                                                      "solves": fb.solves,
                                                      "newton_iterations": fb.newton_iterations},
                    "iterations": sim.monodomain.iterations}
-        path = self.folder / f"rank{comm.rank}.pkl"
+        path = _rank_file(self.folder, comm.rank, sim.n)
         tmp = path.with_suffix(".tmp")
         with open(tmp, "wb") as f:
             pickle.dump(payload, f, protocol=pickle.HIGHEST_PROTOCOL)
@@ -88,10 +85,15 @@ class Checkpointer:
             fb.mech.drop_factorisation()
         comm.barrier()
         if comm.rank == 0:
+            meta_path = self.folder / "meta.json"
             tmp = meta_path.with_suffix(".tmp")
             tmp.write_text(json.dumps({"t_ms": sim.t, "n": sim.n, "ranks": comm.size,
                                        "fingerprint": self.fingerprint}) + "\n")
             os.replace(tmp, meta_path)
+        comm.barrier()
+        for old in self.folder.glob(f"rank{comm.rank}-*.pkl"):
+            if old != path:
+                old.unlink(missing_ok=True)
         self.written += 1
 
     def finish(self, sim):
@@ -100,6 +102,10 @@ class Checkpointer:
 
 class CannotResume(RuntimeError):
     pass
+
+
+def _rank_file(folder: Path, rank: int, step: int) -> Path:
+    return folder / f"rank{rank}-{step}.pkl"
 
 
 def read_meta(out: Path) -> dict | None:
@@ -118,7 +124,7 @@ def restore(sim, out: Path, fingerprint: str) -> tuple[dict, list]:
     if meta["fingerprint"] != fingerprint:
         raise CannotResume(f"{out}: the scenario changed since the checkpoint (only output "
                            "settings and the duration may change on resume)")
-    with open(Path(out) / FOLDER / f"rank{sim.comm.rank}.pkl", "rb") as f:
+    with open(_rank_file(Path(out) / FOLDER, sim.comm.rank, meta["n"]), "rb") as f:
         payload = pickle.load(f)
     arrays = payload["arrays"]
     targets = _arrays(sim)
