@@ -29,6 +29,7 @@ CONFIGS = {
     "consistent-cg-1e-8": {"mass": "consistent", "solver": "cg", "rtol": 1e-8},
     "consistent-lu": {"mass": "consistent", "solver": "lu"},
     "lumped-cg-1e-10": {"mass": "lumped", "solver": "cg", "rtol": 1e-10},
+    "lumped-cg-1e-8": {"mass": "lumped", "solver": "cg", "rtol": 1e-8},
 }
 
 
