@@ -115,3 +115,23 @@ def _bump(V):
     f = dolfinx.fem.Function(V)
     f.interpolate(lambda x: np.exp(-20 * ((x[0] - 0.4) ** 2 + (x[1] - 0.6) ** 2)))
     return f
+
+
+
+
+def test_the_cg_start_extrapolates_the_last_corrections():
+    """CG starts from rhs + the correction u − rhs extrapolated from the last steps: none,
+    constant, linear, then quadratic, so corrections quadratic in the step number are
+    predicted exactly from the fourth step on; a new Δt forgets them."""
+    mesh = Slab(1.0, 1.0, 4, 4, "crossed").create_mesh()
+    V = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
+    ep = Monodomain(V, [[0.1, 0.0], [0.0, 0.1]], 0.05)
+    rng = np.random.default_rng(3)
+    a, b, c = (rng.normal(size=len(V.tabulate_dof_coordinates())) for _ in range(3))
+    seq = [a + b * k + c * k ** 2 for k in range(6)]
+    expected = [np.zeros_like(a), seq[0], 2 * seq[1] - seq[0], seq[3], seq[4], seq[5]]
+    for k in range(6):
+        np.testing.assert_allclose(ep._predicted_correction(), expected[k], rtol=1e-12, atol=1e-12)
+        ep._remember(seq[k])
+    ep.rebuild(dt=0.1)
+    assert not ep._predicted_correction().any()

@@ -172,14 +172,18 @@ class Monodomain:
         if reason < 0:
             raise RuntimeError(f"monodomain linear solve failed (PETSc reason {reason})")
         u.x.scatter_forward()
-        c = self._corrections
-        c[2] = c[1]
-        c[1] = c[0]
-        np.subtract(u.x.array, rhs.x.array, out=c[0])
-        self._known[0] = min(self._known[0] + 1, 3)
+        np.subtract(u.x.array, rhs.x.array, out=self._guess)
+        self._remember(self._guess)
         its = self.ksp.getIterationNumber()
         self.iterations += its
         return its
+
+    def _remember(self, correction: np.ndarray) -> None:
+        c = self._corrections
+        c[2] = c[1]
+        c[1] = c[0]
+        c[0] = correction
+        self._known[0] = min(self._known[0] + 1, 3)
 
     def _predicted_correction(self) -> np.ndarray:
         c, g, known = self._corrections, self._guess, self._known[0]
