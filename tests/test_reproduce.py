@@ -16,7 +16,7 @@ from conftest import BIN, ROOT, mefx_cmd
 from mefx import paper, report, runner
 from mefx import scenario as scn
 from mefx.analysis.window import SpiralCriterion, vulnerable_window
-from mefx.experiments import ORDER, build, cases, reproduce
+from mefx.experiments import ORDER, build, cases, planar, reproduce
 from mefx.experiments.context import Context
 from mefx.experiments.modes import QUICK
 from mefx.experiments.prefix import check_shared, state_folder
@@ -96,6 +96,26 @@ def test_specific_outputs(reproduced):
     tenth = [r for r in amb["readings"] if r["reading"]["d2_rule"] == "tenth"]
     assert all(r["cv_m_per_s"]["B"] is None and "indefinite" in r["no_propagation"]["B"]
                for r in tenth)
+    scales = amb["stress_scales"]
+    assert [x["scale"] for x in scales] == sorted(TINY.stress_scales, reverse=True)
+    default = next(r for r in amb["readings"] if r["reading"]["label"] == "D2=+1e-5, exact pull-back, plane-strain trace")
+    assert scales[0]["cv_m_per_s"] == default["cv_m_per_s"]
+    assert any("Stress-scale sensitivity" in n for n in amb["notes"])
+
+
+def test_stress_scaled_cases_slow_case_a_as_the_stress_falls(tmp_path):
+    """Case A has D1 = 0, so d = D0 I + D2 (sσ)²: the less stress, the slower; s = 1, given
+    as an explicit D2, is the default case."""
+    mode = TINY.with_(n=30)
+    ctx = Context(tmp_path, mode, None, progress=False)
+    cases = [planar.case(ctx, "cv-static", build.stress_scaled("A", s)) for s in (1.0, 0.5, 0.0)]
+    default = planar.case(ctx, "cv-static", "A")
+    res = planar.measure(ctx, [planar.case(ctx, None), default, *cases], "scales")
+    cv = [res[c.key].cv for c in cases]
+    print("case A CV at s = 1, 0.5, 0:", cv, "default", res[default.key].cv,
+          "unloaded", res["unloaded"].cv)
+    assert cv[0] == pytest.approx(res[default.key].cv, rel=1e-12)   # s = 1 is the default
+    assert cv[0] > cv[1] > cv[2]
 
 
 def test_a_rerun_skips_finished_cases_and_a_killed_case_restarts(reproduced):

@@ -5,7 +5,11 @@ C (plane-strain / 2d), and which reading comes closest to the paper.
 Under cv-static the bulk is stretched along x (σ11 ≈ 11–18, SPEC §10), so D1 σ with
 D1 < 0 lowers d11 and D2 σ² raises it; which way case B goes against case A is the test
 of a reading: the paper has B slower (0.36 vs 0.45 m/s), while SPEC §10 found that the
-default reading (D2 = +1e−5) makes d grow to ~3 D0 in the bulk."""
+default reading (D2 = +1e−5) makes d grow to ~3 D0 in the bulk.
+
+Beside the readings, a sensitivity: the default reading with every stress in D scaled by
+s (``Mode.stress_scales``), to say how large the paper's stresses would have to be for its
+CV column (σ enters D only through D1 σ and D2 σ²)."""
 
 from __future__ import annotations
 
@@ -36,6 +40,45 @@ def _orderings(cv: dict) -> int | None:
     return sum((cv[a] > cv[b]) == (ref[a] > ref[b]) for a, b in pairs)
 
 
+def _stress_scales(res, grid, scaled, cv0, target, target_norm) -> dict:
+    """The default reading with every stress in D scaled by s (D1 → s D1, D2 → s² D2): how
+    large the paper's stresses would have to be for its CV column. A sensitivity, not a
+    reading of the paper: nothing in it says its stresses differ from ours."""
+    cvs = {1.0: {c: res[grid[(build.DEFAULT_READING, c)].key].cv for c in paper.CASES}}
+    for (s, c), case in scaled.items():
+        cvs.setdefault(s, {})[c] = res[case.key].cv
+    scored, rows = [], []
+    for s in sorted(cvs, reverse=True):
+        cv = cvs[s]
+        norm = {c: (None if cv[c] is None or not cv0 else cv[c] / cv0) for c in paper.CASES}
+        en, order = _err(norm, target_norm), _orderings(cv)
+        scored.append({"scale": s, "cv_m_per_s": cv, "rms_rel_error_normalised": en,
+                       "orderings_matched_of_6": order})
+        rows.append([f"{s:.3g}", *[("×" if cv[c] is None else f"{cv[c]:.3f}") for c in paper.CASES],
+                     "—" if en is None else f"{100 * en:.0f} %",
+                     "—" if order is None else f"{order}/6"])
+    have = [x for x in scored if x["rms_rel_error_normalised"] is not None]
+    best = min(have, key=lambda x: x["rms_rel_error_normalised"], default=None)
+    ab = {x["scale"]: x["cv_m_per_s"] for x in scored}
+    note = ("Stress-scale sensitivity (default reading, σ → sσ in D only): "
+            + ("no scale propagates in all four cases" if best is None else
+               f"closest at s = {best['scale']:.3g} "
+               f"({100 * best['rms_rel_error_normalised']:.0f} % RMS of CV / unloaded CV, "
+               f"{best['orderings_matched_of_6']}/6 orderings)")
+            + f". Cases A and B alone (SAD only) at the smallest s: "
+            + ", ".join(f"{c} {_f(ab[min(ab)][c])} vs {target[c]:g}" for c in ("A", "B"))
+            + " m/s; C and D carry the SAC, which no stress scale changes.")
+    table = {"title": "Stress-scale sensitivity: CV (m/s) of cases A–D under the default "
+                      "reading with every stress in D scaled by s (D1 → s D1, D2 → s² D2):",
+             "header": ["s", "A", "B", "C", "D", "RMS rel. error of CV/unloaded", "orderings"],
+             "rows": rows}
+    return {"scored": scored, "best": best, "note": note, "table": table}
+
+
+def _f(v) -> str:
+    return "×" if v is None else f"{v:.3f}"
+
+
 def run(ctx: Context) -> dict:
     folder = ctx.folder(NAME)
     unloaded = planar.case(ctx, None)
@@ -44,7 +87,10 @@ def run(ctx: Context) -> dict:
     if build.DEFAULT_READING not in readings:
         raise ValueError("the ambiguities study needs the default reading among its readings")
     grid = {(r, c): planar.case(ctx, "cv-static", c, r) for r in readings for c in paper.CASES}
-    res = planar.measure(ctx, [unloaded, *grid.values()], NAME)
+    scales = [s for s in ctx.mode.stress_scales if s != 1.0]
+    scaled = {(s, c): planar.case(ctx, "cv-static", build.stress_scaled(c, s))
+              for s in scales for c in paper.CASES}
+    res = planar.measure(ctx, [unloaded, *grid.values(), *scaled.values()], NAME)
     cv0 = res[unloaded.key].cv
     target = {c: paper.S1S2_CV[c].value for c in paper.CASES}
     target_norm = {c: v / paper.BASELINE_CV_UNLOADED.value for c, v in target.items()}
@@ -63,6 +109,7 @@ def run(ctx: Context) -> dict:
         table.append([r.label, *[("×" if cv[c] is None else f"{cv[c]:.3f}") for c in paper.CASES],
                       "—" if e is None else f"{100 * e:.0f} %", "—" if en is None else f"{100 * en:.0f} %",
                       "—" if order is None else f"{order}/6", {True: "yes", False: "no", None: "—"}[b_slower]])
+    sensitivity = _stress_scales(res, grid, scaled, cv0, target, target_norm)
     complete = [s for s in scored if s["rms_rel_error_normalised"] is not None]
     best = min(complete, key=lambda s: s["rms_rel_error_normalised"], default=None)
     best_abs = min((s for s in scored if s["rms_rel_error"] is not None),
@@ -97,17 +144,22 @@ def run(ctx: Context) -> dict:
              "0.36 < 0.45).",
              "Score: CV normalised by the same mesh's unloaded CV, against the paper's CV / "
              "0.42, so that the mesh's own CV error cancels (it does not in quick mode's "
-             "absolute numbers). × : no propagation (the wave died or D became indefinite).",
+             "absolute numbers). × : no propagation (the wave died, D became indefinite, or "
+             "activations from elsewhere, the stretched corners under SAC, broke the planar "
+             "wave).",
              "Readings whose D is indefinite under cv-static stop at t = 0 and are recorded "
-             "as no propagation (SPEC §10: D2 = D1/10 is indefinite everywhere, D2 = 0 on ~7 %)."]
+             "as no propagation (SPEC §10: D2 = D1/10 is indefinite everywhere, D2 = 0 on ~7 %).",
+             sensitivity["note"]]
     return {"experiment": NAME, "title": TITLE, "spec_item": SPEC_ITEM, "rows": rows, "claims": [],
-            "notes": notes, "readings": scored, "closest": best and best["reading"],
+            "notes": notes, "readings": scored, "stress_scales": sensitivity["scored"],
+            "closest": best and best["reading"],
             "closest_absolute": best_abs and best_abs["reading"],
             "tables": [{"title": "CV (m/s, deformed frame) of cases A–D under each reading, "
                         "against the paper's 0.45 / 0.36 / 0.42 / 0.52:",
                         "header": ["reading", "A", "B", "C", "D", "RMS rel. error",
                                    "RMS rel. error of CV/unloaded", "orderings", "B < A"],
-                        "rows": table}],
+                        "rows": table},
+                       sensitivity["table"]],
             "figures": [],
             "options": {"readings varied": f"D2 rule × pull-back × trace ({len(readings)} of 12)",
                         **build.readings_used(grid[(build.DEFAULT_READING, 'A')].params["scenario"])}}

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+from mefx.diffusion import StressAssistedDiffusion
 from mefx.experiments.modes import Mode
 from mefx.mef import CASES
 
@@ -50,9 +51,20 @@ READINGS = tuple(Reading(d, p, t) for d in ("table", "tenth", "zero")
 
 
 def case_values(case: str | dict) -> dict:
-    """(D1, G_s) of a paper case (``"A"``–``"D"``) or of a dict holding them."""
+    """(D1, G_s) of a paper case (``"A"``–``"D"``) or of a dict holding them, and D2 when
+    the dict gives it (under the ``table`` rule; otherwise the reading's rule decides)."""
     v = CASES[case] if isinstance(case, str) else case
-    return {"d1": float(v["d1"]), "gs": float(v["gs"])}
+    out = {"d1": float(v["d1"]), "gs": float(v["gs"])}
+    if "d2" in v:
+        out["d2"] = float(v["d2"])
+    return out
+
+
+def stress_scaled(case: str, s: float) -> dict:
+    """The paper case with every stress in D scaled by s: d = D0 I + D1 (sσ) + D2 (sσ)², i.e.
+    D1 → s D1, D2 → s² D2 (table rule); the SAC, a function of λ, is unchanged."""
+    v = case_values(case)
+    return {**v, "d1": s * v["d1"], "d2": s * s * StressAssistedDiffusion.d2}
 
 
 def scenario(mode: Mode, name: str, duration: float, stimuli: list, loading: str | None = None,
@@ -86,7 +98,8 @@ def cv_key(loading: str | None, case=None, reading: Reading = DEFAULT_READING) -
     if loading is None:
         return "unloaded"
     v = case_values(case) if case is not None else {"d1": 0.0, "gs": 0.0}
-    return f"{loading}_d1={v['d1']:.4g}_gs={v['gs']:.4g}_{reading.key}"
+    d2 = f"_d2={v['d2']:.4g}" if "d2" in v else ""
+    return f"{loading}_d1={v['d1']:.4g}_gs={v['gs']:.4g}{d2}_{reading.key}"
 
 
 def readings_used(sc: dict) -> dict:

@@ -25,7 +25,8 @@ class Mode:
     the tip forms before t2 = 250 ms).
     ``tips_every``: steps between tip samples. ``frames_after_s2``: frames of each
     window run, ms after S2. ``readings``: keys (:attr:`~mefx.experiments.build.Reading.key`)
-    of the readings the ambiguities study runs; None: all twelve."""
+    of the readings the ambiguities study runs; None: all twelve. ``stress_scales``: the
+    factors s of its stress-scale sensitivity (σ → sσ in D under the default reading)."""
 
     name: str
     n: int
@@ -43,6 +44,7 @@ class Mode:
     tips_every: int = 10
     frames_after_s2: tuple[float, ...] = (20.0, 50.0, 100.0)
     readings: tuple[str, ...] | None = None
+    stress_scales: tuple[float, ...] = (1.0, 0.5, 1 / 3, 0.25)
 
     @property
     def quick(self) -> bool:
