@@ -259,3 +259,15 @@ def test_resume_after_a_kill_ends_with_the_same_fields(tmp_path):
     assert summary["wavelength"] == w["wavelength"]
     r = mefx_cmd("run", scenario, "--out", cut, "--resume")
     assert r.returncode == 2 and "finished" in r.stderr
+
+
+def test_resume_without_the_named_checkpoint_file_says_so(tmp_path):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(COUPLED.format(duration=10.0))
+    out = tmp_path / "run"
+    assert mefx_cmd("run", scenario, "--out", out, "--json").returncode == 0
+    for f in (out / "checkpoint").glob("rank*.pkl"):
+        f.unlink()
+    (out / "summary.json").unlink()
+    r = mefx_cmd("run", scenario, "--out", out, "--resume")
+    assert r.returncode == 2 and "is missing" in r.stderr, r.stderr

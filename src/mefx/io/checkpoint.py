@@ -124,7 +124,11 @@ def restore(sim, out: Path, fingerprint: str) -> tuple[dict, list]:
     if meta["fingerprint"] != fingerprint:
         raise CannotResume(f"{out}: the scenario changed since the checkpoint (only output "
                            "settings and the duration may change on resume)")
-    with open(_rank_file(Path(out) / FOLDER, sim.comm.rank, meta["n"]), "rb") as f:
+    path = _rank_file(Path(out) / FOLDER, sim.comm.rank, meta["n"])
+    if sim.comm.allreduce(int(path.exists())) < sim.comm.size:   # collective: every rank stops
+        raise CannotResume(f"{out}: meta.json names step {meta['n']} but a rank's file is missing "
+                           "(a checkpoint of an older mefx, or a damaged one)")
+    with open(path, "rb") as f:
         payload = pickle.load(f)
     arrays = payload["arrays"]
     targets = _arrays(sim)
