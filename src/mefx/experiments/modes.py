@@ -68,4 +68,4 @@ QUICK = Mode("quick", n=50, gs_grid=(0.0, 0.05, 0.1, 0.125, 0.15, 0.25),
 """Half the paper's resolution (h = 0.124 cm: the unloaded CV is 0.40 m/s against 0.45 at
 100², SPEC §10), short runs (spirals for 200 ms after the load starts), a 7 × 6 CV grid,
 windows found to ±18 ms: every step of the pipeline; ``all`` takes about 2.5 minutes on
-2 cores (measured: 142 s; 24² took 123 s, since start-up, JIT and table builds dominate)."""
+2 cores (measured: 159 s; 24² took 123 s, since start-up, JIT and table builds dominate)."""
