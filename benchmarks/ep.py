@@ -27,6 +27,8 @@ from mefx.telemetry import machine
 CONFIGS = {
     "consistent-cg-1e-10 (default)": {"mass": "consistent", "solver": "cg", "rtol": 1e-10},
     "consistent-cg-1e-8": {"mass": "consistent", "solver": "cg", "rtol": 1e-8},
+    "consistent-cg-icc-1e-10": {"mass": "consistent", "solver": "cg", "rtol": 1e-10,
+                                "preconditioner": "icc"},
     "consistent-lu": {"mass": "consistent", "solver": "lu"},
     "lumped-cg-1e-10": {"mass": "lumped", "solver": "cg", "rtol": 1e-10},
     "lumped-cg-1e-8": {"mass": "lumped", "solver": "cg", "rtol": 1e-8},

@@ -9,14 +9,14 @@ from mefx.geometry import Slab
 from mefx.monodomain import LinearSolver, Monodomain
 
 
-def decay_error(n, d, mass, solver="cg", steps=50, dt=0.01):
+def decay_error(n, d, mass, solver="cg", steps=50, dt=0.01, preconditioner="jacobi"):
     """Max nodal error of backward Euler on cos(πx)cos(πy) against the exact-in-space
     backward-Euler amplitude (1 + Δt λ)^-n; only the spatial error remains."""
     mesh = Slab(1.0, 1.0, n, n, "crossed").create_mesh()
     V = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
     x = V.tabulate_dof_coordinates()
     mode = np.cos(np.pi * x[:, 0]) * np.cos(np.pi * x[:, 1])
-    ep = Monodomain(V, d, dt, mass, LinearSolver(solver, 1e-13))
+    ep = Monodomain(V, d, dt, mass, LinearSolver(solver, 1e-13, preconditioner=preconditioner))
     u, rhs = dolfinx.fem.Function(V), dolfinx.fem.Function(V)
     u.x.array[:] = mode
     for _ in range(steps):
@@ -35,10 +35,11 @@ def test_cosine_mode_converges_second_order(mass):
     assert np.all(rates > 1.8) and np.all(rates < 2.3)
 
 
-def test_direct_and_iterative_agree():
+@pytest.mark.parametrize("preconditioner", ["jacobi", "icc"])
+def test_direct_and_iterative_agree(preconditioner):
     d = [[0.1, 0.0], [0.0, 0.1]]
     assert decay_error(8, d, "consistent", "lu") == pytest.approx(
-        decay_error(8, d, "consistent", "cg"), rel=1e-9)
+        decay_error(8, d, "consistent", "cg", preconditioner=preconditioner), rel=1e-9)
 
 
 def test_varying_tensor_conserves_charge_and_rebuild_is_used():

@@ -17,6 +17,7 @@ n = 40
 duration = 80.0
 [monodomain]
 rtol = 1e-13
+preconditioner = "{preconditioner}"
 [[stimulus]]
 region = "strip"
 cells = 3
@@ -31,8 +32,9 @@ field_interval = 20.0
 
 
 @pytest.mark.mpi
-def test_two_ranks_match_one(tmp_path):
-    (tmp_path / "s.toml").write_text(SCENARIO)
+@pytest.mark.parametrize("preconditioner", ["jacobi", "icc"])   # icc: block Jacobi on 2 ranks
+def test_two_ranks_match_one(tmp_path, preconditioner):
+    (tmp_path / "s.toml").write_text(SCENARIO.format(preconditioner=preconditioner))
     runs = {}
     for ranks in (1, 2):
         out = tmp_path / f"n{ranks}"

@@ -22,28 +22,35 @@ import dolfinx.fem.petsc
 
 MASS_KINDS = ("consistent", "lumped")
 SOLVERS = ("cg", "lu")
+PRECONDITIONERS = ("jacobi", "icc")
 
 
 @dataclass(frozen=True)
 class LinearSolver:
-    """``cg``: conjugate gradients + Jacobi, relative tolerance ``rtol`` on the
-    unpreconditioned residual; ``lu``: a direct factorisation (MUMPS), computed once per
-    operator.
+    """``cg``: conjugate gradients, relative tolerance ``rtol`` on the unpreconditioned
+    residual, preconditioned by ``jacobi`` (default) or ``icc`` (incomplete Cholesky; block
+    Jacobi with ICC(0) per rank in parallel); ``lu``: a direct factorisation (MUMPS),
+    computed once per operator.
 
-    CG starts from u^n + Δt f^n plus the previous step's diffusion correction
-    δ^n = u^n − (u^{n−1} + Δt f^{n−1}): the front moves a tenth of a cell per step, so δ
-    barely changes and CG saves ~1.5 of ~12 iterations at rtol 1e-10. The tolerance is
-    tight on purpose: the Heaviside switches of the ionic model turn solver error into
-    activation-time error (rtol 1e-8 moves the planar CV by ~0.06 %, 1e-10 by < 0.01 %).
+    CG starts from rhs + the diffusion correction u − rhs of the last three steps,
+    extrapolated quadratically: the front moves h/14 per step at paper resolution, so this
+    saves 2 of 10 iterations at rtol 1e-10. The tolerance is tight on purpose: the Heaviside
+    switches of the ionic model turn solver error into activation-time error (rtol 1e-8
+    moves the planar CV by ~0.06 %, 1e-10 by < 0.01 %). ICC takes 3 iterations instead of 8
+    and is ~10 % faster on one rank, slower on two (``benchmarks/ep.py``).
     """
 
     kind: str = "cg"
     rtol: float = 1e-10
     max_it: int = 200
+    preconditioner: str = "jacobi"
 
     def __post_init__(self):
         if self.kind not in SOLVERS:
             raise ValueError(f"solver must be one of {SOLVERS}, got {self.kind!r}")
+        if self.preconditioner not in PRECONDITIONERS:
+            raise ValueError(f"preconditioner must be one of {PRECONDITIONERS}, "
+                             f"got {self.preconditioner!r}")
 
 
 def as_tensor(D, gdim: int = 2):
@@ -104,7 +111,17 @@ class Monodomain:
         self.ksp.setOptionsPrefix(f"mefx_ep_{id(self)}_")
         if solver.kind == "cg":
             self.ksp.setType(PETSc.KSP.Type.CG)
-            self.ksp.getPC().setType(PETSc.PC.Type.JACOBI)
+            pc = self.ksp.getPC()
+            if solver.preconditioner == "jacobi":
+                pc.setType(PETSc.PC.Type.JACOBI)
+            elif comm.size == 1:
+                pc.setType(PETSc.PC.Type.ICC)
+            else:
+                pc.setType(PETSc.PC.Type.BJACOBI)
+                self.ksp.setOperators(self.operator)
+                self.ksp.setUp()
+                for sub in pc.getBJacobiSubKSP():
+                    sub.getPC().setType(PETSc.PC.Type.ICC)
             self.ksp.setNormType(PETSc.KSP.NormType.UNPRECONDITIONED)
             self.ksp.setTolerances(rtol=solver.rtol, atol=0.0, max_it=solver.max_it)
             self.ksp.setInitialGuessNonzero(True)

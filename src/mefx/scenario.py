@@ -20,7 +20,7 @@ from mefx.diffusion import D2_RULES, PULLBACKS, StressAssistedDiffusion
 from mefx.geometry import DIAGONALS, Slab
 from mefx.mechanics import ACTIVE_TERMS, TRACES, MooneyRivlin, NewtonSettings
 from mefx.mef import CASES, ActiveTension, StretchActivatedCurrent
-from mefx.monodomain import MASS_KINDS, SOLVERS, LinearSolver
+from mefx.monodomain import MASS_KINDS, PRECONDITIONERS, SOLVERS, LinearSolver
 from mefx import stimulus as stim
 
 PositiveFloat = Annotated[float, Field(gt=0)]
@@ -95,9 +95,10 @@ class MonodomainConfig(_Section):
     mass: Literal[MASS_KINDS] = "consistent"
     solver: Literal[SOLVERS] = "cg"
     rtol: float = Field(1e-10, gt=0, lt=1)
+    preconditioner: Literal[PRECONDITIONERS] = "jacobi"
 
     def linear_solver(self) -> LinearSolver:
-        return LinearSolver(self.solver, self.rtol)
+        return LinearSolver(self.solver, self.rtol, preconditioner=self.preconditioner)
 
 
 class _StimulusBase(_Section):
