@@ -92,6 +92,9 @@ class DiffusionConfig(_Section):
 
 
 class MonodomainConfig(_Section):
+    """The EP solve: ``mass`` consistent | lumped; ``solver`` cg | lu (MUMPS); CG's
+    ``rtol`` and ``preconditioner`` jacobi | icc (see :class:`mefx.monodomain.LinearSolver`)."""
+
     mass: Literal[MASS_KINDS] = "consistent"
     solver: Literal[SOLVERS] = "cg"
     rtol: float = Field(1e-10, gt=0, lt=1)
