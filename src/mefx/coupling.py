@@ -177,7 +177,7 @@ class Simulation:
             return
         for f in fields:
             a = f.x.array
-            bad = np.flatnonzero(~np.isfinite(a[: self.gatherer.n_owned]))
+            bad = np.flatnonzero(~np.isfinite(a[:owned]))
             where = self.coords[bad[0]] if len(bad) else None
             found = self.comm.allgather(where)
             where = next((w for w in found if w is not None), None)

@@ -101,8 +101,8 @@ class Monodomain:
             self._values = None
             self.operator = self.A
         self._b = dolfinx.fem.Function(V)
-        # Predictor: u^{n+1} − rhs^n extrapolated (quadratically) from the last three steps;
-        # it moves by h/14 per step at paper resolution, so this saves 2 of 10 CG iterations.
+        # the CG start (see LinearSolver): the last three corrections u^{n+1} − rhs^n and how
+        # many of them are known, an array so that a checkpoint stores it with the fields
         self._corrections = np.zeros((3, len(self._b.x.array)))
         self._known = np.zeros(1, dtype=np.int64)
         self._guess = np.empty(len(self._b.x.array))

@@ -40,6 +40,10 @@ def _orderings(cv: dict) -> int | None:
     return sum((cv[a] > cv[b]) == (ref[a] > ref[b]) for a, b in pairs)
 
 
+def _f(v) -> str:
+    return "×" if v is None else f"{v:.3f}"
+
+
 def _stress_scales(res, grid, scaled, cv0, target, target_norm) -> dict:
     """The default reading with every stress in D scaled by s (D1 → s D1, D2 → s² D2): how
     large the paper's stresses would have to be for its CV column. A sensitivity, not a
@@ -54,7 +58,7 @@ def _stress_scales(res, grid, scaled, cv0, target, target_norm) -> dict:
         en, order = _err(norm, target_norm), _orderings(cv)
         scored.append({"scale": s, "cv_m_per_s": cv, "rms_rel_error_normalised": en,
                        "orderings_matched_of_6": order})
-        rows.append([f"{s:.3g}", *[("×" if cv[c] is None else f"{cv[c]:.3f}") for c in paper.CASES],
+        rows.append([f"{s:.3g}", *[_f(cv[c]) for c in paper.CASES],
                      "—" if en is None else f"{100 * en:.0f} %",
                      "—" if order is None else f"{order}/6"])
     have = [x for x in scored if x["rms_rel_error_normalised"] is not None]
@@ -72,11 +76,7 @@ def _stress_scales(res, grid, scaled, cv0, target, target_norm) -> dict:
                       "reading with every stress in D scaled by s (D1 → s D1, D2 → s² D2):",
              "header": ["s", "A", "B", "C", "D", "RMS rel. error of CV/unloaded", "orderings"],
              "rows": rows}
-    return {"scored": scored, "best": best, "note": note, "table": table}
-
-
-def _f(v) -> str:
-    return "×" if v is None else f"{v:.3f}"
+    return {"scored": scored, "note": note, "table": table}
 
 
 def run(ctx: Context) -> dict:
@@ -106,7 +106,7 @@ def run(ctx: Context) -> dict:
                        "rms_rel_error": e, "rms_rel_error_normalised": en,
                        "orderings_matched_of_6": order, "b_slower_than_a": b_slower,
                        "no_propagation": why})
-        table.append([r.label, *[("×" if cv[c] is None else f"{cv[c]:.3f}") for c in paper.CASES],
+        table.append([r.label, *[_f(cv[c]) for c in paper.CASES],
                       "—" if e is None else f"{100 * e:.0f} %", "—" if en is None else f"{100 * en:.0f} %",
                       "—" if order is None else f"{order}/6", {True: "yes", False: "no", None: "—"}[b_slower]])
     sensitivity = _stress_scales(res, grid, scaled, cv0, target, target_norm)

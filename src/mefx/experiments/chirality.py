@@ -47,9 +47,9 @@ PAIRS = (  # (a, b, map taking a onto b, what the pair compares)
 APART_CM = 0.5
 
 
-
 def _cm(value) -> str:
     return "— (no common samples)" if value is None else f"{value:.3g} cm"
+
 
 def field_times(ctx: Context) -> tuple[float, float]:
     """When the fields of the protocols are compared: as S2 starts, and as the load does."""
