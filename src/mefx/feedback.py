@@ -27,7 +27,7 @@ from mpi4py import MPI
 
 import dolfinx
 
-from mefx.diffusion import IndefiniteDiffusion, StressAssistedDiffusion, check_positive_definite, symmetric_eigenvalues
+from mefx.diffusion import IndefiniteDiffusion, StressAssistedDiffusion, symmetric_eigenvalues
 from mefx.geometry import Slab
 from mefx.kinematics import MechanicalFields
 from mefx.loading import Loading
@@ -42,6 +42,26 @@ SCHEMES = ("auto", "literal", "load-path")
 
 
 @dataclass(frozen=True)
+class LoadPathSettings:
+    """Refine an interval of the table while linear interpolation at its midpoint misses
+    the solved midpoint by more than ``tol_D`` (max over cells of |ΔD| / max(|D|, D0)) or
+    ``tol_lambda`` (max |Δλ|), down to intervals of 2^-max_depth."""
+
+    initial_nodes: int = 9
+    tol_D: float = 1e-3
+    tol_lambda: float = 1e-4
+    max_depth: int = 10
+
+    def __post_init__(self):
+        if self.initial_nodes < 2:
+            raise ValueError(f"load-path initial_nodes must be >= 2, got {self.initial_nodes}")
+        if not (self.tol_D > 0 and self.tol_lambda > 0):
+            raise ValueError("load-path tolerances must be > 0")
+        if self.max_depth < 1:
+            raise ValueError(f"load-path max_depth must be >= 1, got {self.max_depth}")
+
+
+@dataclass(frozen=True)
 class MechanicsSetup:
     """The solid and the feedback. ``on_indefinite``: ``error`` stops the run with an error
     naming time, place and eigenvalue; ``record`` (for sweeps) stops it cleanly as
@@ -50,7 +70,9 @@ class MechanicsSetup:
     ``scheme``: ``literal`` solves the solid and reassembles D every step (the paper's
     scheme); ``load-path`` reuses states tabulated along the load path (valid when the
     state is a function of the load factor alone: a hydrostatic active term); ``auto``
-    (default) takes ``load-path`` where it is valid, else ``literal``."""
+    (default) takes ``load-path`` where it is valid, else ``literal``. ``load_path``: how
+    finely the load-path table is refined (when it cannot be, the run falls back to
+    ``literal`` and says so)."""
 
     loading: Loading
     material: MooneyRivlin = MooneyRivlin()
@@ -60,6 +82,7 @@ class MechanicsSetup:
     active: ActiveTension = ActiveTension()
     on_indefinite: str = "error"
     scheme: str = "auto"
+    load_path: LoadPathSettings = LoadPathSettings()
 
     def __post_init__(self):
         if self.scheme == "load-path" and self.material.active != "J-Cinv":
@@ -78,6 +101,17 @@ class MechanicsSetup:
         if self.scheme != "auto":
             return self.scheme
         return "load-path" if self.material.active == "J-Cinv" else "literal"
+
+    @property
+    def scheme_reason(self) -> str:
+        """Why ``effective_scheme`` is what it is (the run summary says it)."""
+        if self.scheme != "auto":
+            return f"{self.scheme}: asked for"
+        if self.material.active == "J-Cinv":
+            return ("auto -> load-path: the active term J-Cinv is hydrostatic, so the solid's "
+                    "state is a function of the load factor alone")
+        return (f"auto -> literal: the active term {self.material.active} moves the solid with "
+                "T_a, so the state is not a function of the load factor alone")
 
     @property
     def solves_mechanics(self) -> bool:
@@ -153,7 +187,8 @@ class MechanicalFeedback:
         monodomain.rebuild()
 
     def summary(self) -> dict:
-        return {"scheme": self.scheme, "solves": self.solves,
+        return {"scheme": self.scheme, "requested_scheme": self.setup.scheme,
+                "scheme_reason": self.setup.scheme_reason, "solves": self.solves,
                 "newton_iterations": self.newton_iterations,
                 "load_factor": self.mech.converged_load,
                 "D_min_eigenvalue": self.definiteness.min_eigenvalue if self.definiteness else None}
@@ -172,25 +207,12 @@ class _Node:
     positive_definite: bool
 
 
-@dataclass(frozen=True)
-class LoadPathSettings:
-    """Refine an interval of the table while linear interpolation at its midpoint misses
-    the solved midpoint by more than ``tol_D`` (max over cells of |ΔD| / max(|D|, D0)) or
-    ``tol_lambda`` (max |Δλ|), down to intervals of 2^-max_depth."""
-
-    initial_nodes: int = 9
-    tol_D: float = 1e-3
-    tol_lambda: float = 1e-4
-    max_depth: int = 10
-
-
 class LoadPathFeedback(MechanicalFeedback):
     scheme = "load-path"
 
-    def __init__(self, setup: MechanicsSetup, slab: Slab, V, timings: Timings,
-                 settings: LoadPathSettings = LoadPathSettings()):
+    def __init__(self, setup: MechanicsSetup, slab: Slab, V, timings: Timings):
         super().__init__(setup, slab, V, timings)
-        self.settings = settings
+        self.settings = setup.load_path
         self._nodes: list[_Node] = []
         self._s_of_node: list[float] = []
         self._s: float | None = None
@@ -203,20 +225,19 @@ class LoadPathFeedback(MechanicalFeedback):
         self._p_extra = dolfinx.fem.Function(self._Vp)
 
     # -- the table ---------------------------------------------------------------
-    def _solve_node(self, s: float, start: np.ndarray, s_start: float, monodomain) -> _Node:
+    def _solve_node(self, s: float, start: np.ndarray, s_start: float, monodomain,
+                    t: float | None = None) -> _Node:
         mech = self.mech
         mech.state.x.array[:] = start
         mech.state.x.scatter_forward()
         mech.converged_load = s_start
         mech.Ta.x.array[:] = 0.0
         mech._converged_Ta = np.zeros_like(mech.Ta.x.array)
-        report = mech.solve(s)
+        report = mech.solve(s, t=t)
         self.solves += 1
         self.newton_iterations += report.iterations
         cells = self.fields.diffusion_cells(self.setup.sad)
-        n = self.fields.n_owned_cells
-        pd = check_positive_definite(cells[:n], self.fields.midpoints[:n], self.fields.areas[:n],
-                                     mech.mesh.comm)
+        pd = self.fields.definiteness(cells)
         self.D.x.array.reshape(-1, 4)[self._dg_dofs] = cells.reshape(-1, 4)
         monodomain.rebuild()
         lam = self.fields.stretch(self.lam).x.array.copy()
@@ -237,7 +258,7 @@ class LoadPathFeedback(MechanicalFeedback):
         comm = self.mech.mesh.comm
         return comm.allreduce(err_D, op=MPI.MAX), comm.allreduce(err_lam, op=MPI.MAX)
 
-    def _build(self, monodomain, continuous: bool, s: float) -> None:
+    def _build(self, monodomain, continuous: bool, s: float, t: float | None = None) -> None:
         """Solve from rest, the same way whatever the run did before (restarts agree)."""
         mech = self.mech
         saved = (mech.state.x.array.copy(), mech.Ta.x.array.copy(), mech.converged_load,
@@ -245,7 +266,7 @@ class LoadPathFeedback(MechanicalFeedback):
         zero = np.zeros_like(mech.state.x.array)
         try:
             if not continuous:
-                self._insert(self._solve_node(s, zero, 0.0, monodomain))
+                self._insert(self._solve_node(s, zero, 0.0, monodomain, t))
                 return
             cfg = self.settings
             grid = np.linspace(0.0, 1.0, cfg.initial_nodes)
@@ -282,12 +303,12 @@ class LoadPathFeedback(MechanicalFeedback):
             mech.set_load(load)
             mech.drop_factorisation()
 
-    def _bracket(self, s: float, monodomain) -> tuple[_Node, _Node, float]:
+    def _bracket(self, s: float, monodomain, t: float) -> tuple[_Node, _Node, float]:
         continuous = self.setup.loading.law.kind in ("sin2", "rise")
         if continuous and not self._nodes:
-            self._build(monodomain, True, s)
+            self._build(monodomain, True, s, t)
         if not continuous and s not in self._s_of_node:
-            self._build(monodomain, False, s)
+            self._build(monodomain, False, s, t)
         k = bisect.bisect_left(self._s_of_node, s)
         if k < len(self._nodes) and self._s_of_node[k] == s:
             return self._nodes[k], self._nodes[k], 0.0
@@ -304,9 +325,10 @@ class LoadPathFeedback(MechanicalFeedback):
         tm = self.timings
         try:
             with tm("mechanics"):
-                a, b, theta = self._bracket(s, monodomain)
+                a, b, theta = self._bracket(s, monodomain, t)
         except _ToleranceNotMet as e:
             self.fallback_reason = str(e)
+            self.scheme = "literal"
             log.warning("%s: falling back to the literal scheme", e)
             self.mech.solve(self.mech.converged_load)
             return super().update(t, monodomain)

@@ -16,6 +16,7 @@ from mefx.analysis.cv import centre_line_nodes, planar_cv
 from mefx.analysis.tips import SpiralTips, write_tips_csv
 from mefx.analysis.wavelength import WavelengthAt
 from mefx.coupling import ElectroSetup, MechanicsSetup, Simulation
+from mefx.feedback import LoadPathSettings
 from mefx.io import checkpoint, figures
 from mefx.io.fields import FieldWriter
 from mefx.progress import progress_bar
@@ -28,7 +29,8 @@ def mechanics_setup(sc: Scenario) -> MechanicsSetup | None:
     if m is None:
         return None
     return MechanicsSetup(m.build_loading(), m.material(), m.newton(), sc.mef.sad(sc.diffusion.d0),
-                          sc.mef.sac(), sc.mef.active_tension(), sc.mef.on_indefinite, m.scheme)
+                          sc.mef.sac(), sc.mef.active_tension(), sc.mef.on_indefinite, m.scheme,
+                          LoadPathSettings(**m.load_path.model_dump()))
 
 
 def electro_setup(sc: Scenario) -> ElectroSetup:

@@ -225,6 +225,17 @@ class TractionConfig(_Section):
     scale: float = 1.0
 
 
+class LoadPathConfig(_Section):
+    """Refinement of the load-path table (see :class:`mefx.feedback.LoadPathSettings`):
+    an interval is halved while linear interpolation misses its solved midpoint by more
+    than ``tol_D`` (relative, D) or ``tol_lambda`` (λ), at most ``max_depth`` times."""
+
+    initial_nodes: int = Field(9, ge=2)
+    tol_D: PositiveFloat = 1e-3
+    tol_lambda: PositiveFloat = 1e-4
+    max_depth: int = Field(10, ge=1)
+
+
 class MechanicsConfig(_Section):
     """The solid: a ``loading`` preset (``mefx mechanics --list``) or ``custom`` with
     ``clamped`` / ``displaced`` / ``tractions``; ``amplitude`` and ``law`` override the
@@ -245,7 +256,9 @@ class MechanicsConfig(_Section):
     rtol: float = Field(1e-6, gt=0, lt=1)
     continuation: bool = True
     max_cuts: int = Field(8, ge=0)
+    max_it: int = Field(25, ge=1)
     scheme: Literal["auto", "literal", "load-path"] = "auto"
+    load_path: LoadPathConfig = LoadPathConfig()
 
     @field_validator("loading")
     @classmethod
@@ -261,6 +274,15 @@ class MechanicsConfig(_Section):
         except ValueError as e:
             raise ValueError(str(e)) from None
         return self
+
+    @field_validator("scheme")
+    @classmethod
+    def _scheme_fits_active(cls, v, info):
+        active = info.data.get("active", "J-Cinv")
+        if v == "load-path" and active != "J-Cinv":
+            raise ValueError(f"load-path needs the hydrostatic active term J-Cinv (T_a must not "
+                             f"move the solid); active = {active!r} does: use literal or auto")
+        return v
 
     def build_loading(self) -> ld.Loading:
         base = ld.Loading("custom") if self.loading == "custom" else ld.PRESETS[self.loading]
@@ -281,8 +303,9 @@ class MechanicsConfig(_Section):
         return MooneyRivlin(self.c1, self.c2, self.trace, self.active)
 
     def newton(self) -> NewtonSettings:
-        return NewtonSettings(rtol=self.rtol, linear=self.linear, jacobian=self.jacobian,
-                              continuation=self.continuation, max_cuts=self.max_cuts)
+        return NewtonSettings(rtol=self.rtol, max_it=self.max_it, linear=self.linear,
+                              jacobian=self.jacobian, continuation=self.continuation,
+                              max_cuts=self.max_cuts)
 
 
 class MefConfig(_Section):

@@ -88,3 +88,40 @@ def write_state(path: Path, displacement: dolfinx.fem.Function, functions, t: fl
         with dolfinx.io.VTXWriter(mesh.comm, Path(path), [displacement, *functions],
                                   engine="BP4") as writer:
             writer.write(t)
+
+
+def read_fields(path: Path, names: tuple[str, ...] | None = None) -> list[dict]:
+    """Read a VTX time series written by :class:`FieldWriter` back (on one process).
+
+    Returns one dict per frame: ``t`` (ms), ``coords`` (nodes, gdim) of the geometry the
+    frame was written on (the deformed slab with mechanics) and each field as an array
+    (nodes,) or (nodes, components), blocks of all writing ranks concatenated in rank
+    order (ghost nodes dropped, so every node appears once). Needs the ``adios2`` package.
+    """
+    import adios2
+
+    frames = []
+    with adios2.FileReader(str(path)) as f:
+        variables = f.available_variables()
+        skip = {"NumberOfEntities", "NumberOfNodes", "connectivity", "geometry", "step", "types",
+                "vtkGhostType", "vtkOriginalPointIds"}
+        wanted = [n for n in variables if n not in skip] if names is None else list(names)
+        missing = [n for n in wanted if n not in variables]
+        if missing:
+            raise KeyError(f"{path}: no field(s) {missing}; it has "
+                           f"{sorted(set(variables) - skip)}")
+        for step in range(f.num_steps()):
+            blocks = len(f.all_blocks_info("geometry")[step])
+
+            def read(name, step=step, blocks=blocks):
+                return [f.read(name, step_selection=[step, 1], block_id=b) for b in range(blocks)]
+
+            owned = [g.reshape(-1) == 0 for g in read("vtkGhostType")]
+            frame = {"t": float(f.read("step", step_selection=[step, 1])[0]),
+                     "coords": np.concatenate([g[o] for g, o in zip(read("geometry"), owned)])}
+            for name in wanted:
+                parts = [a[o] for a, o in zip(read(name), owned)]
+                data = np.concatenate(parts)
+                frame[name] = data[:, 0] if data.ndim == 2 and data.shape[1] == 1 else data
+            frames.append(frame)
+    return frames
