@@ -25,9 +25,13 @@ def _fail(message: str, code: int = 2) -> None:
     raise typer.Exit(code)
 
 
-def _check_out(out: Path, force: bool) -> None:
-    if out.exists() and not out.is_dir():
+def _check_folder(out: Path | None) -> None:
+    if out is not None and out.exists() and not out.is_dir():
         _fail(f"--out {out}: exists and is not a folder")
+
+
+def _check_out(out: Path, force: bool) -> None:
+    _check_folder(out)
     if out.is_dir() and (out / "summary.json").exists() and not force:
         _fail(f"--out {out}: holds a finished run (summary.json); use --force to overwrite")
 
@@ -67,6 +71,11 @@ def run(scenario: Annotated[Path, typer.Argument(help="scenario TOML file")],
     else:
         _check_out(out, force)
     from mefx import runner
+
+    if force and not resume and out.is_dir():
+        if _root:
+            runner.clear_outputs(out)
+        MPI.COMM_WORLD.barrier()
     from mefx.io.checkpoint import CannotResume
 
     try:
@@ -93,6 +102,7 @@ def demo(out: Annotated[Path, typer.Option("--out", "-o")] = Path("out/demo"),
     if show:
         typer.echo(scn.builtin_text("demo"))
         return
+    _check_folder(out)
     from mefx import runner
 
     _report(runner.run(scn.builtin("demo"), out, show_progress=not as_json), as_json, out)
@@ -190,6 +200,7 @@ def mechanics(loading: Annotated[str, typer.Option(help="loading preset (mefx me
         for name, item in ld.PRESETS.items():
             typer.echo(f"{name:32s} {item.description}")
         return
+    _check_folder(out)
     try:
         load = ld.preset(loading)
         if amplitude is not None:
@@ -239,8 +250,7 @@ def reproduce(name: Annotated[str, typer.Argument(help="baseline-cv | cv-sweep |
         _fail(f"unknown experiment {name!r}; known: {', '.join(experiments.NAMES)}")
     if workers is not None and workers < 1:
         _fail("--workers must be >= 1")
-    if out.exists() and not out.is_dir():
-        _fail(f"--out {out}: exists and is not a folder")
+    _check_folder(out)
     done = experiments.reproduce(name, out, quick=quick, workers=workers)
     if done is None:
         return

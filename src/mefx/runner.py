@@ -69,6 +69,24 @@ def analysis_observers(sc: Scenario) -> list:
     return out
 
 
+#: What a run writes into its folder (``clear_outputs`` removes these and nothing else).
+OUTPUTS = ("summary.json", "final.npz", "activation.npz", "activation*.png", "probe.png",
+           "tips.csv", "tips.png", "fields.bp", "fields-from-*ms.bp", "frames", "checkpoint")
+
+
+def clear_outputs(out: Path) -> list[str]:
+    """Remove a previous run's outputs from ``out`` (``--force``), leaving any other file:
+    a rerun must not leave frames or checkpoints of the old one beside its own."""
+    import shutil
+
+    removed = []
+    for pattern in OUTPUTS:
+        for path in sorted(Path(out).glob(pattern)):
+            shutil.rmtree(path) if path.is_dir() else path.unlink()
+            removed.append(path.name)
+    return removed
+
+
 def _write_json(path: Path, data: dict) -> None:
     path.write_text(json.dumps(data, indent=2, default=float) + "\n")
 
