@@ -32,21 +32,25 @@ def cv(*args):
 def test_geometry_alone_keeps_the_physical_speed(tmp_path):
     """D1 = D2 = G_s = 0 under cv-static: D = J D0 C⁻¹ is isotropic D0 on the deformed
     slab, so the physical CV is the unloaded one (within 1 %, on a slab fine enough that
-    the stretched cells do not add visible mesh error: 1.55 cm, h = 0.031), while the
-    reference-frame CV is smaller by the stretch of the fit line, measured on the solid."""
+    the stretched cells do not add visible mesh error: 1.55 cm, h = 0.031). The
+    physical/reference CV ratio is the local stretch dx/dX averaged over the fit line;
+    on the centre line dx/dX = λ = √C11 (φ_y = 0 there by symmetry), so the ratio lies in
+    the range of the solid's own λ field over the fit nodes (measured 1.273–1.301).
+    The homogeneous case, where it is exactly λ, is in test_mef_closed_form."""
     unloaded = cv("--n", "50", "--length", "1.55")
     loaded = cv("--n", "50", "--length", "1.55", "--loading", "cv-static", "--d2-rule", "zero")
     assert loaded["cv_m_per_s"] == pytest.approx(unloaded["cv_m_per_s"], rel=0.01)
     ratio = loaded["cv_m_per_s"] / loaded["cv_reference_m_per_s"]
-    # the stretch of the centre line over the fit range, from the solid alone
     r = mefx_cmd("mechanics", "--n", "50", "--length", "1.55", "--json", "--out", tmp_path)
     assert r.returncode == 0, r.stderr
     state = np.load(tmp_path / "state.npz")
-    X, x = state["coords"], state["coords"] + state["displacement"]
+    X = state["coords"]
     on_line = (np.abs(X[:, 1] - 0.775) < 1e-9) & (X[:, 0] >= 1.55 / 3 - 1e-9) & (X[:, 0] <= 2 * 1.55 / 3 + 1e-9)
-    stretch = np.polyfit(X[on_line, 0], x[on_line, 0], 1)[0]
-    assert stretch > 1.1
-    assert ratio == pytest.approx(stretch, rel=0.02)
+    lam = state["lambda"][on_line]
+    print(f"CV ratio {ratio:.5f}, λ on the fit line {lam.min():.5f}…{lam.max():.5f}")
+    assert on_line.sum() == loaded["fit"]["fit_nodes"]
+    assert lam.min() > 1.1
+    assert lam.min() <= ratio <= lam.max()
 
 
 def test_stretch_activated_current_is_the_formula_pointwise():

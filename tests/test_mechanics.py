@@ -81,18 +81,29 @@ def test_hydrostatic_active_tension_only_shifts_pressure():
     np.testing.assert_allclose(dp, 0.7, atol=1e-10)
 
 
-def test_cv_static_converges_under_refinement_and_is_incompressible_inside():
-    """σ at the centre settles as h halves, and J → 1 in the interior [L/10, 9L/10]²."""
+def test_cv_static_converges_at_second_order_and_is_incompressible_inside():
+    """σ at the centre of the cv-static slab has no closed form, so the test is the
+    convergence itself. Taylor–Hood P2/P1: the stress (a P1 gradient) converges at order 2
+    away from the clamped corners. Measured σ_xx 18.2982, 18.2249, 18.2053, 18.2006 and
+    σ_yy 0.5504, 0.5820, 0.5899, 0.5919 at n = 10, 20, 40, 80: orders 1.9, 2.05. So: the
+    observed order of both is 2 ± 0.4, and the Richardson model fitted to n = 10, 20, 40
+    predicts n = 80 to within a quarter of its last increment (measured 10 %). J → 1 in the
+    interior [L/10, 9L/10]²."""
     sig, dev = [], []
-    for n in (10, 20, 40):
+    for n in (10, 20, 40, 80):
         r = solve(StaticProblem(preset("cv-static"), Slab.square(6.2, n))).numbers
-        sig.append(np.array(r["sigma_centre"]))
+        s_ = np.array(r["sigma_centre"])
+        sig.append([s_[0, 0], s_[1, 1]])
         dev.append(max(1 - r["interior"]["J_min"], r["interior"]["J_max"] - 1))
-    d1, d2 = np.abs(sig[1] - sig[0]).max(), np.abs(sig[2] - sig[1]).max()
-    print(f"sigma_xx(centre) = {[s[0, 0] for s in sig]}, |J-1| interior = {dev}")
-    assert d2 < 0.5 * d1 and d2 < 1e-2 * sig[2][0, 0]
-    assert dev[2] < dev[1] < dev[0] and dev[2] < 1e-4
-    assert sig[2][0, 0] == pytest.approx(18.2, rel=0.02)   # the 100² value, within the mesh error
+    sig = np.array(sig)
+    d = np.diff(sig, axis=0)
+    orders = np.log2(d[:-1] / d[1:])
+    predicted = sig[2] + d[1] / 2 ** orders[0]
+    print(f"sigma_xx, sigma_yy (centre): {sig.tolist()}, orders {orders.tolist()}, "
+          f"n = 80 predicted {predicted}, |J-1| interior = {dev}")
+    assert np.all(np.abs(orders - 2.0) < 0.4)
+    assert np.all(np.abs(predicted - sig[3]) < 0.25 * np.abs(d[2]))
+    assert dev[3] < dev[2] < dev[1] < dev[0] and dev[2] < 1e-4
 
 
 def test_warm_chord_newton_agrees_with_full_newton():

@@ -60,10 +60,17 @@ def test_crossed_mesh_map_is_symmetric_to_round_off(crossed, name):
 def test_right_diagonal_mesh_has_only_the_point_symmetry(right):
     """dolfinx's default diagonal maps onto itself only under (x, y) → (L−x, L−y); the
     x → L−x asymmetry is discretisation error: the diagonals (1, 1) and (1, −1) are
-    resolved differently, and the front reaches the corners 5.0 ms apart (of ~40 ms) at
-    h = 0.0775 cm. A reason to prefer ``crossed`` where directions matter."""
+    resolved differently. Being discretisation error it must vanish with h: measured
+    max |Δt_act| 5.01, 2.72, 1.02 ms (of ~40 ms) at n = 40, 80, 160 (orders 0.9, 1.4,
+    rising towards the scheme's 2). So: it falls at every refinement, the last one at
+    better than first order, and stays far above round-off (the point symmetry)."""
     point = mirror_error(*right, REFLECTIONS["point"])
-    axis = mirror_error(*right, REFLECTIONS["x -> L - x"])
-    print(f"right mesh: point reflection {point:.2e} ms, x -> L-x {axis:.3f} ms")
+    axis = [mirror_error(*right, REFLECTIONS["x -> L - x"])]
+    for n in (80, 160):
+        coords, times = activation_map("right", n)
+        assert mirror_error(coords, times, REFLECTIONS["point"]) < 1e-8
+        axis.append(mirror_error(coords, times, REFLECTIONS["x -> L - x"]))
+    print(f"right mesh: point reflection {point:.2e} ms, x -> L-x {axis} ms at n = 40, 80, 160")
     assert point < 1e-8
-    assert 1e-2 < axis < 10.0
+    assert axis[1] < axis[0] and axis[2] < 0.5 * axis[1]
+    assert axis[2] > 1e6 * point
