@@ -251,3 +251,32 @@ def test_auto_picks_the_scheme_its_rule_names_and_the_summary_says_why(active, e
         mech = sim.run(0.3)["mechanics"]
     assert mech["scheme"] == expected and mech["requested_scheme"] == "auto"
     assert mech["scheme_reason"].startswith(f"auto -> {expected}: the active term {active}")
+
+
+@pytest.mark.parametrize("pullback", ["exact", "paper"])
+def test_pull_backs_of_a_compressed_state_follow_their_definitions(pullback):
+    """Incompressibility makes J = 1 in every closed form above, so the J factors of the
+    pull-backs are checked here on a general F (J = 0.825) and symmetric S, against SPEC §3
+    written in numpy: exact by its definition D = J F⁻¹ d(σ) F⁻ᵀ with σ = J⁻¹ F S Fᵀ (not
+    the expanded form the code uses); paper term by term."""
+    import dolfinx
+
+    rng = np.random.default_rng(7)
+    F = np.array([[1.05, 0.25], [-0.15, 0.75]])
+    A = rng.normal(size=(2, 2))
+    S = 10 * (A + A.T)
+    J = np.linalg.det(F)
+    sad = StressAssistedDiffusion(d0=1e-3, d1=-7e-5, d2=1e-5, pullback=pullback)
+    mesh = Slab.square(1.0, 2).create_mesh()
+    Fc, Sc = dolfinx.fem.Constant(mesh, F), dolfinx.fem.Constant(mesh, S)
+    expr = dolfinx.fem.Expression(sad.reference(Fc, Sc), np.zeros((1, 2)))
+    D = expr.eval(mesh, np.array([0], dtype=np.int32)).reshape(2, 2)
+    Finv = np.linalg.inv(F)
+    if pullback == "exact":
+        sigma = F @ S @ F.T / J
+        d = sad.d0 * np.eye(2) + sad.d1 * sigma + sad.d2 * sigma @ sigma
+        expected = J * Finv @ d @ Finv.T
+    else:
+        expected = sad.d0 * np.linalg.inv(F.T @ F) + sad.d1 / J * S + sad.d2 / J ** 2 * S @ S
+    assert abs(J - 1) > 0.1
+    np.testing.assert_allclose(D, expected, rtol=1e-13, atol=1e-18)

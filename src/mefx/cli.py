@@ -50,6 +50,11 @@ def _report(result: dict, as_json: bool, out: Path | None) -> None:
         typer.echo(f"planar CV: {cv:.4f} m/s")
     if apd is not None:
         typer.echo(f"APD at the probe: {apd:.1f} ms")
+    mech = result.get("mechanics")
+    if mech:
+        typer.echo(f"mechanics: {mech['scheme']} scheme ({mech['scheme_reason']})")
+        if mech.get("fallback"):
+            typer.echo(f"  fell back to literal: {mech['fallback']}")
     if out is not None:
         typer.echo(f"wrote {out}/summary.json and {len(result.get('files', []))} outputs")
 
