@@ -130,7 +130,7 @@ def test_indefinite_diffusion_stops_with_where_and_when():
 def test_a_non_finite_field_stops_the_run_and_says_where():
     slab = Slab.square(1.0, 8)
     sim = Simulation(ElectroSetup(slab=slab, stimuli=_s1(slab)))
-    sim.v.x.array[17] = np.nan
+    sim.states["v"].x.array[17] = np.nan
     summary = sim.run(1.0)
     stop = summary["stopped"]
     assert stop["kind"] == "non-finite" and stop["t_ms"] == pytest.approx(0.1)

@@ -173,7 +173,7 @@ def test_stretch_activated_current_settles_the_stretched_slab_at_its_closed_form
     print(f"G_s = {gs}, {scheme}: u = {sim.u.x.array.mean():.12f}, SAC balance {expected:.12f}")
     np.testing.assert_allclose(sim.lam.x.array, LAM, rtol=0, atol=1e-9)
     np.testing.assert_allclose(sim.u.x.array, expected, rtol=0, atol=1e-10)
-    np.testing.assert_allclose(sim.v.x.array, 1.0, atol=1e-12)
+    np.testing.assert_allclose(sim.states["v"].x.array, 1.0, atol=1e-12)
     sim.close()
 
 

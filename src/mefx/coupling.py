@@ -26,7 +26,7 @@ from mefx.diffusion import IndefiniteDiffusion
 from mefx.feedback import MechanicsSetup, make_feedback
 from mefx.geometry import Slab
 from mefx.io.gather import P1Gatherer
-from mefx.ionic import FentonKarma, ReactionStep
+from mefx.ionic import FentonKarma
 from mefx.mechanics import Mechanics, MechanicsDiverged
 from mefx.mef import FeedbackStep
 from mefx.monodomain import LinearSolver, Monodomain
@@ -38,7 +38,7 @@ class ElectroSetup:
     """Everything that defines a run; ``mechanics`` None is plain EP."""
 
     slab: Slab = Slab()
-    ionic: FentonKarma = FentonKarma()
+    ionic: object = FentonKarma()     # a cell model (mefx.cells): FentonKarma or an OdeModel
     diffusion: object = 1e-3          # D0 (isotropic, cm²/ms), a 2×2 tensor or a UFL expression
     dt: float = 0.1
     stimuli: tuple[Stimulus, ...] = ()
@@ -68,13 +68,14 @@ class Simulation:
         self.V = dolfinx.fem.functionspace(self.mesh, ("Lagrange", 1))
         self.coords = self.V.tabulate_dof_coordinates()[:, :2]
         m = setup.ionic
-        self.u = self._function("u", m.u_rest)
-        self.v = self._function("v", m.v_rest)
-        self.w = self._function("w", m.w_rest)
+        initial = m.initial_values
+        self.u = self._function("u", initial[m.potential])
+        self.states = {name: self._function(name, initial[name]) for name in m.state_names}
+        self._state_arrays = [f.x.array for f in self.states.values()]
         self._rhs = dolfinx.fem.Function(self.V)
         self.i_ext = np.zeros_like(self.u.x.array)
         self.i_extra = np.zeros_like(self.u.x.array)
-        self.reaction = ReactionStep(m)
+        self.reaction = m.reaction_step()
         self.stimulus = StimulusField(setup.stimuli, self.coords)
         self.gatherer = P1Gatherer(self.V)
         self.t = 0.0
@@ -129,7 +130,7 @@ class Simulation:
         return self.feedback.mech if self.feedback else None
 
     def output_functions(self, names) -> list:
-        known = {"u": self.u, "v": self.v, "w": self.w, "T_a": self.Ta, "lambda": self.lam}
+        known = {"u": self.u, **self.states, "T_a": self.Ta, "lambda": self.lam}
         if self.feedback is not None:
             known |= self.feedback.output
         missing = [n for n in names if n not in known]
@@ -159,8 +160,7 @@ class Simulation:
                 i_extra = self.i_extra
             else:
                 i_extra = self.i_ext
-            self.reaction(self.u.x.array, self.v.x.array, self.w.x.array, i_extra,
-                          dt, self._rhs.x.array)
+            self.reaction(self.u.x.array, self._state_arrays, i_extra, dt, self._rhs.x.array)
         with tm("ep_solve"):                          # Step 1, implicit diffusion with D^n
             self.monodomain.solve(self._rhs, self.u)
         self.n += 1
@@ -169,7 +169,7 @@ class Simulation:
             self.feedback.update(self.t, self.monodomain)
 
     def check_finite(self) -> None:
-        fields = (self.v, self.w, self.Ta, self.lam, self.u)   # local ODE fields first: they say where
+        fields = (*self.states.values(), self.Ta, self.lam, self.u)   # local ODE fields first: they say where
         owned = self.gatherer.n_owned
         # a NaN or inf anywhere makes the sum non-finite: one pass per field, then one reduction
         finite = all(np.isfinite(np.add.reduce(f.x.array[:owned])) for f in fields)

@@ -53,9 +53,20 @@ class FentonKarma:
             if f.name.startswith("tau") and not getattr(self, f.name) > 0:
                 raise ValueError(f"FentonKarma.{f.name} must be > 0, got {getattr(self, f.name)}")
 
+    potential = "u"
+    state_names = ("v", "w")
+
+    @property
+    def initial_values(self) -> dict[str, float]:
+        return {"u": self.u_rest, "v": self.v_rest, "w": self.w_rest}
+
+    def reaction_step(self) -> "ReactionStep":
+        return ReactionStep(self)
+
     @property
     def kernel_args(self) -> tuple[float, ...]:
-        return astuple(self)[:13]
+        names = [f.name for f in fields(self)]
+        return astuple(self)[: names.index("u_rest")]
 
     def with_(self, **changes) -> "FentonKarma":
         return replace(self, **changes)
@@ -103,7 +114,7 @@ def preset(name: str) -> FentonKarma:
         raise ValueError(f"unknown Fenton-Karma preset {name!r}; known: {', '.join(PRESETS)}") from None
 
 
-@numba.njit(cache=True, fastmath=False, nogil=True)
+@numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
 def _fk_step(u, v, w, i_extra, dt, prm, rhs):
     """One forward-Euler reaction step at every node.
 
@@ -153,8 +164,10 @@ class ReactionStep:
         one = np.zeros(1)
         _fk_step(one, one.copy(), one.copy(), one.copy(), 0.1, self._prm, one.copy())  # load/compile now
 
-    def __call__(self, u: np.ndarray, v: np.ndarray, w: np.ndarray, i_extra: np.ndarray,
-                 dt: float, rhs: np.ndarray) -> None:
+    def __call__(self, u: np.ndarray, states, i_extra: np.ndarray, dt: float,
+                 rhs: np.ndarray) -> None:
+        """rhs = u + Δt (i_extra − I_ion); ``states`` = [v, w], advanced in place."""
+        v, w = states
         _fk_step(u, v, w, i_extra, dt, self._prm, rhs)
 
     def ionic_current(self, u, v, w) -> np.ndarray:
@@ -176,7 +189,7 @@ def integrate_cell(model: FentonKarma, dt: float, t_end: float, stimulus=None):
     out[0] = u[0], v[0], w[0]
     for n in range(steps):
         i_ext[0] = stimulus(n * dt) if stimulus is not None else 0.0
-        step(u, v, w, i_ext, dt, rhs)
+        step(u, [v, w], i_ext, dt, rhs)
         u[0] = rhs[0]
         out[n + 1] = u[0], v[0], w[0]
     return np.arange(steps + 1) * dt, out[:, 0], out[:, 1], out[:, 2]

@@ -34,7 +34,7 @@ def mechanics_setup(sc: Scenario) -> MechanicsSetup | None:
 
 
 def electro_setup(sc: Scenario) -> ElectroSetup:
-    return ElectroSetup(slab=sc.mesh.slab(), ionic=sc.ionic.model(), diffusion=sc.diffusion.value(),
+    return ElectroSetup(slab=sc.mesh.slab(), ionic=sc.ionic.cell_model(), diffusion=sc.diffusion.value(),
                         dt=sc.time.dt, stimuli=sc.stimuli(), mass=sc.monodomain.mass,
                         solver=sc.monodomain.linear_solver(), mechanics=mechanics_setup(sc))
 
@@ -138,8 +138,8 @@ def _run(sim: Simulation, sc: Scenario, out: Path | None, setup_s: float, show_p
             out.mkdir(parents=True, exist_ok=True)
         comm.barrier()
         if sc.output.fields:
-            names = ("u", "v", "w") if sim.feedback is None else (
-                "u", "v", "w", "T_a", "lambda", "J", "p", "D_min_eigenvalue", "D_max_eigenvalue")
+            names = ("u", *sim.states) if sim.feedback is None else (
+                "u", *sim.states, "T_a", "lambda", "J", "p", "D_min_eigenvalue", "D_max_eigenvalue")
             name = "fields.bp" if resumed_from is None else f"fields-from-{resumed_from:g}ms.bp"
             observers.append(FieldWriter(out / name, names, sc.output.field_interval))
         if sc.output.snapshots:
@@ -165,7 +165,7 @@ def _run(sim: Simulation, sc: Scenario, out: Path | None, setup_s: float, show_p
 
     g = sim.gatherer
     deformed = sim.deformed_coords()
-    final = {f.name: g.gather(f.x.array) for f in (sim.u, sim.v, sim.w, sim.Ta, sim.lam)}
+    final = {f.name: g.gather(f.x.array) for f in (sim.u, *sim.states.values(), sim.Ta, sim.lam)}
     if want_cv and g.is_root:
         ref = planar_cv(g.coords, activation.map, slab.lx, slab.ly)
         phys = planar_cv(g.coords, activation.map, slab.lx, slab.ly, positions=deformed)

@@ -51,10 +51,35 @@ class TimeConfig(_Section):
 
 
 class IonicConfig(_Section):
-    """A named Fenton–Karma parameter set, with any of its fields overridden."""
+    """The cell model. Default: a named Fenton–Karma parameter set (``preset``, any field
+    changed in ``overrides``) on the hand-written kernel. Or ``model``: a gotranx ``.ode``
+    file (a path, relative to the scenario file, or a built-in name such as
+    ``fenton-karma``) compiled into one kernel, with ``potential`` the state that
+    diffuses, ``parameters`` replacing the file's values and ``rush_larsen`` the states
+    advanced by Rush–Larsen ("auto": those whose derivative is linear in themselves; []:
+    forward Euler for all)."""
 
     preset: Literal[tuple(ionic.PRESETS)] = "paper"
     overrides: dict[str, float] = Field(default_factory=dict)
+    model: str | None = None
+    potential: str = "V"
+    parameters: dict[str, float] = Field(default_factory=dict)
+    rush_larsen: Literal["auto"] | tuple[str, ...] = "auto"
+
+    @model_validator(mode="after")
+    def _one_kind(self):
+        if self.model is None:
+            return self
+        if self.overrides or "preset" in self.model_fields_set:
+            raise ValueError("give either model (a .ode file) or preset/overrides (Fenton-Karma), "
+                             "not both")
+        from mefx.cells.ode import CellModelError, OdeModel
+
+        try:
+            OdeModel.load(self.model, self.potential, self.parameters, self.rush_larsen)
+        except CellModelError as e:
+            raise ValueError(str(e)) from None
+        return self
 
     @field_validator("overrides")
     @classmethod
@@ -65,7 +90,11 @@ class IonicConfig(_Section):
             raise ValueError(f"unknown Fenton-Karma parameter(s) {bad}; allowed: {sorted(known)}")
         return v
 
-    def model(self) -> ionic.FentonKarma:
+    def cell_model(self):
+        if self.model is not None:
+            from mefx.cells.ode import OdeModel
+
+            return OdeModel.load(self.model, self.potential, self.parameters, self.rush_larsen)
         return ionic.preset(self.preset).with_(**self.overrides)
 
 
@@ -433,6 +462,9 @@ def load(path: str | Path) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path}: invalid TOML: {e}") from None
+    model = data.get("ionic", {}).get("model") if isinstance(data.get("ionic"), dict) else None
+    if isinstance(model, str) and (path.parent / model).is_file():
+        data["ionic"]["model"] = str((path.parent / model).resolve())
     return from_dict(data, str(path))
 
 

@@ -33,7 +33,7 @@ def fingerprint(scenario_json: dict) -> str:
 
 
 def _arrays(sim) -> dict:
-    a = {name: f.x.array for name, f in (("u", sim.u), ("v", sim.v), ("w", sim.w),
+    a = {name: f.x.array for name, f in (("u", sim.u), *sim.states.items(),
                                          ("T_a", sim.Ta), ("lambda", sim.lam))}
     a["ep_corrections"] = sim.monodomain._corrections
     a["ep_corrections_known"] = sim.monodomain._known

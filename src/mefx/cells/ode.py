@@ -1,0 +1,296 @@
+"""Cell models from gotranx ``.ode`` files, compiled once into one fused reaction kernel.
+
+The kernel advances every node of the nodal arrays by one step of the explicit part of
+SPEC §5 Step 1, from the values at t^n:
+
+- the membrane potential V:  rhs = V + Δt (dV/dt(V, y) + i_extra)   (forward Euler; the
+  diffusion solve then takes rhs to V^{n+1});
+- a gating variable y (dy/dt linear in y: ∂f/∂y does not depend on y):  Rush–Larsen,
+  y ← y + f/g (e^{g Δt} − 1), g = ∂f/∂y, exact for frozen coefficients (forward Euler
+  where |g| < 1e-8, its limit);
+- every other state: forward Euler.
+
+Which states are gates is found from the model (``rush_larsen="auto"``) or given by name;
+``rush_larsen=()`` is forward Euler throughout. gotranx parses the file and writes the
+scheme's update expressions (``gotranx.schemes.hybrid_rush_larsen``); mefx prints them as
+scalar code inside one numba loop over the nodes. The generated module is cached on disk
+by a hash of the model text and the options (and numba caches its machine code beside it),
+so a second run neither parses nor compiles.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import json
+import os
+import sys
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+MODELS = Path(__file__).parent / "models"
+GENERATOR_VERSION = "2"
+
+
+class CellModelError(ValueError):
+    """A model file that cannot be used: the message names the file and what is wrong."""
+
+
+def builtin_models() -> dict[str, Path]:
+    return {p.stem.replace("_", "-"): p for p in sorted(MODELS.glob("*.ode"))}
+
+
+def resolve(model: str | Path) -> Path:
+    """A built-in model name (``fenton-karma``) or a path to an ``.ode`` file."""
+    known = builtin_models()
+    if str(model) in known:
+        return known[str(model)]
+    path = Path(model)
+    if not path.is_file():
+        raise CellModelError(f"cell model {str(model)!r}: no such file, and not a built-in "
+                             f"model ({', '.join(known)})")
+    return path
+
+
+def cache_dir() -> Path:
+    root = os.environ.get("MEFX_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "mefx")
+    return Path(root) / "cells"
+
+
+@dataclass(frozen=True)
+class OdeModel:
+    """A cell model read from a gotranx ``.ode`` file.
+
+    ``potential``: the state that is the membrane potential (it diffuses);
+    ``parameters``: values replacing the file's (by name); ``rush_larsen``: ``"auto"``
+    (the states whose derivative is linear in themselves), or the names of the states to
+    advance by Rush–Larsen (``()``: forward Euler for all).
+    """
+
+    source: str
+    potential: str = "V"
+    parameters: tuple[tuple[str, float], ...] = ()
+    rush_larsen: str | tuple[str, ...] = "auto"
+
+    @classmethod
+    def load(cls, model: str | Path, potential: str = "V", parameters: dict | None = None,
+             rush_larsen: str | tuple[str, ...] = "auto") -> "OdeModel":
+        path = resolve(model)
+        m = cls(str(path), potential, tuple(sorted((parameters or {}).items())),
+                rush_larsen if isinstance(rush_larsen, str) else tuple(rush_larsen))
+        m.kernel  # noqa: B018  (parse, check and compile now: errors before any run)
+        return m
+
+    # -- the model as the simulation sees it --------------------------------------
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """The states other than the potential, in kernel order."""
+        return self.kernel.others
+
+    @property
+    def initial_values(self) -> dict[str, float]:
+        return dict(self.kernel.initial)
+
+    @property
+    def u_rest(self) -> float:
+        return self.kernel.initial[self.potential]
+
+    def reaction_step(self) -> "OdeReactionStep":
+        return OdeReactionStep(self.kernel, self.parameter_values)
+
+    @property
+    def parameter_values(self) -> np.ndarray:
+        k = self.kernel
+        values = dict(k.default_parameters)
+        values.update(dict(self.parameters))
+        return np.array([values[name] for name in k.parameter_names], dtype=float)
+
+    @cached_property
+    def kernel(self) -> "CompiledKernel":
+        return compile_model(Path(self.source), self.potential, self.rush_larsen,
+                             tuple(name for name, _ in self.parameters))
+
+
+@dataclass(frozen=True)
+class CompiledKernel:
+    step: object
+    potential: str
+    others: tuple[str, ...]
+    parameter_names: tuple[str, ...]
+    default_parameters: tuple[tuple[str, float], ...]
+    initial: tuple[tuple[str, float], ...]
+    rush_larsen: tuple[str, ...]
+    module_path: str
+
+    def __post_init__(self):
+        object.__setattr__(self, "initial", dict(self.initial))
+
+
+class OdeReactionStep:
+    """rhs = V + Δt (dV/dt + i_extra); the other states advanced in place."""
+
+    def __init__(self, kernel: CompiledKernel, parameters: np.ndarray):
+        self.kernel, self.parameters = kernel, parameters
+
+    def __call__(self, u: np.ndarray, states: list[np.ndarray], i_extra: np.ndarray,
+                 dt: float, rhs: np.ndarray) -> None:
+        self.kernel.step(u, *states, i_extra, dt, self.parameters, rhs)
+
+
+# -- generation -------------------------------------------------------------------------
+
+def _quiet_gotranx():
+    """gotranx logs through structlog to stdout at INFO: keep stdout for our own output
+    (``--json``) and pass on only its warnings, to stderr."""
+    import logging
+
+    import gotranx
+    import structlog
+
+    structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.WARNING),
+                        logger_factory=structlog.PrintLoggerFactory(sys.stderr))
+    return gotranx
+
+
+def _parse(path: Path):
+    gotranx = _quiet_gotranx()
+    try:
+        return gotranx.load_ode(path)
+    except Exception as e:                    # lark's and gotranx's own errors, many kinds
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise CellModelError(f"cell model {path}: cannot be parsed: {first}") from None
+
+
+def _dependencies(ode) -> dict:
+    """For every symbol, the set of states it depends on (through intermediates)."""
+    deps = {s.symbol: {s.name} for s in ode.states}
+    for a in ode.sorted_assignments():
+        deps[a.symbol] = set().union(*(deps.get(f, set()) for f in a.expr.free_symbols))
+    return deps
+
+
+def gates(ode) -> tuple[str, ...]:
+    """States y whose dy/dt is linear in y and depends on it (∂f/∂y free of y, not 0)."""
+    from gotranx import schemes
+
+    deps = _dependencies(ode)
+    out = []
+    for name, g in schemes.diagonal_jacobian(ode).items():
+        if g == 0:
+            continue
+        if not any(name in deps.get(f, set()) for f in g.free_symbols):
+            out.append(name)
+    return tuple(sorted(out))
+
+
+def _printer():
+    from sympy.printing.pycode import PythonCodePrinter
+
+    class Scalar(PythonCodePrinter):
+        """Scalar Python for numba: math functions, ternaries for Piecewise."""
+
+        def _print_Float(self, flt):
+            return repr(float(flt))
+
+    return Scalar({"fully_qualified_modules": True, "standard": "python3"})
+
+
+def _generate(ode, potential: str, rush_larsen: tuple[str, ...]) -> tuple[str, tuple, tuple]:
+    import sympy
+    from gotranx import schemes
+
+    printer = _printer()
+    lines: list[str] = []
+
+    def emit(lhs, rhs, use_variable_prefix=False):
+        return f"{printer.doprint(lhs)} = {printer.doprint(rhs)}"
+
+    dt = sympy.Symbol("dt")
+    eqs = schemes.hybrid_rush_larsen(ode, dt, name="_new", printer=emit,
+                                     stiff_states=list(rush_larsen))
+    order = [d.state.name for d in ode.sorted_state_derivatives()]   # index of _new[k]
+    states = [s.name for s in ode.states]
+    others = tuple(s for s in states if s != potential)
+    params = tuple(p.name for p in ode.parameters)
+    for k, name in enumerate(order):
+        eqs = [e.replace(f"_new[{k}] =", f"_new_{name} =") for e in eqs]
+    lines += [f"    {p} = parameters[{i}]" for i, p in enumerate(params)]
+    lines += [f"    for _i in range({_arg(potential)}.shape[0]):"]
+    lines += [f"        {s} = {_arg(s)}[_i]" for s in states]
+    lines += [f"        {e}" for e in eqs]
+    lines += [f"        rhs[_i] = _new_{potential} + dt * i_extra[_i]"]
+    lines += [f"        {_arg(s)}[_i] = _new_{s}" for s in others]
+    signature = ", ".join([_arg(potential), *map(_arg, others), "i_extra", "dt", "parameters", "rhs"])
+    source = "\n".join([
+        '"""Generated by mefx.cells.ode from a gotranx model; do not edit."""',
+        "import math", "import numba", "", "",
+        '@numba.njit(cache=True, nogil=True, error_model="numpy")',
+        f"def step({signature}):", *lines, ""])
+    return source, others, params
+
+
+def _arg(state: str) -> str:
+    return f"_s_{state}"
+
+
+_LOADED: dict[str, CompiledKernel] = {}
+
+
+def compile_model(path: Path, potential: str, rush_larsen, overridden: tuple[str, ...] = ()
+                  ) -> CompiledKernel:
+    text = path.read_text()
+    key = hashlib.sha256("\0".join([GENERATOR_VERSION, text, potential, repr(rush_larsen)])
+                         .encode()).hexdigest()[:20]
+    kernel = _LOADED.get(key)
+    if kernel is not None:
+        _check_parameters(path, kernel.parameter_names, overridden)
+        return kernel
+    folder = cache_dir()
+    module_path = folder / f"cell_{key}.py"
+    meta_path = folder / f"cell_{key}.json"
+    if module_path.exists() and meta_path.exists():
+        meta = json.loads(meta_path.read_text())
+    else:
+        ode = _parse(path)
+        states = [s.name for s in ode.states]
+        if potential not in states:
+            raise CellModelError(f"cell model {path}: no state {potential!r} to be the membrane "
+                                 f"potential; its states: {', '.join(states)}")
+        rl = gates(ode) if rush_larsen == "auto" else tuple(rush_larsen)
+        unknown = [s for s in rl if s not in states]
+        if unknown:
+            raise CellModelError(f"cell model {path}: rush_larsen names unknown state(s) "
+                                 f"{unknown}; its states: {', '.join(states)}")
+        source, others, params = _generate(ode, potential, tuple(s for s in rl if s != potential))
+        meta = {"others": others, "parameters": params,
+                "defaults": tuple((p.name, float(p.value)) for p in ode.parameters),
+                "initial": tuple((s.name, float(s.value)) for s in ode.states),
+                "rush_larsen": tuple(s for s in rl if s != potential)}
+        folder.mkdir(parents=True, exist_ok=True)
+        tmp = module_path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(source)
+        os.replace(tmp, module_path)
+        tmp = meta_path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(meta))
+        os.replace(tmp, meta_path)
+    _check_parameters(path, meta["parameters"], overridden)
+    spec = importlib.util.spec_from_file_location(f"mefx_cell_{key}", module_path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    kernel = _LOADED[key] = CompiledKernel(
+        module.step, potential, tuple(meta["others"]), tuple(meta["parameters"]),
+        tuple(map(tuple, meta["defaults"])), tuple(map(tuple, meta["initial"])),
+        tuple(meta["rush_larsen"]), str(module_path))
+    return kernel
+
+
+def _check_parameters(path: Path, known, overridden) -> None:
+    unknown = [p for p in overridden if p not in known]
+    if unknown:
+        raise CellModelError(f"cell model {path}: unknown parameter(s) {unknown}; it has "
+                             f"{', '.join(known)}")

@@ -1,0 +1,135 @@
+"""Cell models from gotranx ``.ode`` files: the generated kernel against the hand-written
+Fenton–Karma kernel, the Rush–Larsen scheme against scipy, the cache, and bad input."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from typer.testing import CliRunner
+
+from mefx import ionic, runner, scenario
+from mefx.analysis.apd import action_potential_durations
+from mefx.cells import CellModelError, OdeModel, integrate
+from mefx.cli import app
+from test_ionic import reference_rhs, stim
+
+FK_ODE = "fenton-karma"
+
+
+def fk(**kw) -> OdeModel:
+    return OdeModel.load(FK_ODE, potential="u", **kw)
+
+
+def random_states(n=20000, seed=0):
+    rng = np.random.default_rng(seed)
+    return (rng.uniform(-0.1, 1.1, n), rng.uniform(0, 1, n), rng.uniform(0, 1, n),
+            rng.uniform(0, 0.5, n))
+
+
+def test_the_gates_of_fenton_karma_are_found_from_the_equations():
+    """v and w obey dy/dt = a(u) − b(u) y: linear in themselves; u is not."""
+    assert fk().kernel.rush_larsen == ("v", "w")
+    assert fk(rush_larsen=()).kernel.rush_larsen == ()
+    assert fk().state_names == ("v", "w") and fk().initial_values == {"u": 0.0, "v": 1.0, "w": 1.0}
+
+
+@pytest.mark.parametrize("overrides", [{}, {"tau_o": 9.5, "u_c": 0.12}])
+def test_generated_forward_euler_kernel_equals_the_hand_written_one(overrides):
+    """The shipped fenton_karma.ode, forward Euler for every state, is the same step as
+    mefx.ionic's fused kernel (itself checked against SPEC §2 in test_ionic): equal to
+    round-off on states all over the phase space, with parameters overridden alike."""
+    u, v, w, i_extra = random_states()
+    generated = fk(rush_larsen=(), parameters=overrides).reaction_step()
+    hand = ionic.FentonKarma().with_(**overrides).reaction_step()
+    out = []
+    for step in (generated, hand):
+        s, rhs = [v.copy(), w.copy()], np.empty_like(u)
+        step(u, s, i_extra, 0.1, rhs)
+        out.append((rhs, *s))
+    for a, b, name in zip(*out, ("rhs", "v", "w")):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-15, err_msg=name)
+
+
+def strip_scenario(ionic_section: dict) -> scenario.Scenario:
+    h = 0.062
+    return scenario.from_dict({
+        "mesh": {"length": 3.1, "height": 2 * h, "n": 50, "ny": 2},
+        "time": {"dt": 0.1, "duration": 100.0}, "ionic": ionic_section,
+        "stimulus": [{"region": "strip", "cells": 3}], "output": {"fields": False}})
+
+
+def test_a_tissue_run_with_the_generated_kernel_is_the_hand_kernels_run():
+    generated = runner.run(strip_scenario({"model": FK_ODE, "potential": "u", "rush_larsen": []}),
+                           None, show_progress=False, stop_when_cv_measured=True)
+    hand = runner.run(strip_scenario({}), None, show_progress=False, stop_when_cv_measured=True)
+    assert generated["scenario"]["ionic"]["model"] == FK_ODE
+    assert generated["cv_m_per_s"] == pytest.approx(hand["cv_m_per_s"], rel=1e-12)
+
+
+@pytest.fixture(scope="module")
+def reference_ap():
+    t = np.linspace(0, 400, 40001)
+    sol = solve_ivp(reference_rhs, (0, 400), [0, 1, 1], args=(stim,), method="LSODA",
+                    t_eval=t, max_step=0.01, rtol=1e-10, atol=1e-12)
+    assert sol.success
+    return action_potential_durations(sol.t, sol.y[0], 0.1)[0]
+
+
+def test_rush_larsen_converges_at_first_order_to_solve_ivp(reference_ap):
+    """Rush–Larsen for v, w and forward Euler for u is a first-order scheme: the APD error
+    against LSODA (rtol 1e-10) halves with Δt. Measured errors at Δt 0.1, 0.05, 0.025 and
+    their ratios are printed; the ratio must be 2 ± 0.5."""
+    errors = []
+    for dt in (0.1, 0.05, 0.025):
+        t, y = integrate(fk(), dt, 400.0, stim)
+        errors.append(abs(action_potential_durations(t, y["u"], 0.1)[0] - reference_ap))
+    ratios = np.array(errors[:-1]) / np.array(errors[1:])
+    print(f"APD errors {errors} ms, ratios {ratios}")
+    assert np.all(np.abs(ratios - 2.0) < 0.5)
+
+
+def test_a_second_process_loads_the_cached_kernel_without_gotranx(tmp_path):
+    env = {**os.environ, "MEFX_CACHE": str(tmp_path)}
+    code = ("import sys, time, mefx; from mefx.cells import OdeModel; t = time.perf_counter(); "
+            "m = OdeModel.load('fenton-karma', potential='u'); "
+            "print(int('gotranx' in sys.modules), time.perf_counter() - t)")
+    runs = [subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+            for _ in range(2)]
+    for r in runs:
+        assert r.returncode == 0, r.stderr
+    (first, t_first), (second, t_second) = [r.stdout.split() for r in runs]
+    print(f"load: first {float(t_first):.2f} s (parse + generate), second {float(t_second):.2f} s")
+    assert first == "1" and second == "0"
+    assert runs[0].stdout.count("\n") == 1, "gotranx's log must not reach stdout"
+    assert len(list(tmp_path.glob("cells/cell_*.py"))) == 1
+
+
+BAD_MODELS = {
+    "no such file": ('model = "nope.ode"', "no such file, and not a built-in model"),
+    "unparsable": ('model = "BAD"', "cannot be parsed"),
+    "no potential": ('model = "fenton-karma"\npotential = "V"', "no state 'V' to be the membrane potential"),
+    "unknown parameter": ('model = "fenton-karma"\npotential = "u"\nparameters = { tau_q = 1.0 }',
+                          "unknown parameter(s) ['tau_q']"),
+    "unknown gate": ('model = "fenton-karma"\npotential = "u"\nrush_larsen = ["h"]',
+                     "rush_larsen names unknown state(s) ['h']"),
+    "both kinds": ('model = "fenton-karma"\npotential = "u"\npreset = "paper"', "not both"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_MODELS))
+def test_a_bad_cell_model_is_one_line_naming_the_field_and_nothing_is_written(tmp_path, case):
+    text, message = BAD_MODELS[case]
+    (tmp_path / "BAD").write_text("states(x = 1)\nthis is not an ode file (\n")
+    path = tmp_path / "s.toml"
+    path.write_text(f"[ionic]\n{text}\n[[stimulus]]\nregion = \"strip\"\n")
+    out = tmp_path / "out"
+    r = CliRunner().invoke(app, ["run", str(path), "--out", str(out)])
+    assert r.exit_code == 2, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"mefx: error: {path}: ionic: "), lines
+    assert message in lines[0], lines[0]
+    assert not out.exists()
