@@ -49,10 +49,10 @@ def main() -> None:
     for _ in range(a.repeats):
         for name, step in kernels.items():
             u, s = u0.copy(), [v0.copy(), w0.copy()]
-            step(u, s, i_extra, 0.1, rhs)                 # warm
+            step(u, s, i_extra, 0.0, 0.1, rhs)            # warm
             t = time.perf_counter()
             for _ in range(a.calls):
-                step(u, s, i_extra, 0.1, rhs)
+                step(u, s, i_extra, 0.0, 0.1, rhs)
             times[name].append((time.perf_counter() - t) / a.calls * 1e6)
     med = {name: statistics.median(ts) for name, ts in times.items()}
     hand = med["hand (mefx.ionic)"]

@@ -48,7 +48,7 @@ def test_generated_forward_euler_kernel_equals_the_hand_written_one(overrides):
     out = []
     for step in (generated, hand):
         s, rhs = [v.copy(), w.copy()], np.empty_like(u)
-        step(u, s, i_extra, 0.1, rhs)
+        step(u, s, i_extra, 0.0, 0.1, rhs)
         out.append((rhs, *s))
     for a, b, name in zip(*out, ("rhs", "v", "w")):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-15, err_msg=name)
@@ -133,3 +133,103 @@ def test_a_bad_cell_model_is_one_line_naming_the_field_and_nothing_is_written(tm
     assert len(lines) == 1 and lines[0].startswith(f"mefx: error: {path}: ionic: "), lines
     assert message in lines[0], lines[0]
     assert not out.exists()
+
+
+TP06 = "tentusscher-panfilov-2006-epi"
+
+
+def first_beat(t, V, v_rest=-85.23):
+    """Peak and the time V falls back through 90 % repolarisation (interpolated)."""
+    peak = int(np.argmax(V))
+    v90 = V[peak] - 0.9 * (V[peak] - v_rest)
+    k = peak + int(np.argmax(V[peak:] < v90))
+    return V[peak], t[k - 1] + (t[k] - t[k - 1]) * (V[k - 1] - v90) / (V[k - 1] - V[k])
+
+
+@pytest.fixture(scope="module")
+def tp06_reference():
+    """The shipped TP06 file through gotranx's own numpy right-hand side (a code path
+    independent of mefx's kernel generator) and LSODA at rtol 1e-10; stimulus 52 pA/pF
+    for 1 ms, as mefx applies it (added to dV/dt)."""
+    import gotranx
+    from gotranx.codegen import PythonCodeGenerator
+    from gotranx.codegen.python import Format
+
+    from mefx.cells.ode import resolve
+
+    cg = PythonCodeGenerator(gotranx.load_ode(resolve(TP06)), format=Format.none)
+    ns: dict = {}
+    exec("\n".join(["import math", "import numpy", cg.parameter_index(), cg.state_index(),
+                    cg.initial_parameter_values(), cg.initial_state_values(), cg.rhs()]), ns)
+    p, y0, iv = ns["init_parameter_values"](), ns["init_state_values"](), ns["state_index"]("V")
+
+    def f(t, y, amp):
+        d = ns["rhs"](t, y, p)
+        d[iv] += amp
+        return d
+
+    a = solve_ivp(f, (0, 1), y0, args=(52.0,), method="LSODA", rtol=1e-10, atol=1e-10, max_step=0.01)
+    b = solve_ivp(f, (1, 500), a.y[:, -1], args=(0.0,), method="LSODA", rtol=1e-10, atol=1e-10,
+                  dense_output=True, max_step=0.5)
+    assert a.success and b.success
+    t = np.arange(1.0, 500.0, 0.001)
+    return first_beat(t, b.sol(t)[iv])
+
+
+def test_tp06_converges_at_first_order_to_solve_ivp(tp06_reference):
+    """One beat of the shipped ten Tusscher–Panfilov 2006 epicardial model with the
+    compiled kernel (Rush–Larsen for its 13 gates, forward Euler for V and the
+    concentrations) against LSODA on the same equations. Measured: peak 39.31, 38.22,
+    37.71 mV against 37.21 at Δt 0.02, 0.01, 0.005 ms; the 90 % repolarisation time
+    converges likewise (≈ 291.07 ms). Errors halve with Δt (2 ± 0.5)."""
+    model = OdeModel.load(TP06)
+    assert set(model.kernel.rush_larsen) == {"m", "h", "j", "d", "f", "f2", "fCass", "r", "s",
+                                             "Xr1", "Xr2", "Xs", "R_prime"}
+    peak_ref, t90_ref = tp06_reference
+    errors = []
+    for dt in (0.02, 0.01, 0.005):
+        t, y = integrate(model, dt, 500.0, lambda t: 52.0 if t < 1.0 else 0.0)
+        peak, t90 = first_beat(t, y["V"])
+        errors.append((abs(peak - peak_ref), abs(t90 - t90_ref)))
+    errors = np.array(errors)
+    ratios = errors[:-1] / errors[1:]
+    print(f"TP06 reference peak {peak_ref:.3f} mV, t90 {t90_ref:.3f} ms; errors {errors.tolist()}, "
+          f"ratios {ratios.tolist()}")
+    assert np.all(np.abs(ratios - 2.0) < 0.5)
+    assert errors[-1, 0] < 1.0 and errors[-1, 1] < 0.1
+
+
+def test_tp06_carries_a_planar_wave_in_tissue(tmp_path):
+    """Smoke test of a physical-units model in tissue: D = σ/(χ C_m) (0.1334 S/m, 1400 /cm,
+    1 µF/cm² → 9.53e-4 cm²/ms), the Niederer stimulus 50 000 µA/cm³ /(χ C_m) = 35.7 µA/µF,
+    activation at 0 mV. It propagates, every fit node activates, and the states are
+    reported by the model's own names."""
+    path = tmp_path / "tp06.toml"
+    path.write_text('''
+[mesh]
+length = 1.0
+height = 0.04
+n = 50
+ny = 2
+[time]
+dt = 0.02
+duration = 40.0
+[ionic]
+model = "tentusscher-panfilov-2006-epi"
+[diffusion]
+d0 = 9.53e-4
+[[stimulus]]
+region = "strip"
+cells = 5
+amplitude = 35.7
+[analysis]
+activation_threshold = 0.0
+apd_threshold = -70.0
+''')
+    r = CliRunner().invoke(app, ["run", str(path), "--out", str(tmp_path / "out"), "--json"])
+    assert r.exit_code == 0, r.output
+    summary = json.loads(r.stdout)
+    print(f"TP06 planar CV at h = 0.2 mm, dt = 0.02 ms: {summary['cv_m_per_s']:.3f} m/s")
+    assert summary["propagated"] and 0.3 < summary["cv_m_per_s"] < 1.0
+    final = np.load(tmp_path / "out" / "final.npz")
+    assert {"u", "Ca_i", "K_i", "m", "h", "j"} <= set(final.files)

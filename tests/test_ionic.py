@@ -61,7 +61,7 @@ def test_kernel_currents_match_reference():
     dt, i_ext = 0.1, rng.uniform(0, 2, 5000)
     rhs = np.empty_like(u)
     v1, w1 = v.copy(), w.copy()
-    step(u, [v1, w1], i_ext, dt, rhs)
+    step(u, [v1, w1], i_ext, 0.0, dt, rhs)
     ref = np.array([reference_rhs(0, (a, b, c), lambda t: 0.0) for a, b, c in zip(u, v, w)])
     np.testing.assert_allclose(rhs, u + dt * (ref[:, 0] + i_ext), rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(v1, v + dt * ref[:, 1], rtol=1e-12, atol=1e-14)

@@ -160,7 +160,8 @@ class Simulation:
                 i_extra = self.i_extra
             else:
                 i_extra = self.i_ext
-            self.reaction(self.u.x.array, self._state_arrays, i_extra, dt, self._rhs.x.array)
+            self.reaction(self.u.x.array, self._state_arrays, i_extra, self.t, dt,
+                          self._rhs.x.array)
         with tm("ep_solve"):                          # Step 1, implicit diffusion with D^n
             self.monodomain.solve(self._rhs, self.u)
         self.n += 1

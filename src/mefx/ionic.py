@@ -164,9 +164,10 @@ class ReactionStep:
         one = np.zeros(1)
         _fk_step(one, one.copy(), one.copy(), one.copy(), 0.1, self._prm, one.copy())  # load/compile now
 
-    def __call__(self, u: np.ndarray, states, i_extra: np.ndarray, dt: float,
+    def __call__(self, u: np.ndarray, states, i_extra: np.ndarray, t: float, dt: float,
                  rhs: np.ndarray) -> None:
-        """rhs = u + Δt (i_extra − I_ion); ``states`` = [v, w], advanced in place."""
+        """rhs = u + Δt (i_extra − I_ion); ``states`` = [v, w], advanced in place (the
+        model does not depend on t)."""
         v, w = states
         _fk_step(u, v, w, i_extra, dt, self._prm, rhs)
 
@@ -189,7 +190,7 @@ def integrate_cell(model: FentonKarma, dt: float, t_end: float, stimulus=None):
     out[0] = u[0], v[0], w[0]
     for n in range(steps):
         i_ext[0] = stimulus(n * dt) if stimulus is not None else 0.0
-        step(u, [v, w], i_ext, dt, rhs)
+        step(u, [v, w], i_ext, n * dt, dt, rhs)
         u[0] = rhs[0]
         out[n + 1] = u[0], v[0], w[0]
     return np.arange(steps + 1) * dt, out[:, 0], out[:, 1], out[:, 2]

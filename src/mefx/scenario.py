@@ -217,14 +217,16 @@ class OutputConfig(_Section):
 
 
 class AnalysisConfig(_Section):
-    """What a run measures. ``spiral_tips``: track the tips (u = 0.5, ∂u/∂t = 0, SPEC §8)
+    """What a run measures. Thresholds are in the cell model's potential: 0.5 and 0.1 of
+    the nondimensional Fenton–Karma u by default; for a model in mV say so (e.g. 0.0 for
+    activation, as the Niederer benchmark does). ``spiral_tips``: track the tips (u = 0.5, ∂u/∂t = 0, SPEC §8)
     every ``tips_every`` steps from ``tips_from_ms`` on (tips.csv, tips.png).
     ``wavelength_at_ms``: the AP wavelength (u > ``wavelength_threshold`` on the centre
     line, SPEC §8) at that time, deformed and reference."""
 
-    activation_threshold: float = Field(0.5, gt=0, lt=1)
+    activation_threshold: float = 0.5
     probe: tuple[float, float] | None = None
-    apd_threshold: float = Field(0.1, gt=0, lt=1)
+    apd_threshold: float = 0.1
     planar_cv: bool = True
     spiral_tips: bool = False
     tips_every: int = Field(10, ge=1)

@@ -4,8 +4,9 @@ A cell model, to the simulation, is:
 
 - ``potential`` states: the membrane potential (the one that diffuses) and
   ``state_names``, the others, with ``initial_values`` (name → value) and ``u_rest``;
-- ``reaction_step()``: a callable ``(u, [states...], i_extra, dt, rhs)`` that writes
-  rhs = u + Δt (du/dt + i_extra) and advances the other states in place, at every node.
+- ``reaction_step()``: a callable ``(u, [states...], i_extra, t, dt, rhs)`` that writes
+  rhs = u + Δt (du/dt + i_extra) and advances the other states in place, at every node,
+  from the values at time t.
 
 :class:`mefx.ionic.FentonKarma` (the paper's model, a hand-written kernel) and
 :class:`mefx.cells.ode.OdeModel` (any gotranx ``.ode`` file, compiled) are the two kinds.
@@ -31,7 +32,7 @@ def integrate(model, dt: float, t_end: float, stimulus=None) -> tuple[np.ndarray
     out[0] = [u[0], *(s[0] for s in states)]
     for n in range(steps):
         i_ext[0] = stimulus(n * dt) if stimulus is not None else 0.0
-        step(u, states, i_ext, dt, rhs)
+        step(u, states, i_ext, n * dt, dt, rhs)
         u[0] = rhs[0]
         out[n + 1] = [u[0], *(s[0] for s in states)]
     names = (model.potential, *model.state_names)
