@@ -34,7 +34,7 @@ def mechanics_setup(sc: Scenario) -> MechanicsSetup | None:
 
 
 def electro_setup(sc: Scenario) -> ElectroSetup:
-    return ElectroSetup(slab=sc.mesh.slab(), ionic=sc.ionic.cell_model(), diffusion=sc.diffusion.value(),
+    return ElectroSetup(slab=sc.mesh.slab(), ionic=sc.ionic.cell_model(), diffusion=sc.diffusion_value(),
                         dt=sc.time.dt, stimuli=sc.stimuli(), mass=sc.monodomain.mass,
                         solver=sc.monodomain.linear_solver(), mechanics=mechanics_setup(sc))
 

@@ -14,7 +14,7 @@ from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from mefx import ionic
+from mefx import ionic, tissue
 from mefx import loading as ld
 from mefx.diffusion import D2_RULES, PULLBACKS, StressAssistedDiffusion
 from mefx.geometry import DIAGONALS, Slab
@@ -120,6 +120,64 @@ class DiffusionConfig(_Section):
         return [list(r) for r in self.tensor] if self.tensor is not None else self.d0
 
 
+class TissueConfig(_Section):
+    """Tissue in physical units (see :mod:`mefx.tissue`): ``chi`` and ``cm``, and either the
+    monodomain ``sigma_l``, ``sigma_t`` or the pairs ``sigma_il``/``sigma_el`` and
+    ``sigma_it``/``sigma_et`` (harmonic mean per direction); each a string with its unit
+    ("0.17 S/m", "1400 /cm", "1 uF/cm^2"). ``fibre``: the fibre direction. It replaces
+    [diffusion]: D = σ/(χ C_m), and a stimulus ``amplitude`` may then be a current per
+    volume ("50000 uA/cm^3")."""
+
+    chi: str = "1400 /cm"
+    cm: str = "1 uF/cm^2"
+    sigma_l: str | None = None
+    sigma_t: str | None = None
+    sigma_il: str | None = None
+    sigma_el: str | None = None
+    sigma_it: str | None = None
+    sigma_et: str | None = None
+    fibre: tuple[float, float] = (1.0, 0.0)
+
+    @field_validator("chi", "cm", "sigma_l", "sigma_t", "sigma_il", "sigma_el", "sigma_it",
+                     "sigma_et", mode="before")
+    @classmethod
+    def _has_unit(cls, v, info):
+        if v is None:
+            return v
+        kind = info.field_name if info.field_name in ("chi", "cm") else "sigma"
+        try:
+            tissue.quantity(v, kind)
+        except tissue.UnitError as e:
+            raise ValueError(str(e)) from None
+        return v
+
+    @model_validator(mode="after")
+    def _one_way(self):
+        mono = (self.sigma_l, self.sigma_t)
+        pairs = (self.sigma_il, self.sigma_el, self.sigma_it, self.sigma_et)
+        if any(v is not None for v in mono) and any(v is not None for v in pairs):
+            raise ValueError("give sigma_l/sigma_t or the intra/extracellular pairs, not both")
+        if any(v is not None for v in pairs) and not all(v is not None for v in pairs):
+            raise ValueError("the pairs need all of sigma_il, sigma_el, sigma_it, sigma_et")
+        if any(v is not None for v in mono) and not all(v is not None for v in mono):
+            raise ValueError("give both sigma_l and sigma_t")
+        if not any(v is not None for v in (*mono, *pairs)):
+            raise ValueError("give the conductivities: sigma_l and sigma_t, or sigma_il, "
+                             "sigma_el, sigma_it, sigma_et")
+        if not (self.fibre[0] ** 2 + self.fibre[1] ** 2) > 0:
+            raise ValueError("fibre must not be zero")
+        return self
+
+    def build(self) -> tissue.Tissue:
+        q = tissue.quantity
+        if self.sigma_l is not None:
+            sl, st = q(self.sigma_l, "sigma"), q(self.sigma_t, "sigma")
+        else:
+            sl = tissue.harmonic(q(self.sigma_il, "sigma"), q(self.sigma_el, "sigma"))
+            st = tissue.harmonic(q(self.sigma_it, "sigma"), q(self.sigma_et, "sigma"))
+        return tissue.Tissue(q(self.chi, "chi"), q(self.cm, "cm"), sl, st, tuple(self.fibre))
+
+
 class MonodomainConfig(_Section):
     """The EP solve: ``mass`` consistent | lumped; ``solver`` cg | lu (MUMPS); CG's
     ``rtol`` and ``preconditioner`` jacobi | icc (see :class:`mefx.monodomain.LinearSolver`)."""
@@ -134,9 +192,12 @@ class MonodomainConfig(_Section):
 
 
 class _StimulusBase(_Section):
+    """``amplitude``: added to du/dt (the model's potential per ms), or with [tissue] a
+    current per volume with its unit ("50000 uA/cm^3", divided by χ C_m)."""
+
     start: NonNegFloat = 0.0
     duration: PositiveFloat = 2.0
-    amplitude: NonNegFloat = 2.0
+    amplitude: NonNegFloat | str = 2.0
     period: PositiveFloat | None = None
     count: int = Field(1, ge=1)
 
@@ -146,8 +207,23 @@ class _StimulusBase(_Section):
             raise ValueError("a pacing train (count > 1) needs period >= duration")
         return self
 
-    def build(self, slab: Slab) -> stim.Stimulus:
-        return stim.Stimulus(self.region_for(slab), self.start, self.duration, self.amplitude,
+    @field_validator("amplitude")
+    @classmethod
+    def _amplitude_unit(cls, v):
+        if isinstance(v, str):
+            try:
+                tissue.quantity(v, "stimulus")
+            except tissue.UnitError as e:
+                raise ValueError(str(e)) from None
+        return v
+
+    def rate(self, t: tissue.Tissue | None) -> float:
+        if not isinstance(self.amplitude, str):
+            return float(self.amplitude)
+        return t.stimulus_rate(tissue.quantity(self.amplitude, "stimulus"))
+
+    def build(self, slab: Slab, t: tissue.Tissue | None = None) -> stim.Stimulus:
+        return stim.Stimulus(self.region_for(slab), self.start, self.duration, self.rate(t),
                              self.period, self.count)
 
 
@@ -385,17 +461,33 @@ class Scenario(_Section):
     analysis: AnalysisConfig = AnalysisConfig()
     mechanics: MechanicsConfig | None = None
     mef: MefConfig = MefConfig()
+    tissue: TissueConfig | None = None
 
     @model_validator(mode="after")
     def _isotropic_with_mechanics(self):
         if self.mechanics is not None and self.diffusion.tensor is not None:
             raise ValueError("diffusion.tensor cannot be combined with [mechanics]: stress-"
                              "assisted diffusion starts from an isotropic diffusion.d0")
+        if self.tissue is not None:
+            if self.diffusion.model_fields_set:
+                raise ValueError("[tissue] gives the diffusion tensor: remove [diffusion]")
+            if self.mechanics is not None:
+                raise ValueError("[tissue] cannot be combined with [mechanics] yet: stress-"
+                                 "assisted diffusion starts from an isotropic diffusion.d0")
+        elif any(isinstance(s.amplitude, str) for s in self.stimulus):
+            raise ValueError("a stimulus amplitude with a unit needs [tissue] (χ and C_m)")
         return self
+
+    def diffusion_value(self):
+        """D0, or the constant tensor of [diffusion] or [tissue] (cm²/ms)."""
+        if self.tissue is not None:
+            return self.tissue.build().tensor().tolist()
+        return self.diffusion.value()
 
     def stimuli(self) -> tuple[stim.Stimulus, ...]:
         slab = self.mesh.slab()
-        return tuple(s.build(slab) for s in self.stimulus)
+        t = self.tissue.build() if self.tissue is not None else None
+        return tuple(s.build(slab, t) for s in self.stimulus)
 
 
 class ScenarioError(ValueError):

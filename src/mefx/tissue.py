@@ -1,0 +1,110 @@
+"""Tissue in physical units: the monodomain diffusion tensor from conductivities.
+
+    χ C_m ∂V/∂t = ∇·(σ ∇V) − χ C_m I_ion + I_stim          (per volume)
+    ⇒  ∂V/∂t = ∇·(D ∇V) − I_ion + I_stim / (χ C_m),   D = σ / (χ C_m)
+
+with σ = σ_t I + (σ_l − σ_t) f0 ⊗ f0 for a fibre direction f0, and each monodomain
+conductivity either given or the harmonic mean σ_i σ_e / (σ_i + σ_e) of an intracellular
+and an extracellular one. Units: χ in 1/cm, C_m in µF/cm², σ in S/cm (any unit pint can
+convert, given as strings such as "0.17 S/m"), D in cm²/ms, a volume stimulus in µA/cm³
+becomes µA/µF (= mV/ms, the unit of dV/dt of a model in mV and ms).
+
+The paper's nondimensional Fenton–Karma path does not use this: it states D0 directly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+UNITS = {"chi": "1/cm", "cm": "uF/cm**2", "sigma": "S/cm", "stimulus": "uA/cm**3"}
+WHAT = {"chi": "a surface-to-volume ratio", "cm": "a capacitance per area",
+        "sigma": "a conductivity", "stimulus": "a current per volume"}
+
+
+class UnitError(ValueError):
+    pass
+
+
+@lru_cache(maxsize=1)
+def _registry():
+    import pint
+
+    return pint.UnitRegistry()
+
+
+def quantity(text: str, kind: str) -> float:
+    """``text`` (a number and a unit) in mefx's unit for ``kind`` (see ``UNITS``)."""
+    import pint
+
+    if not isinstance(text, str):
+        raise UnitError(f"give a value with its unit, e.g. \"{_example(kind)}\"")
+    try:
+        q = _registry().Quantity(text)
+    except (pint.errors.UndefinedUnitError, pint.errors.DefinitionSyntaxError, ValueError,
+            AttributeError, TypeError) as e:
+        raise UnitError(f"cannot read as a quantity: {e}") from None
+    try:
+        value = float(q.to(UNITS[kind]).magnitude)
+    except pint.errors.DimensionalityError:
+        raise UnitError(f"not {WHAT[kind]} (a unit like {UNITS[kind]})") from None
+    if not value > 0:
+        raise UnitError("must be > 0")
+    return value
+
+
+def _example(kind: str) -> str:
+    return {"chi": "1400 /cm", "cm": "1 uF/cm^2", "sigma": "0.17 S/m",
+            "stimulus": "50000 uA/cm^3"}[kind]
+
+
+def harmonic(sigma_i: float, sigma_e: float) -> float:
+    """The monodomain conductivity of an intracellular/extracellular pair."""
+    return sigma_i * sigma_e / (sigma_i + sigma_e)
+
+
+@dataclass(frozen=True)
+class Tissue:
+    r"""Monodomain tissue: D = (σ_t I + (σ_l − σ_t) f0⊗f0) / (χ C_m)   [cm²/ms]
+
+    χ [1/cm], C_m [µF/cm²], σ_l, σ_t [S/cm] along and across the fibre f0. Defaults: the
+    Niederer et al. 2011 benchmark (σ the harmonic means of 0.17/0.62 and 0.019/0.24 S/m,
+    χ = 1400 /cm, C_m = 1 µF/cm²).
+    """
+
+    chi: float = 1400.0
+    cm: float = 1.0
+    sigma_l: float = harmonic(0.17, 0.62) / 100
+    sigma_t: float = harmonic(0.019, 0.24) / 100
+    fibre: tuple[float, ...] = (1.0, 0.0)
+
+    def __post_init__(self):
+        for name in ("chi", "cm", "sigma_l", "sigma_t"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"Tissue.{name} must be > 0, got {getattr(self, name)}")
+        if not np.linalg.norm(self.fibre) > 0:
+            raise ValueError("the fibre direction must not be zero")
+
+    @property
+    def _scale(self) -> float:
+        """1/(χ C_m) with S/µF = 1e3 /ms: D [cm²/ms] = 1e3 σ [S/cm] / (χ C_m)."""
+        return 1e3 / (self.chi * self.cm)
+
+    @property
+    def d_l(self) -> float:
+        return self.sigma_l * self._scale
+
+    @property
+    def d_t(self) -> float:
+        return self.sigma_t * self._scale
+
+    def tensor(self) -> np.ndarray:
+        f = np.asarray(self.fibre, dtype=float)
+        f = f / np.linalg.norm(f)
+        return self.d_t * np.eye(len(f)) + (self.d_l - self.d_t) * np.outer(f, f)
+
+    def stimulus_rate(self, per_volume: float) -> float:
+        """A stimulus current per volume [µA/cm³] as a rate of V [µA/µF = mV/ms]."""
+        return per_volume / (self.chi * self.cm)
