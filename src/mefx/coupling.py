@@ -66,7 +66,7 @@ class Simulation:
         self.timings = Timings()
         self.mesh = setup.slab.create_mesh(comm)
         self.V = dolfinx.fem.functionspace(self.mesh, ("Lagrange", 1))
-        self.coords = self.V.tabulate_dof_coordinates()[:, :2]
+        self.coords = self.V.tabulate_dof_coordinates()[:, : self.mesh.geometry.dim]
         m = setup.ionic
         initial = m.initial_values
         self.u = self._function("u", initial[m.potential])
@@ -183,8 +183,9 @@ class Simulation:
             found = self.comm.allgather(where)
             where = next((w for w in found if w is not None), None)
             if where is not None:
+                near = ", ".join(f"{c:.4g}" for c in where)
                 raise RunStopped("non-finite", f"{f.name} is not finite at t = {self.t:g} ms near "
-                                 f"({where[0]:.4g}, {where[1]:.4g}) cm (reference)", self.t, where)
+                                 f"({near}) cm (reference)", self.t, where)
 
     def run(self, t_end: float, observers: Sequence = (),
             progress: Callable[[float], None] | None = None,

@@ -53,6 +53,44 @@ class Slab:
         )
 
 
+@dataclass(frozen=True)
+class Block:
+    """The cuboid (0, lx) × (0, ly) × (0, lz) cm in nx × ny × nz cubes, each split into
+    six tetrahedra (EP only for now: the solid is the 2D slab's)."""
+
+    lx: float
+    ly: float
+    lz: float
+    nx: int
+    ny: int
+    nz: int
+
+    def __post_init__(self):
+        if min(self.nx, self.ny, self.nz) < 1 or not min(self.lx, self.ly, self.lz) > 0:
+            raise ValueError("a block needs positive sides and at least one cell each way")
+
+    @classmethod
+    def with_spacing(cls, lx: float, ly: float, lz: float, h: float) -> "Block":
+        n = [int(round(side / h)) for side in (lx, ly, lz)]
+        for side, k in zip((lx, ly, lz), n):
+            if abs(k * h - side) > 1e-9 * side:
+                raise ValueError(f"spacing {h} does not divide the side {side}")
+        return cls(lx, ly, lz, *n)
+
+    @property
+    def h(self) -> float:
+        return self.lx / self.nx
+
+    @property
+    def centre(self) -> tuple[float, float, float]:
+        return (0.5 * self.lx, 0.5 * self.ly, 0.5 * self.lz)
+
+    def create_mesh(self, comm: MPI.Comm = MPI.COMM_WORLD) -> dolfinx.mesh.Mesh:
+        return dolfinx.mesh.create_box(
+            comm, [[0.0, 0.0, 0.0], [self.lx, self.ly, self.lz]], [self.nx, self.ny, self.nz],
+            dolfinx.mesh.CellType.tetrahedron)
+
+
 def nearest_node(V: dolfinx.fem.FunctionSpace, point) -> tuple[int, int, np.ndarray]:
     """(owning rank, local dof index on that rank or -1 elsewhere, node coordinates).
 

@@ -21,16 +21,21 @@ class Region(Protocol):
 
 @dataclass(frozen=True)
 class Box:
-    """[x0, x1] × [y0, y1], cm."""
+    """[x0, x1] × [y0, y1] (× [z0, z1] in 3D; unbounded in z by default), cm."""
 
     x0: float
     x1: float
     y0: float
     y1: float
+    z0: float = -np.inf
+    z1: float = np.inf
 
     def contains(self, x):
-        return ((x[:, 0] >= self.x0 - _TOL) & (x[:, 0] <= self.x1 + _TOL)
-                & (x[:, 1] >= self.y0 - _TOL) & (x[:, 1] <= self.y1 + _TOL))
+        inside = ((x[:, 0] >= self.x0 - _TOL) & (x[:, 0] <= self.x1 + _TOL)
+                  & (x[:, 1] >= self.y0 - _TOL) & (x[:, 1] <= self.y1 + _TOL))
+        if x.shape[1] > 2:
+            inside &= (x[:, 2] >= self.z0 - _TOL) & (x[:, 2] <= self.z1 + _TOL)
+        return inside
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ import dolfinx
 class P1Gatherer:
     """Coordinates and triangles of a P1 space on rank 0, and a ``gather`` for values.
 
-    On rank 0 ``coords`` is (N, 2) and ``cells`` (ncells, 3) in global dof numbering; on
+    On rank 0 ``coords`` is (N, gdim) and ``cells`` (ncells, gdim + 1) in global dof numbering; on
     other ranks both are None. Global dof = local-range offset + local index, so rank-order
     concatenation of owned values is already in global order.
     """
@@ -19,7 +19,7 @@ class P1Gatherer:
         self.comm = V.mesh.comm
         imap = V.dofmap.index_map
         self.n_owned = imap.size_local
-        x = V.tabulate_dof_coordinates()[: self.n_owned, :2]
+        x = V.tabulate_dof_coordinates()[: self.n_owned, : V.mesh.geometry.dim]
         self.coords = self._stack(x)
         n_cells = V.mesh.topology.index_map(V.mesh.topology.dim).size_local
         local = V.dofmap.list[:n_cells]
