@@ -197,7 +197,7 @@ class _StimulusBase(_Section):
 
     start: NonNegFloat = 0.0
     duration: PositiveFloat = 2.0
-    amplitude: NonNegFloat | str = 2.0
+    amplitude: float | str = 2.0
     period: PositiveFloat | None = None
     count: int = Field(1, ge=1)
 
@@ -210,6 +210,8 @@ class _StimulusBase(_Section):
     @field_validator("amplitude")
     @classmethod
     def _amplitude_unit(cls, v):
+        if not isinstance(v, str) and v < 0:
+            raise ValueError("Input should be greater than or equal to 0")
         if isinstance(v, str):
             try:
                 tissue.quantity(v, "stimulus")
