@@ -21,3 +21,27 @@ def mefx_cmd(*args, ranks: int = 1, timeout: float = 600):
         cmd = [str(mpiexec), "-n", str(ranks), *cmd]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=ROOT)
+
+
+#: A short coupled run (dynamic traction, case D) shared by the tests of the coupled loop;
+#: ``COUPLED.format(duration=..., mechanics="")`` (extra [mechanics] lines in ``mechanics``).
+COUPLED = """
+name = "coupled-short"
+[mesh]
+length = 2.0
+n = 12
+[time]
+duration = {duration}
+[mechanics]
+loading = "dynamic-traction"
+law = {{ kind = "sin2", t2 = 2.0, period = 40.0 }}
+{mechanics}
+[mef]
+case = "D"
+[[stimulus]]
+region = "strip"
+cells = 3
+[output]
+field_interval = 5.0
+checkpoint_interval = 5.0
+"""

@@ -15,7 +15,7 @@ from mefx import ionic, runner, scenario
 from mefx.analysis.apd import action_potential_durations
 from mefx.cells import CellModelError, OdeModel, integrate
 from mefx.cli import app
-from test_ionic import reference_rhs, stim
+from test_ionic import reference_ap, stim  # noqa: F401 (reference_ap is a fixture)
 
 FK_ODE = "fenton-karma"
 
@@ -70,23 +70,15 @@ def test_a_tissue_run_with_the_generated_kernel_is_the_hand_kernels_run():
     assert generated["cv_m_per_s"] == pytest.approx(hand["cv_m_per_s"], rel=1e-12)
 
 
-@pytest.fixture(scope="module")
-def reference_ap():
-    t = np.linspace(0, 400, 40001)
-    sol = solve_ivp(reference_rhs, (0, 400), [0, 1, 1], args=(stim,), method="LSODA",
-                    t_eval=t, max_step=0.01, rtol=1e-10, atol=1e-12)
-    assert sol.success
-    return action_potential_durations(sol.t, sol.y[0], 0.1)[0]
-
-
 def test_rush_larsen_converges_at_first_order_to_solve_ivp(reference_ap):
     """Rush–Larsen for v, w and forward Euler for u is a first-order scheme: the APD error
     against LSODA (rtol 1e-10) halves with Δt. Measured errors at Δt 0.1, 0.05, 0.025 and
     their ratios are printed; the ratio must be 2 ± 0.5."""
+    apd_ref = action_potential_durations(*reference_ap, 0.1)[0]
     errors = []
     for dt in (0.1, 0.05, 0.025):
         t, y = integrate(fk(), dt, 400.0, stim)
-        errors.append(abs(action_potential_durations(t, y["u"], 0.1)[0] - reference_ap))
+        errors.append(abs(action_potential_durations(t, y["u"], 0.1)[0] - apd_ref))
     ratios = np.array(errors[:-1]) / np.array(errors[1:])
     print(f"APD errors {errors} ms, ratios {ratios}")
     assert np.all(np.abs(ratios - 2.0) < 0.5)

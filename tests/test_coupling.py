@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from conftest import ROOT, mefx_cmd
+from conftest import COUPLED, ROOT, mefx_cmd
 from mefx.analysis.activation import ActivationTimes
 from mefx.coupling import ElectroSetup, MechanicsSetup, Simulation
 from mefx.diffusion import StressAssistedDiffusion
@@ -188,30 +188,9 @@ def test_dynamic_traction_follows_its_law_and_reports_the_cost_split(scheme):
         assert summary["mechanics"]["fallback"] is None
 
 
-COUPLED = """
-name = "coupled-short"
-[mesh]
-length = 2.0
-n = 12
-[time]
-duration = {duration}
-[mechanics]
-loading = "dynamic-traction"
-law = {{ kind = "sin2", t2 = 2.0, period = 40.0 }}
-[mef]
-case = "D"
-[[stimulus]]
-region = "strip"
-cells = 3
-[output]
-field_interval = 5.0
-checkpoint_interval = 5.0
-"""
-
-
 @pytest.mark.mpi
 def test_two_ranks_match_one_on_a_coupled_run(tmp_path):
-    (tmp_path / "s.toml").write_text(COUPLED.format(duration=20.0))
+    (tmp_path / "s.toml").write_text(COUPLED.format(duration=20.0, mechanics=""))
     final = {}
     for ranks in (1, 2):
         out = tmp_path / f"n{ranks}"
@@ -231,7 +210,7 @@ def test_two_ranks_match_one_on_a_coupled_run(tmp_path):
 def test_resume_after_a_kill_ends_with_the_same_fields(tmp_path):
     scenario = tmp_path / "s.toml"
     analysis = "[analysis]\nspiral_tips = true\ntips_every = 5\nwavelength_at_ms = 5.0\n"
-    scenario.write_text(COUPLED.format(duration=30.0) + analysis)
+    scenario.write_text(COUPLED.format(duration=30.0, mechanics="") + analysis)
     whole = tmp_path / "whole"
     assert mefx_cmd("run", scenario, "--out", whole, "--json").returncode == 0
 
@@ -267,7 +246,7 @@ def test_resume_after_a_kill_ends_with_the_same_fields(tmp_path):
 
 def test_resume_without_the_named_checkpoint_file_says_so(tmp_path):
     scenario = tmp_path / "s.toml"
-    scenario.write_text(COUPLED.format(duration=10.0))
+    scenario.write_text(COUPLED.format(duration=10.0, mechanics=""))
     out = tmp_path / "run"
     assert mefx_cmd("run", scenario, "--out", out, "--json").returncode == 0
     for f in (out / "checkpoint").glob("rank*.pkl"):

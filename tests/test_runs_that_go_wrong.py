@@ -11,7 +11,7 @@ from scipy.spatial import cKDTree
 
 from typer.testing import CliRunner
 
-from conftest import mefx_cmd
+from conftest import COUPLED, mefx_cmd
 from mefx import runner, scenario
 from mefx.cli import app
 
@@ -22,28 +22,6 @@ def mefx(*args):
     r.returncode = r.exit_code
     return r
 from mefx.io.fields import read_fields
-
-COUPLED = """
-name = "coupled-short"
-[mesh]
-length = 2.0
-n = 12
-[time]
-duration = {duration}
-[mechanics]
-loading = "dynamic-traction"
-law = {{ kind = "sin2", t2 = 2.0, period = 40.0 }}
-{mechanics}
-[mef]
-case = "D"
-[[stimulus]]
-region = "strip"
-cells = 3
-[output]
-field_interval = 5.0
-checkpoint_interval = 5.0
-"""
-
 
 def coupled(duration=20.0, mechanics=""):
     return COUPLED.format(duration=duration, mechanics=mechanics)
