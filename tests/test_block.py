@@ -101,3 +101,12 @@ def test_niederer_block_activates_alike_on_one_and_two_ranks():
     assert all(np.isfinite(v) for v in a.values())
     for name in a:
         assert abs(a[name] - b[name]) < 1e-8, name
+
+
+def test_a_block_refuses_the_2d_solid():
+    from mefx.feedback import MechanicsSetup
+    from mefx.loading import preset
+
+    setup = ElectroSetup(slab=Block(1.0, 1.0, 1.0, 2, 2, 2), mechanics=MechanicsSetup(preset("cv-static")))
+    with pytest.raises(ValueError, match="the solid runs on the 2D slab only"):
+        Simulation(setup)

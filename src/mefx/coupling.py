@@ -64,6 +64,9 @@ class Simulation:
         self.setup = setup
         self.comm = comm
         self.timings = Timings()
+        if setup.mechanics is not None and not isinstance(setup.slab, Slab):
+            raise ValueError("the solid runs on the 2D slab only (so far): a "
+                             f"{type(setup.slab).__name__} takes no [mechanics]")
         self.mesh = setup.slab.create_mesh(comm)
         self.V = dolfinx.fem.functionspace(self.mesh, ("Lagrange", 1))
         self.coords = self.V.tabulate_dof_coordinates()[:, : self.mesh.geometry.dim]
