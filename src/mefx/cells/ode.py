@@ -56,9 +56,20 @@ def resolve(model: str | Path) -> Path:
 
 
 def cache_dir() -> Path:
+    """``$MEFX_CACHE/cells`` (default ``~/.cache/mefx/cells``), or a folder under the
+    system's temporary directory where that cannot be written."""
     root = os.environ.get("MEFX_CACHE") or os.path.join(
         os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "mefx")
-    return Path(root) / "cells"
+    folder = Path(root) / "cells"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        if os.access(folder, os.W_OK):
+            return folder
+    except OSError:
+        pass
+    import tempfile
+
+    return Path(tempfile.gettempdir()) / f"mefx-cells-{os.getuid()}"
 
 
 @dataclass(frozen=True)
