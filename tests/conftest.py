@@ -11,6 +11,24 @@ ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 
 
+def assert_run_rejects(tmp_path, section: str, text: str, message: str) -> str:
+    """``mefx run`` on a scenario of ``[section]`` + ``text`` (and an S1 strip) exits 2 with
+    one error line holding ``message`` and writes nothing; returns that line."""
+    from typer.testing import CliRunner
+
+    from mefx.cli import app
+
+    path = tmp_path / "s.toml"
+    path.write_text(f"[{section}]\n{text}\n[[stimulus]]\nregion = \"strip\"\n")
+    out = tmp_path / "out"
+    r = CliRunner().invoke(app, ["run", str(path), "--out", str(out)])
+    assert r.exit_code == 2, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], lines
+    assert not out.exists(), "nothing may be written on a rejected scenario"
+    return lines[0]
+
+
 def mefx_cmd(*args, ranks: int = 1, timeout: float = 600):
     """Run the mefx command line (under mpiexec when ranks > 1)."""
     cmd = [sys.executable, "-m", "mefx", *map(str, args)]

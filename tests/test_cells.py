@@ -14,6 +14,7 @@ from typer.testing import CliRunner
 from mefx import ionic, runner, scenario
 from mefx.analysis.apd import action_potential_durations
 from mefx.cells import CellModelError, OdeModel, integrate
+from conftest import assert_run_rejects
 from mefx.cli import app
 from test_ionic import reference_ap, stim  # noqa: F401 (reference_ap is a fixture)
 
@@ -116,15 +117,8 @@ BAD_MODELS = {
 def test_a_bad_cell_model_is_one_line_naming_the_field_and_nothing_is_written(tmp_path, case):
     text, message = BAD_MODELS[case]
     (tmp_path / "BAD").write_text("states(x = 1)\nthis is not an ode file (\n")
-    path = tmp_path / "s.toml"
-    path.write_text(f"[ionic]\n{text}\n[[stimulus]]\nregion = \"strip\"\n")
-    out = tmp_path / "out"
-    r = CliRunner().invoke(app, ["run", str(path), "--out", str(out)])
-    assert r.exit_code == 2, r.output
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith(f"mefx: error: {path}: ionic: "), lines
-    assert message in lines[0], lines[0]
-    assert not out.exists()
+    line = assert_run_rejects(tmp_path, "ionic", text, message)
+    assert line.startswith(f"mefx: error: {tmp_path / 's.toml'}: ionic: "), line
 
 
 TP06 = "tentusscher-panfilov-2006-epi"

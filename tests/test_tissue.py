@@ -4,10 +4,8 @@ and against the wave it carries along and across the fibres."""
 import numpy as np
 import pint
 import pytest
-from typer.testing import CliRunner
-
+from conftest import assert_run_rejects
 from mefx import runner, scenario
-from mefx.cli import app
 from mefx.tissue import Tissue, harmonic
 
 NIEDERER = {"sigma_il": "0.17 S/m", "sigma_el": "0.62 S/m", "sigma_it": "0.019 S/m",
@@ -84,12 +82,4 @@ BAD = {
 
 @pytest.mark.parametrize("case", list(BAD))
 def test_a_bad_quantity_is_one_line_naming_the_field(tmp_path, case):
-    text, message = BAD[case]
-    path = tmp_path / "s.toml"
-    path.write_text(f"[tissue]\n{text}\n[[stimulus]]\nregion = \"strip\"\n")
-    out = tmp_path / "out"
-    r = CliRunner().invoke(app, ["run", str(path), "--out", str(out)])
-    assert r.exit_code == 2, r.output
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and message in lines[0], lines
-    assert not out.exists()
+    assert_run_rejects(tmp_path, "tissue", *BAD[case])

@@ -182,15 +182,7 @@ def integrate_cell(model: FentonKarma, dt: float, t_end: float, stimulus=None):
 
     ``stimulus(t)`` gives the applied current at time t (default: none).
     """
-    steps = int(round(t_end / dt))
-    step = ReactionStep(model)
-    u = np.array([model.u_rest]); v = np.array([model.v_rest]); w = np.array([model.w_rest])
-    rhs = np.empty(1); i_ext = np.zeros(1)
-    out = np.empty((steps + 1, 3))
-    out[0] = u[0], v[0], w[0]
-    for n in range(steps):
-        i_ext[0] = stimulus(n * dt) if stimulus is not None else 0.0
-        step(u, [v, w], i_ext, n * dt, dt, rhs)
-        u[0] = rhs[0]
-        out[n + 1] = u[0], v[0], w[0]
-    return np.arange(steps + 1) * dt, out[:, 0], out[:, 1], out[:, 2]
+    from mefx.cells import integrate
+
+    t, y = integrate(model, dt, t_end, stimulus)
+    return t, y["u"], y["v"], y["w"]

@@ -133,12 +133,9 @@ class CompiledKernel:
     others: tuple[str, ...]
     parameter_names: tuple[str, ...]
     default_parameters: tuple[tuple[str, float], ...]
-    initial: tuple[tuple[str, float], ...]
+    initial: dict[str, float]
     rush_larsen: tuple[str, ...]
     module_path: str
-
-    def __post_init__(self):
-        object.__setattr__(self, "initial", dict(self.initial))
 
 
 class OdeReactionStep:
@@ -297,7 +294,7 @@ def compile_model(path: Path, potential: str, rush_larsen, overridden: tuple[str
     spec.loader.exec_module(module)
     kernel = _LOADED[key] = CompiledKernel(
         module.step, potential, tuple(meta["others"]), tuple(meta["parameters"]),
-        tuple(map(tuple, meta["defaults"])), tuple(map(tuple, meta["initial"])),
+        tuple(map(tuple, meta["defaults"])), dict(meta["initial"]),
         tuple(meta["rush_larsen"]), str(module_path))
     return kernel
 
