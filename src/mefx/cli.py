@@ -241,13 +241,15 @@ def mechanics(loading: Annotated[str, typer.Option(help="loading preset (mefx me
 
 @app.command()
 def reproduce(name: Annotated[str, typer.Argument(help="baseline-cv | cv-sweep | s1s2 | point | corners | "
-                                                 "spiral-drift | chirality | ambiguities | all")],
+                                                 "spiral-drift | chirality | ambiguities | all (the paper), or "
+                                                 "niederer (the EP benchmark)")],
               out: Annotated[Path, typer.Option("--out", "-o", help="reproduction folder")] = Path("out/reproduce"),
               quick: Annotated[bool, typer.Option("--quick", help="coarse mesh, short runs: every step, in minutes")] = False,
               workers: Annotated[Optional[int], typer.Option(
                   help="processes running cases (default: the cores; 1: here, serially)")] = None):
-    """Reproduce an experiment of the paper (SPEC §9): DIR/NAME/results.json, figures, and
-    DIR/report.md over everything run so far. Resumable: a rerun skips finished cases.
+    """Reproduce an experiment of the paper (SPEC §9) or a community benchmark
+    (BENCHMARKS.md): DIR/NAME/results.json, figures, and DIR/report.md over everything run
+    so far. Resumable: a rerun skips finished cases.
     Under mpiexec the cases run on the ranks."""
     from mefx import experiments
 
@@ -260,6 +262,13 @@ def reproduce(name: Annotated[str, typer.Argument(help="baseline-cv | cv-sweep |
     if done is None:
         return
     for exp, res in done.items():
+        if res.get("benchmark"):
+            typer.echo(f"{exp}: {len(res['runs'])} runs, {res['wall_s']:.0f} s -> {out / exp}/results.json")
+            for note in res["notes"][:2]:
+                typer.echo(f"  {note}")
+            if res["failed"]:
+                res["error"] = f"{len(res['failed'])} run(s) failed: {', '.join(res['failed'])}"
+            continue
         bad = sum(r["verdict"] == "mismatch" for r in res["rows"])
         ok = sum(r["verdict"] == "match" for r in res["rows"])
         typer.echo(f"{exp}: {ok} match, {bad} mismatch, {res['wall_s']:.0f} s -> {out / exp}/results.json"

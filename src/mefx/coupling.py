@@ -27,6 +27,7 @@ from mefx.feedback import MechanicsSetup, make_feedback
 from mefx.geometry import Slab
 from mefx.io.gather import P1Gatherer
 from mefx.ionic import FentonKarma
+from mefx.ionic_current import CURRENTS, QuadratureCurrent
 from mefx.mechanics import Mechanics, MechanicsDiverged
 from mefx.mef import FeedbackStep
 from mefx.monodomain import LinearSolver, Monodomain
@@ -45,6 +46,11 @@ class ElectroSetup:
     mass: str = "consistent"
     solver: LinearSolver = field(default_factory=LinearSolver)
     mechanics: MechanicsSetup | None = None
+    ionic_current: str = "nodal"      # or "quadrature" (mefx.ionic_current)
+
+    def __post_init__(self):
+        if self.ionic_current not in CURRENTS:
+            raise ValueError(f"ionic_current must be one of {CURRENTS}, got {self.ionic_current!r}")
 
 
 class RunStopped(RuntimeError):
@@ -76,9 +82,12 @@ class Simulation:
         self.states = {name: self._function(name, initial[name]) for name in m.state_names}
         self._state_arrays = [f.x.array for f in self.states.values()]
         self._rhs = dolfinx.fem.Function(self.V)
+        self._rhs_quadrature = dolfinx.fem.Function(self.V)
         self.i_ext = np.zeros_like(self.u.x.array)
         self.i_extra = np.zeros_like(self.u.x.array)
         self.reaction = m.reaction_step()
+        self.quadrature_current = (QuadratureCurrent(self.V, self.reaction, len(self.states))
+                                   if setup.ionic_current == "quadrature" else None)
         self.stimulus = StimulusField(setup.stimuli, self.coords)
         self.gatherer = P1Gatherer(self.V)
         self.t = 0.0
@@ -163,10 +172,18 @@ class Simulation:
                 i_extra = self.i_extra
             else:
                 i_extra = self.i_ext
+            load = None
+            if self.quadrature_current is not None:   # f at the points, from u^n, s^n
+                load = self.quadrature_current(self.u.x.array, self._state_arrays, self.t, dt)
             self.reaction(self.u.x.array, self._state_arrays, i_extra, self.t, dt,
                           self._rhs.x.array)
+            if load is not None:                      # the nodal f leaves the rhs, its guess stays
+                self._rhs_quadrature.x.array[:] = self.u.x.array + dt * i_extra
         with tm("ep_solve"):                          # Step 1, implicit diffusion with D^n
-            self.monodomain.solve(self._rhs, self.u)
+            if load is None:
+                self.monodomain.solve(self._rhs, self.u)
+            else:
+                self.monodomain.solve(self._rhs_quadrature, self.u, load, guess_from=self._rhs)
         self.n += 1
         self.t = self.n * dt
         if self.feedback is not None:                 # Steps 2-3 at t^{n+1}

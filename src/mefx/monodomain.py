@@ -180,16 +180,23 @@ class Monodomain:
             self.A.assemble()
         self.operator_changed()
 
-    def solve(self, rhs: dolfinx.fem.Function, u: dolfinx.fem.Function) -> int:
-        """u ← (M + Δt K)⁻¹ M rhs, where ``rhs`` holds u^n + Δt f^n at the nodes."""
+    def solve(self, rhs: dolfinx.fem.Function, u: dolfinx.fem.Function,
+              load: dolfinx.fem.Function | None = None,
+              guess_from: dolfinx.fem.Function | None = None) -> int:
+        """u ← (M + Δt K)⁻¹ (M rhs + load), where ``rhs`` holds u^n + Δt f^n at the nodes
+        and ``load`` (owned rows) is a right-hand side assembled elsewhere; CG starts from
+        ``guess_from`` (default ``rhs``) plus the predicted correction."""
+        base = (guess_from if guess_from is not None else rhs).x.array
         self.M.mult(rhs.x.petsc_vec, self._b.x.petsc_vec)
-        np.add(rhs.x.array, self._predicted_correction(), out=u.x.array)
+        if load is not None:
+            self._b.x.petsc_vec.axpy(1.0, load.x.petsc_vec)
+        np.add(base, self._predicted_correction(), out=u.x.array)
         self.ksp.solve(self._b.x.petsc_vec, u.x.petsc_vec)
         reason = self.ksp.getConvergedReason()
         if reason < 0:
             raise RuntimeError(f"monodomain linear solve failed (PETSc reason {reason})")
         u.x.scatter_forward()
-        np.subtract(u.x.array, rhs.x.array, out=self._guess)
+        np.subtract(u.x.array, base, out=self._guess)
         self._remember(self._guess)
         its = self.ksp.getIterationNumber()
         self.iterations += its

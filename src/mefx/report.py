@@ -8,12 +8,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from mefx.experiments import ORDER
+from mefx.experiments import BENCHMARKS, ORDER
 
 
-def _load(out: Path) -> dict[str, dict]:
+def _load(out: Path, names=ORDER) -> dict[str, dict]:
     found = {}
-    for name in ORDER:
+    for name in names:
         path = out / name / "results.json"
         if path.exists():
             found[name] = json.loads(path.read_text())
@@ -62,8 +62,12 @@ def _mode_line(res: dict) -> str:
 
 def render(out: Path) -> str:
     found = _load(Path(out))
+    benchmarks = _load(Path(out), BENCHMARKS)
     lines = ["# mefx: reproduction of Loppini et al. (2018)", ""]
     if not found:
+        if benchmarks:
+            return "\n".join(lines + ["No experiment of the paper has been run here.", "",
+                                       *_benchmark_sections(benchmarks)])
         return "\n".join(lines + ["Nothing has been run yet.", ""])
     quick = [n for n, r in found.items() if r["quick"]]
     if quick:
@@ -120,7 +124,23 @@ def render(out: Path) -> str:
             lines += [extra["title"], ""] + _table(extra["header"], extra["rows"])
         for f in r.get("figures", []):
             lines += [f"![{f['caption']}]({n}/{f['file']})", "", f"*{f['caption']}*", ""]
-    return "\n".join(lines)
+    return "\n".join(lines + _benchmark_sections(benchmarks))
+
+
+def _benchmark_sections(found: dict[str, dict]) -> list[str]:
+    """Community benchmarks: mefx's numbers beside the published range (never tuned to it)."""
+    lines = []
+    for n, r in found.items():
+        mode = "QUICK" if r.get("quick") else "full"
+        lines += [f"## {r['title']} (`{n}`, {r['spec_item']})", "",
+                  f"{mode} mode; {r['wall_s']:.0f} s wall, {r.get('case_wall_s', 0):.0f} s summed "
+                  f"over its runs; finished {r.get('finished', '?')}", ""]
+        lines += [f"- {note}" for note in r.get("notes", [])] + [""]
+        for extra in r.get("tables", []):
+            lines += [extra["title"], ""] + _table(extra["header"], extra["rows"])
+        for f in r.get("figures", []):
+            lines += [f"![{f['caption']}]({n}/{f['file']})", "", f"*{f['caption']}*", ""]
+    return lines
 
 
 def write(out: Path) -> Path:

@@ -19,7 +19,9 @@ from mefx import __version__
 
 ORDER = ("baseline-cv", "cv-sweep", "s1s2", "point", "corners", "spiral-drift", "chirality",
          "ambiguities")
-NAMES = (*ORDER, "all")
+BENCHMARKS = ("niederer",)
+"""Community benchmarks: reproduced by name only (not part of ``all``, which is the paper)."""
+NAMES = (*ORDER, *BENCHMARKS, "all")
 
 
 def module(name: str):
@@ -27,7 +29,7 @@ def module(name: str):
 
     mod = {"baseline-cv": "baseline_cv", "cv-sweep": "cv_sweep", "s1s2": "s1s2",
            "point": "point", "corners": "corners", "spiral-drift": "spiral_drift",
-           "chirality": "chirality", "ambiguities": "ambiguities"}[name]
+           "chirality": "chirality", "ambiguities": "ambiguities", "niederer": "niederer"}[name]
     return import_module(f"mefx.experiments.{mod}")
 
 

@@ -94,15 +94,15 @@ class Context:
     def cv_store(self) -> Path:
         return self.out / "cases" / f"planar-cv-{self.mode.name}"
 
-    def sweep(self, cases: list[Case], folder: Path, label: str) -> SweepResult:
-        """Run the cases (skipping finished ones) with a bar for the sweep and one per
-        running case."""
+    def sweep(self, cases: list[Case], folder: Path, label: str, fn=case_fn.run) -> SweepResult:
+        """Run ``fn`` on the cases (skipping finished ones) with a bar for the sweep and one
+        per running case."""
         folder = Path(folder)
         with LiveProgress(folder, [c.key for c in cases], label, self.progress and bool(cases)):
             if self.executor is None:
-                res = run_cases(cases, case_fn.run, folder, workers=1, progress=False, label=label)
+                res = run_cases(cases, fn, folder, workers=1, progress=False, label=label)
             else:
-                res = run_cases(cases, case_fn.run, folder, executor=self.executor,
+                res = run_cases(cases, fn, folder, executor=self.executor,
                                 progress=False, label=label)
         walls = []
         for c in cases:

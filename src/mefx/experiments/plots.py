@@ -159,3 +159,66 @@ def isochrone_panels(path: Path, panels: list[tuple[str, np.ndarray, np.ndarray,
     fig.suptitle(title, fontsize=9)
     fig.savefig(path, bbox_inches="tight")
     plt.close(fig)
+
+
+def _series_label(r: dict) -> str:
+    extra = [w for w, on in (("lumped", r["mass"] == "lumped"),
+                             ("I_ion at quadrature", r["ionic_current"] == "quadrature")) if on]
+    return f"Δt {r['dt_ms']:g} ms" + (f", {', '.join(extra)}" if extra else "")
+
+
+def niederer_p8(path: Path, runs: list[dict], published: tuple[float, float]) -> None:
+    """P8 activation against Δx, one line per (Δt, mass, current), the published band."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=120)
+    ax.axhspan(*published, color="0.85", label="published, 11 codes (Δx 0.1, Δt 0.005)")
+    groups: dict[str, list] = {}
+    for r in runs:
+        if r["activation_ms"]["P8"] is not None:
+            groups.setdefault(_series_label(r), []).append((r["dx_mm"], r["activation_ms"]["P8"]))
+    for label, pts in sorted(groups.items()):
+        pts.sort()
+        dashed = "lumped" in label or "quadrature" in label
+        ax.plot(*zip(*pts), "s--" if dashed else "o-", label=label, ms=5)
+    ax.set_xlabel("Δx (mm)")
+    ax.set_ylabel("P8 activation (ms)")
+    ax.set_xlim(0, None)
+    ax.legend(fontsize=7)
+    ax.set_title("Niederer 2011: time of last activation", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def niederer_diagonal(path: Path, runs: list[dict], distance_mm: np.ndarray) -> None:
+    """Activation along P1–P8 for each run given."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=120)
+    for r in sorted(runs, key=lambda r: (-r["dx_mm"], -r["dt_ms"])):
+        t = np.array([np.nan if v is None else v for v in r["diagonal_ms"]])
+        ax.plot(distance_mm, t, lw=1.2, label=f"Δx {r['dx_mm']:g} mm, " + _series_label(r))
+    ax.set_xlabel("distance from P1 along P1–P8 (mm)")
+    ax.set_ylabel("activation (ms)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def niederer_faces(path: Path, x_mm: np.ndarray, t_ms: np.ndarray, sides_mm, label: str) -> None:
+    """Activation on the faces z = 0 and z = top of the block, isochrones every 5 ms."""
+    fig, axes = plt.subplots(2, 1, figsize=(7, 5.2), dpi=120, sharex=True)
+    levels = np.arange(0.0, np.nanmax(t_ms) + 5.0, 5.0)
+    for ax, z in zip(axes, (0.0, sides_mm[2])):
+        on = np.isclose(x_mm[:, 2], z)
+        tri = mtri.Triangulation(x_mm[on, 0], x_mm[on, 1])
+        cs = ax.tricontourf(tri, np.nan_to_num(t_ms[on], nan=np.nanmax(t_ms)), levels=levels,
+                            cmap="viridis")
+        ax.tricontour(tri, np.nan_to_num(t_ms[on], nan=np.nanmax(t_ms)), levels=levels,
+                      colors="k", linewidths=0.4)
+        ax.set_aspect("equal")
+        ax.set_ylabel("y (mm)")
+        ax.set_title(f"z = {z:g} mm", fontsize=8)
+    axes[-1].set_xlabel("x (mm)")
+    fig.colorbar(cs, ax=axes, label="activation (ms)")
+    fig.suptitle(f"Niederer 2011, {label}", fontsize=9)
+    fig.savefig(path)
+    plt.close(fig)
