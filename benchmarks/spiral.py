@@ -58,7 +58,7 @@ def setup(n: int, loading: str, case: str, t_s2: float, scheme: str, t2: float |
                         sac=StretchActivatedCurrent(c["gs"]), scheme=scheme)
     stimuli = (Stimulus(strip("left", 3 * slab.h, L, L), 0.0, 2.0, 2.0),
                Stimulus(quadrant("lower-left", L, L), t_s2, 2.0, 2.0))
-    return ElectroSetup(slab=slab, stimuli=stimuli, mechanics=ms)
+    return ElectroSetup(geometry=slab, stimuli=stimuli, mechanics=ms)
 
 
 def main():

@@ -14,12 +14,19 @@ BIN = Path(sys.executable).parent
 def assert_run_rejects(tmp_path, section: str, text: str, message: str) -> str:
     """``mefx run`` on a scenario of ``[section]`` + ``text`` (and an S1 strip) exits 2 with
     one error line holding ``message`` and writes nothing; returns that line."""
+    return assert_scenario_rejected(tmp_path, f"[{section}]\n{text}\n[[stimulus]]\nregion = \"strip\"\n",
+                                    message)
+
+
+def assert_scenario_rejected(tmp_path, toml: str, message: str) -> str:
+    """``mefx run`` on the scenario ``toml`` exits 2 with one error line holding
+    ``message`` and writes nothing; returns that line."""
     from typer.testing import CliRunner
 
     from mefx.cli import app
 
     path = tmp_path / "s.toml"
-    path.write_text(f"[{section}]\n{text}\n[[stimulus]]\nregion = \"strip\"\n")
+    path.write_text(toml)
     out = tmp_path / "out"
     r = CliRunner().invoke(app, ["run", str(path), "--out", str(out)])
     assert r.exit_code == 2, r.output

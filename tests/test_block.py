@@ -18,7 +18,7 @@ from mefx.tissue import Tissue, harmonic
 
 
 def activation(block, diffusion, region, t_end, dt=0.1, rtol=1e-13, stop_at=None):
-    setup = ElectroSetup(slab=block, diffusion=diffusion, dt=dt,
+    setup = ElectroSetup(geometry=block, diffusion=diffusion, dt=dt,
                          stimuli=(Stimulus(region, 0.0, 2.0, 2.0),), solver=LinearSolver("cg", rtol))
     with Simulation(setup) as sim:
         act = ActivationTimes()
@@ -107,6 +107,6 @@ def test_a_block_refuses_the_2d_solid():
     from mefx.feedback import MechanicsSetup
     from mefx.loading import preset
 
-    setup = ElectroSetup(slab=Block(1.0, 1.0, 1.0, 2, 2, 2), mechanics=MechanicsSetup(preset("cv-static")))
-    with pytest.raises(ValueError, match="the solid runs on the 2D slab only"):
+    setup = ElectroSetup(geometry=Block(1.0, 1.0, 1.0, 2, 2, 2), mechanics=MechanicsSetup(preset("cv-static")))
+    with pytest.raises(ValueError, match="the solid runs on the 2D slab of triangles only"):
         Simulation(setup)

@@ -75,11 +75,11 @@ def _s1(slab):
 def _coupled_vs_deformed_mesh(n):
     slab = Slab.square(3.1, n)
     ms = MechanicsSetup(preset("cv-static"), sad=StressAssistedDiffusion(d2=0.0))
-    coupled = Simulation(ElectroSetup(slab=slab, stimuli=_s1(slab), mechanics=ms))
+    coupled = Simulation(ElectroSetup(geometry=slab, stimuli=_s1(slab), mechanics=ms))
     a = ActivationTimes()
     coupled.run(130.0, [a])
 
-    plain = Simulation(ElectroSetup(slab=slab, stimuli=_s1(slab)))
+    plain = Simulation(ElectroSetup(geometry=slab, stimuli=_s1(slab)))
     coupled.feedback.prepare_output()
     phi = coupled.feedback.fields.displacement          # P1 at the vertices
     phi.interpolate(coupled.mechanics.state.sub(0))
@@ -109,7 +109,7 @@ def test_coupled_run_equals_plain_ep_on_the_deformed_mesh():
     assert fine.max() < 0.3 and fine.mean() < 0.03
     assert fine.max() < coarse.max() / 2 and fine.mean() < coarse.mean() / 4
     slab = Slab.square(3.1, 48)
-    unloaded = Simulation(ElectroSetup(slab=slab, stimuli=_s1(slab)))
+    unloaded = Simulation(ElectroSetup(geometry=slab, stimuli=_s1(slab)))
     c = ActivationTimes()
     unloaded.run(130.0, [c])
     assert np.nanmax(np.abs(c.times - deformed_times)) > 50 * fine.max()
@@ -129,7 +129,7 @@ def test_indefinite_diffusion_stops_with_where_and_when():
 
 def test_a_non_finite_field_stops_the_run_and_says_where():
     slab = Slab.square(1.0, 8)
-    sim = Simulation(ElectroSetup(slab=slab, stimuli=_s1(slab)))
+    sim = Simulation(ElectroSetup(geometry=slab, stimuli=_s1(slab)))
     sim.states["v"].x.array[17] = np.nan
     summary = sim.run(1.0)
     stop = summary["stopped"]
@@ -145,7 +145,7 @@ def test_a_closed_simulation_frees_its_solid(scheme):
     it through PETSc, a cycle the collector cannot see) must go when the run does."""
     slab = Slab.square(2.0, 6)
     ms = MechanicsSetup(preset("cv-static"), scheme=scheme)
-    with Simulation(ElectroSetup(slab=slab, stimuli=_s1(slab), mechanics=ms)) as sim:
+    with Simulation(ElectroSetup(geometry=slab, stimuli=_s1(slab), mechanics=ms)) as sim:
         sim.run(0.5)
         solid = weakref.ref(sim.mechanics)
     del sim
@@ -158,7 +158,7 @@ def test_dynamic_traction_follows_its_law_and_reports_the_cost_split(scheme):
     law = TimeLaw("sin2", t2=2.0, period=40.0)
     slab = Slab.square(2.0, 10)
     ms = MechanicsSetup(preset("dynamic-traction").with_(law=law), scheme=scheme)
-    sim = Simulation(ElectroSetup(slab=slab, stimuli=_s1(slab), mechanics=ms))
+    sim = Simulation(ElectroSetup(geometry=slab, stimuli=_s1(slab), mechanics=ms))
 
     class LoadSeen:
         def start(self, sim):

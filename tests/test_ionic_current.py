@@ -19,7 +19,7 @@ from mefx.stimulus import Box, Stimulus
                          ids=["triangles", "tetrahedra"])
 def test_the_quadrature_load_of_p1_data_is_the_mass_matrix_product(geometry):
     """Degree-2 quadrature integrates φ_i φ_j exactly, so Σ_q w_q (Πg)(x_q) φ_i(x_q) = (M g)_i."""
-    sim = Simulation(ElectroSetup(slab=geometry))
+    sim = Simulation(ElectroSetup(geometry=geometry))
     rng = np.random.default_rng(3)
     g = dolfinx.fem.Function(sim.V)
     g.x.array[:] = rng.normal(size=g.x.array.shape)
@@ -42,7 +42,7 @@ def test_uniform_tissue_sees_the_same_current_at_the_points_and_at_the_nodes():
     traces = {}
     for current in ("nodal", "quadrature"):
         stim = (Stimulus(Box(-1, 2, -1, 2), 0.0, 2.0, 0.3),)
-        with Simulation(ElectroSetup(slab=Slab(1.0, 1.0, 4, 4), dt=0.1, stimuli=stim,
+        with Simulation(ElectroSetup(geometry=Slab(1.0, 1.0, 4, 4), dt=0.1, stimuli=stim,
                                      ionic_current=current)) as sim:
             trace = []
             for _ in range(3000):
@@ -62,7 +62,7 @@ def test_the_two_currents_give_one_conduction_velocity_as_the_mesh_is_refined():
         cv = {}
         for current in ("nodal", "quadrature"):
             slab = Slab(2.0, 2.0 / n, n, 1)
-            setup = ElectroSetup(slab=slab, dt=0.02, ionic_current=current,
+            setup = ElectroSetup(geometry=slab, dt=0.02, ionic_current=current,
                                  stimuli=(Stimulus(Box(-1, 0.1, -1, 2), 0.0, 2.0, 0.5),),
                                  solver=LinearSolver("cg", 1e-12))
             with Simulation(setup) as sim:

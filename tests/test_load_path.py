@@ -36,7 +36,7 @@ def run(scheme: str, d0: float = 1e-3):
                         scheme=scheme)
     stimuli = (Stimulus(strip("left", 3 * slab.h, L, L), 0.0, 2.0, 2.0),
                Stimulus(quadrant("lower-left", L, L), T_S2, 2.0, 2.0))
-    sim = Simulation(ElectroSetup(slab=slab, stimuli=stimuli, mechanics=ms))
+    sim = Simulation(ElectroSetup(geometry=slab, stimuli=stimuli, mechanics=ms))
     maps = [ActivationTimes(t_from=a, t_to=b, label=f"wave{k}") for k, (a, b) in enumerate(WAVES)]
     tips = SpiralTips(every=10, t_from=T_S2)
     summary = sim.run(T_END, [*maps, tips])

@@ -165,7 +165,7 @@ def test_stretch_activated_current_settles_the_stretched_slab_at_its_closed_form
     ≳ 1/τ_o) to the resting potential of the SAC balance: after 250 ms to round-off."""
     slab = Slab.square(1.0, 4)
     ms = MechanicsSetup(preset("uniaxial"), sac=StretchActivatedCurrent(gs), scheme=scheme)
-    sim = Simulation(ElectroSetup(slab=slab, mechanics=ms))
+    sim = Simulation(ElectroSetup(geometry=slab, mechanics=ms))
     np.testing.assert_allclose(sim.lam.x.array, LAM, rtol=0, atol=1e-9)
     summary = sim.run(250.0)
     assert "stopped" not in summary
@@ -247,7 +247,7 @@ def test_load_path_with_a_moving_active_term_is_refused_naming_the_field():
 def test_auto_picks_the_scheme_its_rule_names_and_the_summary_says_why(active, expected):
     slab = Slab.square(1.0, 4)
     ms = MechanicsSetup(preset("cv-static"), material=MooneyRivlin(active=active))
-    with Simulation(ElectroSetup(slab=slab, mechanics=ms)) as sim:
+    with Simulation(ElectroSetup(geometry=slab, mechanics=ms)) as sim:
         mech = sim.run(0.3)["mechanics"]
     assert mech["scheme"] == expected and mech["requested_scheme"] == "auto"
     assert mech["scheme_reason"].startswith(f"auto -> {expected}: the active term {active}")

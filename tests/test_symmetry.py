@@ -15,7 +15,7 @@ L = 3.1
 
 def activation_map(diagonal, n=40):
     slab = Slab.square(L, n, diagonal)
-    setup = ElectroSetup(slab=slab, stimuli=(Stimulus(Disc(L / 2, L / 2, 0.25)),),
+    setup = ElectroSetup(geometry=slab, stimuli=(Stimulus(Disc(L / 2, L / 2, 0.25)),),
                          solver=LinearSolver("cg", 1e-13))
     sim = Simulation(setup)
     act = ActivationTimes()

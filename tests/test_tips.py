@@ -258,7 +258,7 @@ def fk_spiral_run(t_end):
     slab = Slab.square(12.4, 80)
     stim = (Stimulus(strip("left", 3 * slab.h, slab.lx, slab.ly), 0.0),
             Stimulus(quadrant("lower-left", slab.lx, slab.ly), FK_TS2))
-    sim = Simulation(ElectroSetup(slab=slab, dt=0.1, stimuli=stim))
+    sim = Simulation(ElectroSetup(geometry=slab, dt=0.1, stimuli=stim))
     obs = SpiralTips(every=10, t_from=FK_TS2)
     probes = [ProbeTrace(p, 0.5) for p in [(1.0, 1.0), (11.4, 11.4), (1.0, 11.4), (11.4, 1.0)]]
     summary = sim.run(t_end, [obs, *probes])

@@ -6,6 +6,7 @@ import pint
 import pytest
 from conftest import assert_run_rejects
 from mefx import runner, scenario
+from mefx.geometry import Slab
 from mefx.tissue import Tissue, harmonic
 
 NIEDERER = {"sigma_il": "0.17 S/m", "sigma_el": "0.62 S/m", "sigma_it": "0.019 S/m",
@@ -34,8 +35,30 @@ def test_the_tensor_has_the_fibre_as_its_long_axis():
     assert abs(abs(vectors[:, 1] @ np.array([1, 1]) / np.sqrt(2)) - 1) < 1e-14
     same = scenario.from_dict({"tissue": {"sigma_l": "0.2 S/m", "sigma_t": "0.05 S/m",
                                           "fibre": [0.0, 2.0]}})
-    np.testing.assert_allclose(same.diffusion_value(), np.diag([same.tissue.build().d_t,
-                                                                same.tissue.build().d_l]))
+    np.testing.assert_allclose(tensor_on_mesh(same.diffusion_value(), Slab(1, 1, 2, 2)),
+                               np.diag([same.tissue.build().d_t, same.tissue.build().d_l]),
+                               rtol=1e-14)
+
+
+def tensor_on_mesh(diffusion, geometry):
+    """The tensor a diffusion built on the mesh takes at every quadrature point, checked
+    constant, as a matrix."""
+    import dolfinx
+
+    mesh = geometry.domain().mesh
+    V = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
+    D, _ = diffusion.on_mesh(V)
+    cells = np.arange(mesh.topology.index_map(mesh.topology.dim).size_local, dtype=np.int32)
+    points = np.array([[0.2, 0.3, 0.1][: mesh.topology.dim]])
+    values = dolfinx.fem.Expression(D, points).eval(mesh, cells).reshape(len(cells), *ufl_shape(D))
+    assert np.ptp(values, axis=0).max() < 1e-14
+    return values[0]
+
+
+def ufl_shape(expr):
+    import ufl
+
+    return ufl.shape(expr)
 
 
 def test_a_volume_stimulus_becomes_a_rate_of_v():

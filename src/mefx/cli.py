@@ -81,11 +81,12 @@ def run(scenario: Annotated[Path, typer.Argument(help="scenario TOML file")],
         if _root:
             runner.clear_outputs(out)
         MPI.COMM_WORLD.barrier()
+    from mefx.geometry import GeometryError
     from mefx.io.checkpoint import CannotResume
 
     try:
         result = runner.run(sc, out, show_progress=not as_json, resume=resume)
-    except CannotResume as e:
+    except (CannotResume, GeometryError) as e:
         _fail(str(e))
     _report(result, as_json, out)
     _exit_if_stopped(result)

@@ -38,9 +38,10 @@ from mefx.telemetry import Timings
 class ElectroSetup:
     """Everything that defines a run; ``mechanics`` None is plain EP."""
 
-    slab: Slab = Slab()
+    geometry: object = Slab()         # mefx.geometry: Slab, Block or MeshFile
     ionic: object = FentonKarma()     # a cell model (mefx.cells): FentonKarma or an OdeModel
-    diffusion: object = 1e-3          # D0 (isotropic, cm²/ms), a 2×2 tensor or a UFL expression
+    diffusion: object = 1e-3          # D0 (isotropic, cm²/ms), a constant tensor, a UFL
+                                      # expression or one built on the mesh (FibreDiffusion)
     dt: float = 0.1
     stimuli: tuple[Stimulus, ...] = ()
     mass: str = "consistent"
@@ -70,10 +71,13 @@ class Simulation:
         self.setup = setup
         self.comm = comm
         self.timings = Timings()
-        if setup.mechanics is not None and not isinstance(setup.slab, Slab):
-            raise ValueError("the solid runs on the 2D slab only (so far): a "
-                             f"{type(setup.slab).__name__} takes no [mechanics]")
-        self.mesh = setup.slab.create_mesh(comm)
+        geometry = setup.geometry
+        if setup.mechanics is not None and not (isinstance(geometry, Slab)
+                                                and geometry.cell == "triangle"):
+            raise ValueError("the solid runs on the 2D slab of triangles only (so far): a "
+                             f"{type(geometry).__name__} takes no [mechanics]")
+        self.domain = geometry.domain(comm)
+        self.mesh = self.domain.mesh
         self.V = dolfinx.fem.functionspace(self.mesh, ("Lagrange", 1))
         self.coords = self.V.tabulate_dof_coordinates()[:, : self.mesh.geometry.dim]
         m = setup.ionic
@@ -88,7 +92,8 @@ class Simulation:
         self.reaction = m.reaction_step()
         self.quadrature_current = (QuadratureCurrent(self.V, self.reaction, len(self.states))
                                    if setup.ionic_current == "quadrature" else None)
-        self.stimulus = StimulusField(setup.stimuli, self.coords)
+        self.stimulus = StimulusField(setup.stimuli, self.coords,
+                                      lambda name: self.domain.region_dofs(self.V, name))
         self.gatherer = P1Gatherer(self.V)
         self.t = 0.0
         self.n = 0
@@ -96,10 +101,13 @@ class Simulation:
         self.feedback = None
         self.stopped: RunStopped | None = None
         if ms is not None and ms.solves_mechanics:
-            self.feedback = make_feedback(ms, setup.slab, self.V, self.timings)
+            self.feedback = make_feedback(ms, geometry, self.V, self.timings)
             diffusion = self.feedback.D
         else:
             diffusion = ms.sad.d0 if ms is not None else setup.diffusion
+        self.fibres = {}
+        if hasattr(diffusion, "on_mesh"):
+            diffusion, self.fibres = diffusion.on_mesh(self.V)
         self.monodomain = Monodomain(self.V, diffusion, setup.dt, setup.mass, setup.solver)
         if self.feedback is not None:
             try:
@@ -142,7 +150,7 @@ class Simulation:
         return self.feedback.mech if self.feedback else None
 
     def output_functions(self, names) -> list:
-        known = {"u": self.u, **self.states, "T_a": self.Ta, "lambda": self.lam}
+        known = {"u": self.u, **self.states, "T_a": self.Ta, "lambda": self.lam, **self.fibres}
         if self.feedback is not None:
             known |= self.feedback.output
         missing = [n for n in names if n not in known]

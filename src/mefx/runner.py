@@ -17,6 +17,7 @@ from mefx.analysis.tips import SpiralTips, write_tips_csv
 from mefx.analysis.wavelength import WavelengthAt
 from mefx.coupling import ElectroSetup, MechanicsSetup, Simulation
 from mefx.feedback import LoadPathSettings
+from mefx.geometry import Slab
 from mefx.io import checkpoint, figures
 from mefx.io.fields import FieldWriter
 from mefx.progress import progress_bar
@@ -34,9 +35,10 @@ def mechanics_setup(sc: Scenario) -> MechanicsSetup | None:
 
 
 def electro_setup(sc: Scenario) -> ElectroSetup:
-    return ElectroSetup(slab=sc.mesh.slab(), ionic=sc.ionic.cell_model(), diffusion=sc.diffusion_value(),
-                        dt=sc.time.dt, stimuli=sc.stimuli(), mass=sc.monodomain.mass,
-                        solver=sc.monodomain.linear_solver(), mechanics=mechanics_setup(sc))
+    return ElectroSetup(geometry=sc.mesh.geometry(), ionic=sc.ionic.cell_model(),
+                        diffusion=sc.diffusion_value(), dt=sc.time.dt, stimuli=sc.stimuli(),
+                        mass=sc.monodomain.mass, solver=sc.monodomain.linear_solver(),
+                        mechanics=mechanics_setup(sc), ionic_current=sc.ionic.current)
 
 
 def has_planar_s1(sc: Scenario) -> bool:
@@ -121,7 +123,9 @@ def _run(sim: Simulation, sc: Scenario, out: Path | None, setup_s: float, show_p
         if meta is None:
             raise checkpoint.CannotResume(f"{start_from}: no complete checkpoint to start from")
         checkpoint.restore(sim, start_from, meta["fingerprint"])
-    slab = sim.setup.slab
+    geometry = sim.setup.geometry
+    slab = geometry if isinstance(geometry, Slab) else None
+    lo, hi = sim.domain.bounds()
     # one activation map per wave: crossings from a stimulus' start to the next one's
     starts = sorted({s.start for s in sim.setup.stimuli}) or [0.0]
     starts[0] = 0.0
@@ -129,7 +133,7 @@ def _run(sim: Simulation, sc: Scenario, out: Path | None, setup_s: float, show_p
                             "activation" if k == 0 else f"activation_{k}")
             for k, (a, b) in enumerate(zip(starts, starts[1:] + [np.inf]))]
     activation = maps[0]
-    probe = ProbeTrace(sc.analysis.probe or slab.centre, sc.analysis.apd_threshold)
+    probe = ProbeTrace(sc.analysis.probe or tuple(0.5 * (lo + hi)), sc.analysis.apd_threshold)
     extra = [*analysis_observers(sc), *extra_observers]
     observers = [*maps, probe, *extra]
     if out is not None:
@@ -146,7 +150,7 @@ def _run(sim: Simulation, sc: Scenario, out: Path | None, setup_s: float, show_p
             observers.append(figures.Snapshots(out / "frames", sc.output.snapshots))
 
     stop = None
-    want_cv = sc.analysis.planar_cv and has_planar_s1(sc)
+    want_cv = sc.analysis.planar_cv and has_planar_s1(sc) and slab is not None
     if stop_when_cv_measured and want_cv:
         fit_nodes = centre_line_nodes(sim.coords, slab.lx, slab.ly)
         stop = lambda s: activation.all_activated(fit_nodes)  # noqa: E731
@@ -182,22 +186,24 @@ def _run(sim: Simulation, sc: Scenario, out: Path | None, setup_s: float, show_p
         summary["propagated"] = False
         summary["reason"] = "no propagation: indefinite diffusion"
     result = {"mefx": __version__, "scenario": sc.model_dump(mode="json"), **summary,
-              "h_cm": slab.h, "machine": machine()}
+              "h_cm": slab.h if slab is not None else sim.domain.h_min(),
+              "geometry": sim.domain.source, "machine": machine()}
+    flat = g.is_root and g.cells.shape[1] == 3 and g.coords.shape[1] == 2   # isochrones: triangles
     if out is not None and g.is_root:
-        for k, m in enumerate(maps):
+        for k, m in enumerate(maps if flat else ()):
             name = "activation.png" if k == 0 else f"activation_{k}.png"
             figures.isochrones(out / name, g.coords, g.cells, m.map, sc.output.isochrone_step,
                                f"Activation from t = {m.t_from:g} ms")
-        if sim.feedback is not None:
+        if sim.feedback is not None and flat:
             figures.isochrones(out / "activation_deformed.png", deformed, g.cells, activation.map,
                                sc.output.isochrone_step, "Activation on the deformed slab")
         for obs in extra:
             if isinstance(obs, SpiralTips):
                 write_tips_csv(out / "tips.csv", obs.trajectories)
                 figures.tip_trajectories(obs.trajectories, out / "tips.png",
-                                         (slab.lx, slab.ly))
+                                         tuple((hi - lo)[:2]))
         figures.trace(out / "probe.png", probe.t, probe.u, sc.analysis.apd_threshold,
-                      f"u at the node nearest ({probe.node[0]:.3f}, {probe.node[1]:.3f}) cm")
+                      "u at the node nearest (" + ", ".join(f"{c:.3f}" for c in probe.node) + ") cm")
         np.savez_compressed(out / "activation.npz", coords=g.coords, cells=g.cells,
                             activation_ms=activation.map, deformed_coords=deformed,
                            **{f"activation_{k}_ms": m.map for k, m in enumerate(maps) if k})

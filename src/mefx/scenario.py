@@ -12,12 +12,16 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError,
+                      field_validator, model_validator)
 
 from mefx import ionic, tissue
 from mefx import loading as ld
 from mefx.diffusion import D2_RULES, PULLBACKS, StressAssistedDiffusion
+from mefx import geometry as geo
 from mefx.geometry import DIAGONALS, Slab
+from mefx.geometry.fibres import ConstantFibres, FibreFile, RotatingFibres
+from mefx.ionic_current import CURRENTS
 from mefx.mechanics import ACTIVE_TERMS, TRACES, MooneyRivlin, NewtonSettings
 from mefx.mef import CASES, ActiveTension, StretchActivatedCurrent
 from mefx.monodomain import MASS_KINDS, PRECONDITIONERS, SOLVERS, LinearSolver
@@ -31,18 +35,81 @@ class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-class MeshConfig(_Section):
-    """The slab: ``length`` × ``height`` cm in ``n`` × ``ny`` squares (paper: 6.2 cm, 100²)."""
+class SlabMesh(_Section):
+    """The slab: ``length`` × ``height`` cm in ``n`` × ``ny`` squares (paper: 6.2 cm, 100²),
+    triangles along ``diagonal`` or quadrilaterals (``cell``). The default ``kind``."""
 
+    kind: Literal["slab"] = "slab"
     length: PositiveFloat = 6.2
     height: PositiveFloat | None = None
     n: int = Field(100, ge=2)
     ny: int | None = Field(None, ge=1)
     diagonal: Literal[DIAGONALS] = "right"
+    cell: Literal[geo.CELLS[2]] = "triangle"
 
     def slab(self) -> Slab:
         return Slab(self.length, self.height or self.length, self.n,
-                    self.ny or self.n, self.diagonal)
+                    self.ny or self.n, self.diagonal, self.cell)
+
+    def geometry(self) -> Slab:
+        return self.slab()
+
+
+class BoxMesh(_Section):
+    """A 3D block (0, size) cm in cubes of side ``h`` (which must divide each side), as
+    tetrahedra or hexahedra; its boundary planes are the regions x0, x1, y0, y1, z0, z1."""
+
+    kind: Literal["box"]
+    size: tuple[PositiveFloat, PositiveFloat, PositiveFloat]
+    h: PositiveFloat
+    cell: Literal[geo.CELLS[3]] = "tetrahedron"
+
+    @model_validator(mode="after")
+    def _divides(self):
+        try:
+            self.geometry()
+        except ValueError as e:
+            raise ValueError(str(e)) from None
+        return self
+
+    def geometry(self) -> geo.Block:
+        return geo.Block.with_spacing(*self.size, self.h, self.cell)
+
+
+class FileMesh(_Section):
+    """A mesh file (``path``: gmsh .msh or XDMF, relative to the scenario file), its
+    coordinates in ``unit``; XDMF tags from the grids ``cell_tags`` / ``facet_tags`` and
+    regions named by ``cell_regions`` / ``facet_regions`` (name = tag value). A .msh file
+    names its regions by its physical groups."""
+
+    kind: Literal["file"]
+    path: str
+    unit: str = "cm"
+    mesh_name: str = "mesh"
+    cell_tags: str | None = None
+    facet_tags: str | None = None
+    cell_regions: dict[str, int] = Field(default_factory=dict)
+    facet_regions: dict[str, int] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _readable(self):
+        try:
+            self.geometry()
+        except geo.GeometryError as e:
+            raise ValueError(str(e)) from None
+        return self
+
+    def geometry(self) -> geo.MeshFile:
+        return geo.MeshFile(self.path, self.unit, self.mesh_name, self.cell_tags, self.facet_tags,
+                            tuple(self.cell_regions.items()), tuple(self.facet_regions.items()))
+
+
+def _mesh_kind(v) -> str:
+    return v.get("kind", "slab") if isinstance(v, dict) else getattr(v, "kind", "slab")
+
+
+MeshConfig = Annotated[Union[Annotated[SlabMesh, Tag("slab")], Annotated[BoxMesh, Tag("box")],
+                             Annotated[FileMesh, Tag("file")]], Discriminator(_mesh_kind)]
 
 
 class TimeConfig(_Section):
@@ -57,7 +124,8 @@ class IonicConfig(_Section):
     ``fenton-karma``) compiled into one kernel, with ``potential`` the state that
     diffuses, ``parameters`` replacing the file's values and ``rush_larsen`` the states
     advanced by Rush–Larsen ("auto": those whose derivative is linear in themselves; []:
-    forward Euler for all)."""
+    forward Euler for all). ``current``: where the ionic current enters the diffusion
+    solve, ``nodal`` or at the ``quadrature`` points (:mod:`mefx.ionic_current`)."""
 
     preset: Literal[tuple(ionic.PRESETS)] = "paper"
     overrides: dict[str, float] = Field(default_factory=dict)
@@ -65,6 +133,7 @@ class IonicConfig(_Section):
     potential: str = "V"
     parameters: dict[str, float] = Field(default_factory=dict)
     rush_larsen: Literal["auto"] | tuple[str, ...] = "auto"
+    current: Literal[CURRENTS] = "nodal"
 
     @model_validator(mode="after")
     def _one_kind(self):
@@ -120,6 +189,49 @@ class DiffusionConfig(_Section):
         return [list(r) for r in self.tensor] if self.tensor is not None else self.d0
 
 
+class FibreRuleConfig(_Section):
+    """The fibre angle turning linearly through the thickness along ``axis`` from
+    ``angle_deg[0]`` at ``bounds[0]`` to ``angle_deg[1]`` at ``bounds[1]`` cm
+    (:class:`mefx.geometry.fibres.RotatingFibres`)."""
+
+    kind: Literal["rule"]
+    axis: Literal["x", "y", "z"] = "z"
+    bounds: tuple[float, float]
+    angle_deg: tuple[float, float] = (60.0, -60.0)
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if not self.bounds[1] > self.bounds[0]:
+            raise ValueError("bounds must be [low, high]")
+        return self
+
+    def build(self):
+        return RotatingFibres(self.axis, self.bounds, self.angle_deg)
+
+
+class FibreFileConfig(_Section):
+    """Fibre vectors at points from an ``.npz`` (``points``, ``f0``, optionally ``s0``,
+    ``n0``; :class:`mefx.geometry.fibres.FibreFile`), points in ``unit``."""
+
+    kind: Literal["file"]
+    path: str
+    unit: str = "cm"
+    tolerance: PositiveFloat = 1e-6
+
+    @model_validator(mode="after")
+    def _exists(self):
+        if not Path(self.path).is_file():
+            raise ValueError(f"no such file {self.path}")
+        try:
+            geo.meshfile.length_in_cm(self.unit)
+        except geo.GeometryError as e:
+            raise ValueError(str(e)) from None
+        return self
+
+    def build(self):
+        return FibreFile(self.path, geo.meshfile.length_in_cm(self.unit), self.tolerance)
+
+
 class TissueConfig(_Section):
     """Tissue in physical units (see :mod:`mefx.tissue`): ``chi`` and ``cm``, and either the
     monodomain ``sigma_l``, ``sigma_t`` or the pairs ``sigma_il``/``sigma_el`` and
@@ -136,10 +248,12 @@ class TissueConfig(_Section):
     sigma_el: str | None = None
     sigma_it: str | None = None
     sigma_et: str | None = None
-    fibre: tuple[float, float] = (1.0, 0.0)
+    sigma_n: str | None = None
+    fibre: tuple[float, float] | tuple[float, float, float] = (1.0, 0.0)
+    fibres: Annotated[Union[FibreRuleConfig, FibreFileConfig], Field(discriminator="kind")] | None = None
 
     @field_validator("chi", "cm", "sigma_l", "sigma_t", "sigma_il", "sigma_el", "sigma_it",
-                     "sigma_et", mode="before")
+                     "sigma_et", "sigma_n", mode="before")
     @classmethod
     def _has_unit(cls, v, info):
         if v is None:
@@ -164,9 +278,16 @@ class TissueConfig(_Section):
         if not any(v is not None for v in (*mono, *pairs)):
             raise ValueError("give the conductivities: sigma_l and sigma_t, or sigma_il, "
                              "sigma_el, sigma_it, sigma_et")
-        if not (self.fibre[0] ** 2 + self.fibre[1] ** 2) > 0:
+        if not sum(c * c for c in self.fibre) > 0:
             raise ValueError("fibre must not be zero")
+        if self.fibres is not None and "fibre" in self.model_fields_set:
+            raise ValueError("give fibre (a constant direction) or [tissue.fibres], not both")
+        if self.sigma_n is not None and self.fibres is None:
+            raise ValueError("sigma_n (across the sheets) needs [tissue.fibres] with sheets")
         return self
+
+    def fibre_field(self):
+        return self.fibres.build() if self.fibres is not None else ConstantFibres(tuple(self.fibre))
 
     def build(self) -> tissue.Tissue:
         q = tissue.quantity
@@ -175,7 +296,8 @@ class TissueConfig(_Section):
         else:
             sl = tissue.harmonic(q(self.sigma_il, "sigma"), q(self.sigma_el, "sigma"))
             st = tissue.harmonic(q(self.sigma_it, "sigma"), q(self.sigma_et, "sigma"))
-        return tissue.Tissue(q(self.chi, "chi"), q(self.cm, "cm"), sl, st, tuple(self.fibre))
+        sn = q(self.sigma_n, "sigma") if self.sigma_n is not None else None
+        return tissue.Tissue(q(self.chi, "chi"), q(self.cm, "cm"), sl, st, tuple(self.fibre), sn)
 
 
 class MonodomainConfig(_Section):
@@ -253,19 +375,45 @@ class QuadrantStimulus(_StimulusBase):
 
 
 class BoxStimulus(_StimulusBase):
+    """[x] × [y] (× [z] in 3D; all of z when not given), cm."""
+
     region: Literal["box"]
     x: tuple[float, float]
     y: tuple[float, float]
+    z: tuple[float, float] | None = None
 
-    @field_validator("x", "y")
+    @field_validator("x", "y", "z")
     @classmethod
     def _ordered(cls, v):
-        if v[0] > v[1]:
+        if v is not None and v[0] > v[1]:
             raise ValueError("must be [low, high]")
         return v
 
     def region_for(self, slab):
-        return stim.Box(self.x[0], self.x[1], self.y[0], self.y[1])
+        z = self.z if self.z is not None else (-float("inf"), float("inf"))
+        return stim.Box(self.x[0], self.x[1], self.y[0], self.y[1], *z)
+
+
+class BallStimulus(_StimulusBase):
+    """|X − centre| ≤ radius, cm (2D or 3D)."""
+
+    region: Literal["ball"]
+    centre: tuple[float, float] | tuple[float, float, float]
+    radius: PositiveFloat
+
+    def region_for(self, slab):
+        return stim.Ball(tuple(self.centre), self.radius)
+
+
+class TaggedStimulus(_StimulusBase):
+    """The nodes of the geometry's region ``name`` (a physical group of a .msh file, a
+    named XDMF tag value, a boundary plane of a box or the slab)."""
+
+    region: Literal["tagged"]
+    name: str
+
+    def region_for(self, slab):
+        return stim.Tagged(self.name)
 
 
 class DiscStimulus(_StimulusBase):
@@ -281,7 +429,8 @@ class DiscStimulus(_StimulusBase):
 
 
 StimulusConfig = Annotated[
-    Union[StripStimulus, QuadrantStimulus, BoxStimulus, DiscStimulus],
+    Union[StripStimulus, QuadrantStimulus, BoxStimulus, DiscStimulus, BallStimulus,
+          TaggedStimulus],
     Field(discriminator="region"),
 ]
 
@@ -303,7 +452,7 @@ class AnalysisConfig(_Section):
     line, SPEC §8) at that time, deformed and reference."""
 
     activation_threshold: float = 0.5
-    probe: tuple[float, float] | None = None
+    probe: tuple[float, float] | tuple[float, float, float] | None = None
     apd_threshold: float = 0.1
     planar_cv: bool = True
     spiral_tips: bool = False
@@ -453,7 +602,7 @@ class MefConfig(_Section):
 class Scenario(_Section):
     name: str = "scenario"
     description: str = ""
-    mesh: MeshConfig = MeshConfig()
+    mesh: MeshConfig = SlabMesh()
     time: TimeConfig = TimeConfig()
     ionic: IonicConfig = IonicConfig()
     diffusion: DiffusionConfig = DiffusionConfig()
@@ -481,13 +630,28 @@ class Scenario(_Section):
         return self
 
     def diffusion_value(self):
-        """D0, or the constant tensor of [diffusion] or [tissue] (cm²/ms)."""
+        """D0 or the constant tensor of [diffusion] (cm²/ms), or the tissue's tensor on
+        its fibres (built on the mesh)."""
         if self.tissue is not None:
-            return self.tissue.build().tensor().tolist()
+            return tissue.FibreDiffusion(self.tissue.build(), self.tissue.fibre_field())
         return self.diffusion.value()
 
+    @model_validator(mode="after")
+    def _slab_stimuli(self):
+        if self.mesh.kind == "slab":
+            return self
+        for k, s in enumerate(self.stimulus):
+            if isinstance(s, (StripStimulus, QuadrantStimulus)) or (
+                    isinstance(s, DiscStimulus) and s.centre is None):
+                raise ValueError(f"stimulus[{k}]: a {s.region} is drawn on the slab; on a "
+                                 f"{self.mesh.kind} mesh use box, ball or tagged")
+        if self.mechanics is not None:
+            raise ValueError(f"[mechanics] runs on the slab only (so far), not on a "
+                             f"{self.mesh.kind} mesh")
+        return self
+
     def stimuli(self) -> tuple[stim.Stimulus, ...]:
-        slab = self.mesh.slab()
+        slab = self.mesh.slab() if self.mesh.kind == "slab" else None
         t = self.tissue.build() if self.tissue is not None else None
         return tuple(s.build(slab, t) for s in self.stimulus)
 
@@ -501,7 +665,7 @@ def _location(loc) -> str:
     for part in loc:
         if isinstance(part, int):
             out += f"[{part}]"
-        elif part in ("strip", "quadrant", "box", "disc") and out.startswith("stimulus"):
+        elif part in _STIMULI and out.startswith("stimulus") or part in _MESHES and out == "mesh":
             continue  # the union tag pydantic inserts; the user never wrote it
         else:
             out += ("." if out else "") + str(part)
@@ -509,14 +673,20 @@ def _location(loc) -> str:
 
 
 _STIMULI = {"strip": StripStimulus, "quadrant": QuadrantStimulus, "box": BoxStimulus,
-            "disc": DiscStimulus}
+            "disc": DiscStimulus, "ball": BallStimulus, "tagged": TaggedStimulus}
+_MESHES = {"slab": SlabMesh, "box": BoxMesh, "file": FileMesh}
 
 
 def _section_at(loc) -> type[BaseModel] | None:
     """The model class that holds the last element of a pydantic error location."""
     cls: type[BaseModel] | None = Scenario
+    prev = None
     for part in loc[:-1]:
+        after, prev = prev, part
         if isinstance(part, int):
+            continue
+        if after == "mesh" and part in _MESHES:
+            cls = _MESHES[part]
             continue
         if part in _STIMULI:
             cls = _STIMULI[part]
@@ -535,7 +705,8 @@ def _message(err) -> str:
         return f"{where}: unknown field{allowed}"
     msg = err["msg"].removeprefix("Value error, ")
     if kind == "union_tag_invalid":
-        msg = "region must be one of 'strip', 'quadrant', 'box', 'disc'"
+        msg = ("kind must be one of 'slab', 'box', 'file'" if where == "mesh" else
+               "region must be one of " + ", ".join(f"'{k}'" for k in _STIMULI))
     if "input" in err and kind not in ("missing",) and not isinstance(err["input"], dict):
         msg += f" (got {err['input']!r})"
     return f"{where}: {msg}"
@@ -558,9 +729,14 @@ def load(path: str | Path) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path}: invalid TOML: {e}") from None
-    model = data.get("ionic", {}).get("model") if isinstance(data.get("ionic"), dict) else None
-    if isinstance(model, str) and (path.parent / model).is_file():
-        data["ionic"]["model"] = str((path.parent / model).resolve())
+    for section, key in (("ionic", "model"), ("mesh", "path")):
+        value = data.get(section, {}).get(key) if isinstance(data.get(section), dict) else None
+        if isinstance(value, str) and (path.parent / value).is_file():
+            data[section][key] = str((path.parent / value).resolve())
+    fibres = data.get("tissue", {}).get("fibres") if isinstance(data.get("tissue"), dict) else None
+    if isinstance(fibres, dict) and isinstance(fibres.get("path"), str) \
+            and (path.parent / fibres["path"]).is_file():
+        fibres["path"] = str((path.parent / fibres["path"]).resolve())
     return from_dict(data, str(path))
 
 

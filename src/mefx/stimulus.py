@@ -1,8 +1,9 @@
-"""External stimuli: a region of the reference slab × a time window × an amplitude.
+"""External stimuli: a region of the reference domain × a time window × an amplitude.
 
 I_ext(X, t) = Σ_k A_k 1_{R_k}(X) 1[t ∈ window_k], applied at the nodes (SPEC §7). Regions
 are tested on reference coordinates with a tolerance of 1e-9 cm, so a strip of width 3h
-takes exactly the four node columns x = 0, h, 2h, 3h.
+takes exactly the four node columns x = 0, h, 2h, 3h; a :class:`Tagged` region is the nodes
+of a named region of the geometry (cells or facets of a tag).
 """
 
 from __future__ import annotations
@@ -36,6 +37,27 @@ class Box:
         if x.shape[1] > 2:
             inside &= (x[:, 2] >= self.z0 - _TOL) & (x[:, 2] <= self.z1 + _TOL)
         return inside
+
+
+@dataclass(frozen=True)
+class Tagged:
+    """The nodes of the geometry's region ``name`` (a gmsh physical group, an XDMF tag
+    value, a box's boundary plane)."""
+
+    name: str
+
+
+@dataclass(frozen=True)
+class Ball:
+    """|X − centre| ≤ radius in 2D or 3D, cm."""
+
+    centre: tuple[float, ...]
+    radius: float
+
+    def contains(self, x):
+        c = np.asarray(self.centre, float)
+        k = min(len(c), x.shape[1])
+        return np.sum((x[:, :k] - c[:k]) ** 2, axis=1) <= (self.radius + _TOL) ** 2
 
 
 @dataclass(frozen=True)
@@ -113,9 +135,21 @@ class Stimulus:
 class StimulusField:
     """The protocol bound to a set of node coordinates: fills I_ext at the nodes."""
 
-    def __init__(self, stimuli: tuple[Stimulus, ...], coords: np.ndarray):
+    def __init__(self, stimuli: tuple[Stimulus, ...], coords: np.ndarray, tagged=None):
+        """``tagged(name)``: the local nodes of a named region (needed by Tagged ones)."""
         self.stimuli = tuple(stimuli)
-        self._masks = [np.flatnonzero(s.region.contains(coords)) for s in self.stimuli]
+        self._masks = [self._tagged(k, s.region.name, tagged) if isinstance(s.region, Tagged)
+                       else np.flatnonzero(s.region.contains(coords))
+                       for k, s in enumerate(self.stimuli)]
+
+    @staticmethod
+    def _tagged(k: int, name: str, tagged) -> np.ndarray:
+        if tagged is None:
+            raise ValueError(f"stimulus[{k}]: a tagged region needs a geometry with regions")
+        try:
+            return np.asarray(tagged(name))
+        except ValueError as e:
+            raise type(e)(f"stimulus[{k}].name: {e}") from None
 
     def node_counts(self) -> list[int]:
         return [len(m) for m in self._masks]

@@ -3,7 +3,8 @@
     χ C_m ∂V/∂t = ∇·(σ ∇V) − χ C_m I_ion + I_stim          (per volume)
     ⇒  ∂V/∂t = ∇·(D ∇V) − I_ion + I_stim / (χ C_m),   D = σ / (χ C_m)
 
-with σ = σ_t I + (σ_l − σ_t) f0 ⊗ f0 for a fibre direction f0, and each monodomain
+with σ = σ_t I + (σ_l − σ_t) f0 ⊗ f0 for a fibre direction f0 (σ_l f0⊗f0 + σ_t s0⊗s0 +
+σ_n n0⊗n0 with a sheet conductivity σ_n and the sheet and normal directions), and each monodomain
 conductivity either given or the harmonic mean σ_i σ_e / (σ_i + σ_e) of an intracellular
 and an extracellular one. Units: χ in 1/cm, C_m in µF/cm², σ in S/cm (any unit pint can
 convert, given as strings such as "0.17 S/m"), D in cm²/ms, a volume stimulus in µA/cm³
@@ -79,9 +80,10 @@ class Tissue:
     sigma_l: float = harmonic(0.17, 0.62) / 100
     sigma_t: float = harmonic(0.019, 0.24) / 100
     fibre: tuple[float, ...] = (1.0, 0.0)
+    sigma_n: float | None = None
 
     def __post_init__(self):
-        for name in ("chi", "cm", "sigma_l", "sigma_t"):
+        for name in ("chi", "cm", "sigma_l", "sigma_t") + (("sigma_n",) if self.sigma_n is not None else ()):
             if not getattr(self, name) > 0:
                 raise ValueError(f"Tissue.{name} must be > 0, got {getattr(self, name)}")
         if not np.linalg.norm(self.fibre) > 0:
@@ -100,7 +102,14 @@ class Tissue:
     def d_t(self) -> float:
         return self.sigma_t * self._scale
 
+    @property
+    def d_n(self) -> float | None:
+        return None if self.sigma_n is None else self.sigma_n * self._scale
+
     def tensor(self) -> np.ndarray:
+        if self.sigma_n is not None:
+            raise ValueError("a sheet conductivity needs the sheet directions: use a fibre "
+                             "field (FibreDiffusion)")
         f = np.asarray(self.fibre, dtype=float)
         f = f / np.linalg.norm(f)
         return self.d_t * np.eye(len(f)) + (self.d_l - self.d_t) * np.outer(f, f)
@@ -108,3 +117,33 @@ class Tissue:
     def stimulus_rate(self, per_volume: float) -> float:
         """A stimulus current per volume [µA/cm³] as a rate of V [µA/µF = mV/ms]."""
         return per_volume / (self.chi * self.cm)
+
+
+@dataclass(frozen=True)
+class FibreDiffusion:
+    """The tissue's D on a fibre field (:mod:`mefx.geometry.fibres`): built on the mesh,
+
+        D = d_t I + (d_l − d_t) f̂⊗f̂          or   d_l f̂⊗f̂ + d_t ŝ⊗ŝ + d_n n̂⊗n̂ (σ_n given),
+
+    with the nodal fields interpolated and renormalised at the quadrature points."""
+
+    tissue: Tissue
+    fibres: object
+
+    def on_mesh(self, V) -> tuple[object, dict]:
+        """(the UFL tensor, the fibre Functions by name) on V's mesh."""
+        import ufl
+
+        fields = self.fibres.build(V)
+        named = {f.name: f for f in fields}
+        t = self.tissue
+        unit = [f / ufl.sqrt(ufl.inner(f, f)) for f in fields]
+        f = unit[0]
+        gdim = V.mesh.geometry.dim
+        if t.sigma_n is None:
+            return t.d_t * ufl.Identity(gdim) + (t.d_l - t.d_t) * ufl.outer(f, f), named
+        if len(unit) < 3:
+            raise ValueError("a sheet conductivity (sigma_n) needs fibres with s0 and n0")
+        s, n = unit[1], unit[2]
+        return (t.d_l * ufl.outer(f, f) + t.d_t * ufl.outer(s, s) + t.d_n * ufl.outer(n, n),
+                named)

@@ -59,7 +59,7 @@ def setup(dx_mm: float, dt: float, mass: str = "consistent", current: str = "nod
     t = tissue()
     edge = 1.5 * MM
     stim = Stimulus(Box(0, edge, 0, edge, 0, edge), 0.0, 2.0, t.stimulus_rate(50000.0))
-    return ElectroSetup(slab=block, ionic=OdeModel.load("tentusscher-panfilov-2006-epi"),
+    return ElectroSetup(geometry=block, ionic=OdeModel.load("tentusscher-panfilov-2006-epi"),
                         diffusion=t.tensor().tolist(), dt=dt, stimuli=(stim,), mass=mass,
                         solver=LinearSolver("cg", 1e-10), ionic_current=current)
 

@@ -1,20 +1,25 @@
-"""The slab Ω0 = (0, Lx) × (0, Ly) as a structured triangle mesh, and node look-ups."""
+"""Structured boxes: the paper's slab Ω0 = (0, Lx) × (0, Ly) and the 3D block, each with
+its boundary planes as named facet regions (slab: left, right, bottom, top; block: x0, x1,
+y0, y1, z0, z1)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 from mpi4py import MPI
 
 import dolfinx
 
+from mefx.geometry.domain import Domain, boundary_tags
+
 DIAGONALS = ("right", "left", "crossed", "left_right", "right_left")
+CELLS = {2: ("triangle", "quadrilateral"), 3: ("tetrahedron", "hexahedron")}
 
 
 @dataclass(frozen=True)
 class Slab:
-    """A rectangle of nx × ny squares, each split into triangles along ``diagonal``.
+    """A rectangle of nx × ny squares, each split into triangles along ``diagonal`` (or
+    kept as quadrilaterals, ``cell = "quadrilateral"``: EP only).
 
     Paper resolution: L = 6.2 cm, 100 × 100 squares, h = 0.062 cm (SPEC §1). ``crossed``
     splits each square into four and has every symmetry of the square; ``right`` (dolfinx's
@@ -26,8 +31,11 @@ class Slab:
     nx: int = 100
     ny: int = 100
     diagonal: str = "right"
+    cell: str = "triangle"
 
     def __post_init__(self):
+        if self.cell not in CELLS[2]:
+            raise ValueError(f"a slab's cell must be one of {CELLS[2]}, got {self.cell!r}")
         if self.diagonal not in DIAGONALS:
             raise ValueError(f"diagonal must be one of {DIAGONALS}, got {self.diagonal!r}")
         if self.nx < 2 or self.ny < 1:
@@ -48,15 +56,21 @@ class Slab:
     def create_mesh(self, comm: MPI.Comm = MPI.COMM_WORLD) -> dolfinx.mesh.Mesh:
         return dolfinx.mesh.create_rectangle(
             comm, [[0.0, 0.0], [self.lx, self.ly]], [self.nx, self.ny],
-            dolfinx.mesh.CellType.triangle,
+            getattr(dolfinx.mesh.CellType, self.cell),
             diagonal=getattr(dolfinx.mesh.DiagonalType, self.diagonal),
         )
+
+    def domain(self, comm: MPI.Comm = MPI.COMM_WORLD) -> Domain:
+        mesh = self.create_mesh(comm)
+        facets, regions = boundary_tags(mesh, {"left": (0, 0.0), "right": (0, self.lx),
+                                               "bottom": (1, 0.0), "top": (1, self.ly)})
+        return Domain(mesh, f"the {self.lx:g} × {self.ly:g} cm slab", {1: facets}, regions)
 
 
 @dataclass(frozen=True)
 class Block:
     """The cuboid (0, lx) × (0, ly) × (0, lz) cm in nx × ny × nz cubes, each split into
-    six tetrahedra (EP only for now: the solid is the 2D slab's)."""
+    six tetrahedra or kept as hexahedra (EP only for now: the solid is the 2D slab's)."""
 
     lx: float
     ly: float
@@ -64,18 +78,22 @@ class Block:
     nx: int
     ny: int
     nz: int
+    cell: str = "tetrahedron"
 
     def __post_init__(self):
+        if self.cell not in CELLS[3]:
+            raise ValueError(f"a block's cell must be one of {CELLS[3]}, got {self.cell!r}")
         if min(self.nx, self.ny, self.nz) < 1 or not min(self.lx, self.ly, self.lz) > 0:
             raise ValueError("a block needs positive sides and at least one cell each way")
 
     @classmethod
-    def with_spacing(cls, lx: float, ly: float, lz: float, h: float) -> "Block":
+    def with_spacing(cls, lx: float, ly: float, lz: float, h: float,
+                     cell: str = "tetrahedron") -> "Block":
         n = [int(round(side / h)) for side in (lx, ly, lz)]
         for side, k in zip((lx, ly, lz), n):
             if abs(k * h - side) > 1e-9 * side:
                 raise ValueError(f"spacing {h} does not divide the side {side}")
-        return cls(lx, ly, lz, *n)
+        return cls(lx, ly, lz, *n, cell=cell)
 
     @property
     def h(self) -> float:
@@ -88,24 +106,13 @@ class Block:
     def create_mesh(self, comm: MPI.Comm = MPI.COMM_WORLD) -> dolfinx.mesh.Mesh:
         return dolfinx.mesh.create_box(
             comm, [[0.0, 0.0, 0.0], [self.lx, self.ly, self.lz]], [self.nx, self.ny, self.nz],
-            dolfinx.mesh.CellType.tetrahedron)
+            getattr(dolfinx.mesh.CellType, self.cell))
 
-
-def nearest_node(V: dolfinx.fem.FunctionSpace, point) -> tuple[int, int, np.ndarray]:
-    """(owning rank, local dof index on that rank or -1 elsewhere, node coordinates).
-
-    Among owned nodes only, so exactly one rank holds the probe.
-    """
-    comm = V.mesh.comm
-    n_owned = V.dofmap.index_map.size_local
-    x = V.tabulate_dof_coordinates()[:n_owned, :2]
-    p = np.asarray(point, dtype=float)[:2]
-    if n_owned:
-        d2 = np.sum((x - p) ** 2, axis=1)
-        i = int(np.argmin(d2))
-        best = (float(d2[i]), comm.rank)
-    else:
-        i, best = -1, (np.inf, comm.rank)
-    d_min, owner = comm.allreduce(best, op=MPI.MINLOC)
-    coords = comm.bcast(x[i] if comm.rank == owner else None, root=owner)
-    return owner, (i if comm.rank == owner else -1), np.asarray(coords)
+    def domain(self, comm: MPI.Comm = MPI.COMM_WORLD) -> Domain:
+        mesh = self.create_mesh(comm)
+        planes = {f"{axis}{end}": (k, side if end else 0.0)
+                  for k, (axis, side) in enumerate(zip("xyz", (self.lx, self.ly, self.lz)))
+                  for end in (0, 1)}
+        facets, regions = boundary_tags(mesh, planes)
+        return Domain(mesh, f"the {self.lx:g} × {self.ly:g} × {self.lz:g} cm block", {2: facets},
+                      regions)

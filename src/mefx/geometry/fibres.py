@@ -1,0 +1,146 @@
+"""Fibre fields (f0, s0, n0) on a mesh: a constant direction, a rule through the
+thickness, or vectors read from a file. Each ``build(V)`` gives the unit fields as P1
+vector Functions on the scalar P1 space V's mesh (nodal, as the cell model's states)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import dolfinx
+
+from mefx.geometry.domain import GeometryError
+
+AXES = "xyz"
+
+
+def _unit(a: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(a, axis=-1, keepdims=True)
+    return a / np.where(n > 0, n, 1.0)
+
+
+def _vector_functions(V: dolfinx.fem.FunctionSpace, arrays: list[np.ndarray], names):
+    gdim = V.mesh.geometry.dim
+    W = dolfinx.fem.functionspace(V.mesh, ("Lagrange", 1, (gdim,)))
+    out = []
+    for a, name in zip(arrays, names):
+        f = dolfinx.fem.Function(W, name=name)
+        f.x.array[:] = np.ascontiguousarray(a[:, :gdim]).ravel()
+        out.append(f)
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class ConstantFibres:
+    """f0 everywhere (s0, n0 optional: both or neither, orthogonal to f0)."""
+
+    f0: tuple[float, ...] = (1.0, 0.0, 0.0)
+    s0: tuple[float, ...] | None = None
+    n0: tuple[float, ...] | None = None
+
+    def __post_init__(self):
+        if not np.linalg.norm(self.f0) > 0:
+            raise GeometryError("fibres.f0 must not be zero")
+        if (self.s0 is None) != (self.n0 is None):
+            raise GeometryError("fibres: give both s0 and n0, or neither")
+
+    def arrays(self, x: np.ndarray) -> list[np.ndarray]:
+        vecs = [self.f0] + ([self.s0, self.n0] if self.s0 is not None else [])
+        gdim = x.shape[1]
+        out = []
+        for v in vecs:
+            v = np.asarray(v, float)
+            if len(v) < gdim:
+                v = np.concatenate([v, np.zeros(gdim - len(v))])
+            out.append(np.tile(_unit(v[:gdim]), (len(x), 1)))
+        return out
+
+    def build(self, V):
+        return _vector_functions(V, self.arrays(V.tabulate_dof_coordinates()[:, : V.mesh.geometry.dim]),
+                                 ("f0", "s0", "n0"))
+
+
+@dataclass(frozen=True)
+class RotatingFibres:
+    """The fibre angle α turns linearly through the thickness along ``axis`` from
+    ``angle_deg[0]`` at ``bounds[0]`` to ``angle_deg[1]`` at ``bounds[1]`` (cm), in the plane
+    of the other two axes (in order, e.g. x, y for axis z):
+
+        f0 = cos α e1 + sin α e2,   s0 = −sin α e1 + cos α e2,   n0 = e_axis.
+
+    The classic slab rule (e.g. +60° endocardium to −60° epicardium)."""
+
+    axis: str = "z"
+    bounds: tuple[float, float] = (0.0, 1.0)
+    angle_deg: tuple[float, float] = (60.0, -60.0)
+
+    def __post_init__(self):
+        if self.axis not in AXES:
+            raise GeometryError(f"fibres.axis must be one of x, y, z, got {self.axis!r}")
+        if not self.bounds[1] > self.bounds[0]:
+            raise GeometryError("fibres.bounds must be [low, high]")
+
+    def arrays(self, x: np.ndarray) -> list[np.ndarray]:
+        if x.shape[1] < 3:
+            raise GeometryError("a fibre rule through the thickness needs a 3D mesh")
+        k = AXES.index(self.axis)
+        e1, e2 = [i for i in range(3) if i != k]
+        s = np.clip((x[:, k] - self.bounds[0]) / (self.bounds[1] - self.bounds[0]), 0.0, 1.0)
+        alpha = np.deg2rad(self.angle_deg[0] + (self.angle_deg[1] - self.angle_deg[0]) * s)
+        f, sh, n = (np.zeros((len(x), 3)) for _ in range(3))
+        f[:, e1], f[:, e2] = np.cos(alpha), np.sin(alpha)
+        sh[:, e1], sh[:, e2] = -np.sin(alpha), np.cos(alpha)
+        n[:, k] = 1.0
+        return [f, sh, n]
+
+    def build(self, V):
+        return _vector_functions(V, self.arrays(V.tabulate_dof_coordinates()), ("f0", "s0", "n0"))
+
+
+@dataclass(frozen=True)
+class FibreFile:
+    """Vectors at points, from an ``.npz`` holding ``points`` (N, gdim; cm × ``scale``) and
+    ``f0`` (N, gdim), optionally ``s0`` and ``n0``: each node takes the vectors of the
+    nearest point, which must lie within ``tolerance`` cm (the file describes this mesh,
+    written by any partition: the match is by position, not by index)."""
+
+    path: str
+    scale: float = 1.0
+    tolerance: float = 1e-6
+
+    def arrays(self, x: np.ndarray) -> list[np.ndarray]:
+        from scipy.spatial import cKDTree
+
+        p = Path(self.path)
+        try:
+            data = np.load(p)
+        except (OSError, ValueError) as e:
+            raise GeometryError(f"fibres.path: cannot read {p} ({e})") from None
+        missing = [k for k in ("points", "f0") if k not in data]
+        if missing:
+            raise GeometryError(f"fibres.path: {p} has no {', '.join(missing)}")
+        names = ["f0"] + (["s0", "n0"] if "s0" in data and "n0" in data else [])
+        points = np.asarray(data["points"], float) * self.scale
+        gdim = x.shape[1]
+        if points.ndim != 2 or points.shape[1] < gdim:
+            raise GeometryError(f"fibres.path: {p}: points must be (N, {gdim})")
+        dist, idx = cKDTree(points[:, :gdim]).query(x[:, :gdim])
+        if len(dist) and dist.max() > self.tolerance:
+            i = int(np.argmax(dist))
+            raise GeometryError(f"fibres.path: {p} has no point within {self.tolerance:g} cm of "
+                                f"the node at {np.round(x[i, :gdim], 6).tolist()} cm")
+        out = []
+        for k in names:
+            v = np.asarray(data[k], float)
+            if v.shape != (len(points), v.shape[1]) or v.shape[1] < gdim:
+                raise GeometryError(f"fibres.path: {p}: {k} must be (N, {gdim}) like points")
+            if not np.all(np.linalg.norm(v, axis=1) > 0):
+                raise GeometryError(f"fibres.path: {p}: {k} has a zero vector")
+            out.append(_unit(v[idx, :gdim]))
+        return out
+
+    def build(self, V):
+        return _vector_functions(V, self.arrays(V.tabulate_dof_coordinates()[:, : V.mesh.geometry.dim]),
+                                 ("f0", "s0", "n0"))
