@@ -44,7 +44,8 @@ def builtin_models() -> dict[str, Path]:
 
 
 def resolve(model: str | Path) -> Path:
-    """A built-in model name (``fenton-karma``) or a path to an ``.ode`` file."""
+    """A built-in model name (``fenton-karma``) or a path to an ``.ode`` or CellML file
+    (``.cellml``/``.xml``, converted by gotranx through myokit)."""
     known = builtin_models()
     if str(model) in known:
         return known[str(model)]
@@ -165,13 +166,39 @@ def _quiet_gotranx():
     return gotranx
 
 
+CELLML_SUFFIXES = (".cellml", ".xml")
+
+
 def _parse(path: Path):
     gotranx = _quiet_gotranx()
     try:
+        if path.suffix in CELLML_SUFFIXES:
+            converted = _cellml_as_ode(path)
+            try:
+                return gotranx.load_ode(converted)
+            finally:
+                converted.unlink()
         return gotranx.load_ode(path)
     except Exception as e:                    # lark's and gotranx's own errors, many kinds
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise CellModelError(f"cell model {path}: cannot be parsed: {first}") from None
+
+
+def _cellml_as_ode(path: Path) -> Path:
+    """The .ode text of a CellML file (gotranx through myokit, which reads CellML 1.0, 1.1
+    and 2.0), written beside the kernels: gotranx sorts a converted model's assignments
+    only after a round trip through its own format."""
+    import tempfile
+
+    from gotranx.myokit import cellml_to_gotran
+
+    ode = cellml_to_gotran(path)
+    folder = cache_dir()
+    folder.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile("w", suffix=".ode", dir=folder, delete=False) as f:
+        out = Path(f.name)
+    ode.save(out)
+    return out
 
 
 def _dependencies(ode) -> dict:

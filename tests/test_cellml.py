@@ -1,0 +1,82 @@
+"""CellML cell models: read by myokit, converted by gotranx, compiled like any .ode.
+
+Checked two ways: a CellML file written from the shipped TP06 .ode runs the same beat as
+the .ode itself, and a CellML file written elsewhere (Beeler–Reuter 1977, from myokit's
+own test data) runs the beat that myokit's independent reading of it gives (its own
+right-hand side, integrated by LSODA)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from mefx.cells import OdeModel, integrate
+from mefx.cells.ode import CellModelError, resolve
+from test_cells import TP06, first_beat
+
+
+def test_a_cellml_export_of_tp06_beats_as_the_ode_file(tmp_path):
+    from gotranx.myokit import gotran_to_cellml
+    import gotranx
+
+    cellml = tmp_path / "tp06.cellml"
+    gotran_to_cellml(gotranx.load_ode(resolve(TP06)), cellml)
+    via_cellml, direct = OdeModel.load(cellml), OdeModel.load(TP06)
+    assert via_cellml.state_names == direct.state_names
+    assert set(via_cellml.kernel.rush_larsen) == set(direct.kernel.rush_larsen)
+    stim = lambda t: 52.0 if t < 1.0 else 0.0  # noqa: E731
+    _, a = integrate(via_cellml, 0.02, 400.0, stim)
+    _, b = integrate(direct, 0.02, 400.0, stim)
+    assert max(np.abs(a[k] - b[k]).max() / max(np.abs(b[k]).max(), 1e-300) for k in b) < 1e-9
+    assert a["V"].max() > 30
+
+
+BR1977 = Path(__import__("myokit").__file__).parent / "tests/data/formats/cellml/br-1977.cellml"
+
+
+@pytest.mark.skipif(not BR1977.exists(), reason="myokit's test data is not installed")
+def test_beeler_reuter_from_cellml_beats_as_myokit_reads_it():
+    """Its own stimulus (in the file: a pulse from t = 10 ms); V against LSODA on myokit's
+    derivatives. Rush–Larsen converges at first order: measured peak error 0.29, 0.14 mV
+    at Δt 0.01, 0.005 ms, 90 % repolarisation within 0.05 ms."""
+    import myokit
+
+    m = myokit.formats.importer("cellml").model(str(BR1977))
+    names = [v.name() for v in m.states()]
+    iv = names.index("V")
+
+    def f(t, y):
+        return m.evaluate_derivatives(list(y), inputs={"time": t})
+
+    y0 = m.initial_values(as_floats=True)
+    pieces, t0 = [], 0.0
+    for t1, step in ((9.9, 1.0), (12.5, 0.005), (500.0, 0.5)):     # the pulse is 10-12 ms
+        r = solve_ivp(f, (t0, t1), y0, method="LSODA", rtol=1e-9, atol=1e-10, max_step=step,
+                      dense_output=True)
+        assert r.success
+        pieces.append(r)
+        y0, t0 = r.y[:, -1], t1
+    t_ref = np.arange(0.0, 500.0, 0.001)
+    v_ref = np.concatenate([p.sol(t_ref[(t_ref >= p.t[0]) & (t_ref < p.t[-1] + 1e-12)])[iv]
+                            for p in pieces])[: len(t_ref)]
+    model = OdeModel.load(BR1977)
+    assert model.kernel.initial["V"] == pytest.approx(-84.624)
+    rest = model.kernel.initial["V"]
+    peak_ref, t90_ref = first_beat(t_ref[: len(v_ref)], v_ref, rest)
+    errors = []
+    for dt in (0.01, 0.005):
+        t, y = integrate(model, dt, 500.0)
+        peak, t90 = first_beat(t, y["V"], rest)
+        errors.append((abs(peak - peak_ref), abs(t90 - t90_ref)))
+    print(f"BR1977: reference peak {peak_ref:.3f} mV, t90 {t90_ref:.3f} ms; errors {errors}")
+    assert peak_ref > 20 and 200 < t90_ref < 400
+    assert 1.5 < errors[0][0] / errors[1][0] < 2.5
+    assert errors[1][0] < 0.2 and max(e[1] for e in errors) < 0.1
+
+
+def test_an_unreadable_cellml_file_is_one_line_naming_it(tmp_path):
+    bad = tmp_path / "broken.cellml"
+    bad.write_text("<model>not cellml</model>")
+    with pytest.raises(CellModelError, match=r"broken.cellml: cannot be parsed"):
+        OdeModel.load(bad)
