@@ -19,7 +19,7 @@ from mefx import __version__
 
 ORDER = ("baseline-cv", "cv-sweep", "s1s2", "point", "corners", "spiral-drift", "chirality",
          "ambiguities")
-BENCHMARKS = ("niederer",)
+BENCHMARKS = ("niederer", "land")
 """Community benchmarks: reproduced by name only (not part of ``all``, which is the paper)."""
 NAMES = (*ORDER, *BENCHMARKS, "all")
 
@@ -29,7 +29,7 @@ def module(name: str):
 
     mod = {"baseline-cv": "baseline_cv", "cv-sweep": "cv_sweep", "s1s2": "s1s2",
            "point": "point", "corners": "corners", "spiral-drift": "spiral_drift",
-           "chirality": "chirality", "ambiguities": "ambiguities", "niederer": "niederer"}[name]
+           "chirality": "chirality", "ambiguities": "ambiguities", "niederer": "niederer", "land": "land"}[name]
     return import_module(f"mefx.experiments.{mod}")
 
 

@@ -222,3 +222,39 @@ def niederer_faces(path: Path, x_mm: np.ndarray, t_ms: np.ndarray, sides_mm, lab
     fig.suptitle(f"Niederer 2011, {label}", fontsize=9)
     fig.savefig(path)
     plt.close(fig)
+
+
+def land_convergence(path: Path, runs: list[dict], published: dict) -> None:
+    """Each reported z against the dofs, one panel per problem, the published value dashed."""
+    problems = sorted({r["problem"] for r in runs})
+    fig, axes = plt.subplots(1, len(problems), figsize=(4.2 * len(problems), 3.6), dpi=120,
+                             squeeze=False)
+    for ax, problem in zip(axes[0], problems):
+        series = sorted((r for r in runs if r["problem"] == problem), key=lambda r: r["dofs"])
+        for k in (k for k in series[0] if k.startswith(problem + ".")):
+            line, = ax.semilogx([r["dofs"] for r in series], [r[k] for r in series], "o-",
+                                label=k.split(".", 1)[1])
+            if k in published:
+                ax.axhline(published[k][0], ls="--", color=line.get_color(), lw=0.8)
+        ax.set_xlabel("dofs")
+        ax.set_ylabel("z (mm)")
+        ax.set_title(problem, fontsize=9)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def land_cut(path: Path, X: np.ndarray, x: np.ndarray, title: str) -> None:
+    """Vertices of a cut (x–z plane), reference grey, deformed blue."""
+    fig, ax = plt.subplots(figsize=(5.5, 5), dpi=120)
+    ax.plot(X[:, 0], X[:, 2], ".", ms=2, color="0.7", label="reference")
+    ax.plot(x[:, 0], x[:, 2], ".", ms=2, color="tab:blue", label="deformed")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("z (mm)")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7, markerscale=4)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

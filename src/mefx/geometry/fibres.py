@@ -22,8 +22,10 @@ def _unit(a: np.ndarray) -> np.ndarray:
 
 
 def _vector_functions(V: dolfinx.fem.FunctionSpace, arrays: list[np.ndarray], names):
+    """``arrays`` at the dof coordinates of V (scalar Lagrange of any degree)."""
     gdim = V.mesh.geometry.dim
-    W = dolfinx.fem.functionspace(V.mesh, ("Lagrange", 1, (gdim,)))
+    W = dolfinx.fem.functionspace(V.mesh, ("Lagrange", V.ufl_element().embedded_superdegree,
+                                           (gdim,)))
     out = []
     for a, name in zip(arrays, names):
         f = dolfinx.fem.Function(W, name=name)
@@ -144,3 +146,47 @@ class FibreFile:
     def build(self, V):
         return _vector_functions(V, self.arrays(V.tabulate_dof_coordinates()[:, : V.mesh.geometry.dim]),
                                  ("f0", "s0", "n0"))
+
+
+@dataclass(frozen=True)
+class EllipsoidFibres:
+    """The fibre rule of Land et al. 2015, problem 3, on the truncated ellipsoid: each point
+    lies on the ellipsoid r_s = rs0 + Δ t, r_l = rl0 + Δ t of the family through the wall
+    (t ∈ [0, 1] endocardium → epicardium, found by bisection), at parameters (u, v) of
+    x = (r_s sin u cos v, r_s sin u sin v, r_l cos u), u ∈ [−π, 0];
+
+        f0 = n(∂x/∂u) sin α + n(∂x/∂v) cos α,   α = α_endo + (α_epi − α_endo) t,
+
+    n() normalising; α from 90° to −90°. The field is singular at the apex (∂x/∂v = 0
+    there: f0 takes n(∂x/∂u) of v = 0)."""
+
+    endo: tuple[float, float] = (7.0, 17.0)
+    thickness: float = 3.0
+    angle_deg: tuple[float, float] = (90.0, -90.0)
+
+    def wall_coordinate(self, x: np.ndarray) -> np.ndarray:
+        rho2, z2 = x[:, 0] ** 2 + x[:, 1] ** 2, x[:, 2] ** 2
+        lo, hi = np.full(len(x), -0.5), np.full(len(x), 1.5)
+        for _ in range(60):
+            t = 0.5 * (lo + hi)
+            outside = rho2 / (self.endo[0] + self.thickness * t) ** 2 + \
+                z2 / (self.endo[1] + self.thickness * t) ** 2 > 1
+            lo, hi = np.where(outside, t, lo), np.where(outside, hi, t)
+        return np.clip(0.5 * (lo + hi), 0.0, 1.0)
+
+    def arrays(self, x: np.ndarray) -> list[np.ndarray]:
+        t = self.wall_coordinate(x)
+        rs, rl = self.endo[0] + self.thickness * t, self.endo[1] + self.thickness * t
+        u = -np.arccos(np.clip(x[:, 2] / rl, -1.0, 1.0))
+        v = np.arctan2(-x[:, 1], -x[:, 0])
+        du = np.column_stack([rs * np.cos(u) * np.cos(v), rs * np.cos(u) * np.sin(v), -rl * np.sin(u)])
+        dv = np.column_stack([-rs * np.sin(u) * np.sin(v), rs * np.sin(u) * np.cos(v), 0 * u])
+        alpha = np.deg2rad(self.angle_deg[0] + (self.angle_deg[1] - self.angle_deg[0]) * t)
+        du, dv = _unit(du), _unit(dv)
+        f = _unit(du * np.sin(alpha)[:, None] + dv * np.cos(alpha)[:, None])
+        degenerate = np.linalg.norm(f, axis=1) < 0.5
+        f[degenerate] = du[degenerate]
+        return [f]
+
+    def build(self, V):
+        return _vector_functions(V, self.arrays(V.tabulate_dof_coordinates()), ("f0",))

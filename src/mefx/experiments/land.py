@@ -1,0 +1,202 @@
+"""The Land et al. 2015 cardiac mechanics benchmark (BENCHMARKS.md §2), ``mefx reproduce
+land``: the Guccione beam under a follower pressure (problem 1), the inflated truncated
+ellipsoid (problem 2) and the same with fibres and active stress (problem 3), each at
+several mesh sizes, incompressible on Taylor–Hood P2/P1 tetrahedra (mm, kPa).
+
+The published values are placed beside the numbers, never used to choose them.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+NAME = "land"
+TITLE = "Land et al. 2015 mechanics benchmark"
+PUBLISHED = {"problem1.z_mm": (4.17, "about 4.17 (11 codes 4.02–4.19; Taylor–Hood FEniCS 4.169)"),
+             "problem2.apex_endo_z_mm": (-26.61, "about −26.61 (converged entries)"),
+             "problem2.apex_epi_z_mm": (-28.28, "about −28.28 (converged entries)")}
+TOLERANCE = {"problem1.z_mm": 0.01, "problem2.apex_endo_z_mm": 0.005,
+             "problem2.apex_epi_z_mm": 0.005}
+"""The issue's acceptance bands (relative): 1 % for the beam, 0.5 % for the apices."""
+
+BEAM_N_FULL = (1, 2, 3, 4)          # cells across the 1 mm section (10 n along)
+BEAM_N_QUICK = (1, 2, 3)
+ELLIPSOID_H_FULL = (3.0, 2.0, 1.5)  # mm
+ELLIPSOID_H_QUICK = (4.0, 3.0, 2.5)
+STEPS = {"problem1": 4, "problem2": 10, "problem3": 20}
+
+
+def problem1(n: int, comm):
+    import ufl
+
+    from mefx.geometry import Block
+    from mefx.hyperelasticity import Fixed, Pressure, Solid
+    from mefx.materials import Guccione
+
+    domain = Block(10.0, 1.0, 1.0, 10 * n, n, n).domain(comm)
+    solid = Solid(domain, Guccione(2.0, 8.0, 2.0, 4.0), [Fixed("x0")], [Pressure("z0", 0.004)],
+                  fibres=(ufl.as_vector([1.0, 0.0, 0.0]),))
+    return solid, {"problem1.z_mm": np.array([10.0, 0.5, 1.0])}
+
+
+def ellipsoid(problem: str, h: float, comm):
+    import dolfinx
+
+    from mefx.geometry.fibres import EllipsoidFibres
+    from mefx.geometry.shapes import TruncatedEllipsoid
+    from mefx.hyperelasticity import ActiveStress, Fixed, Pressure, Solid
+    from mefx.materials import Guccione
+
+    shape = TruncatedEllipsoid(h=h)
+    domain = shape.domain(comm)
+    points = {f"{problem}.apex_endo_z_mm": shape.apex("endo"),
+              f"{problem}.apex_epi_z_mm": shape.apex("epi")}
+    if problem == "problem2":
+        return Solid(domain, Guccione(10.0, 1.0, 1.0, 1.0), [Fixed("base")],
+                     [Pressure("endo", 10.0)]), points
+    V = dolfinx.fem.functionspace(domain.mesh, ("Lagrange", 2))
+    fibres = EllipsoidFibres().build(V)
+    return Solid(domain, Guccione(2.0, 8.0, 2.0, 4.0), [Fixed("base")], [Pressure("endo", 15.0)],
+                 fibres=fibres, active=ActiveStress(60.0)), points
+
+
+def run_one(problem: str, size: float, comm=None, cut_to: Path | None = None) -> dict:
+    """One problem at one mesh size: the reported positions, Newton iterations, dofs,
+    wall time. ``cut_to``: write reference and deformed vertices of the plane y = 0 (the
+    ellipsoid's axis plane, the beam's side face) for the figures (npz; serial runs only).
+    Collective."""
+    from mpi4py import MPI
+
+    comm = comm or MPI.COMM_WORLD
+    t0 = time.perf_counter()
+    solid, points = problem1(int(size), comm) if problem == "problem1" else ellipsoid(problem, size, comm)
+    setup_s = time.perf_counter() - t0
+    record = solid.solve(steps=STEPS[problem])
+    names = list(points)
+    deformed = solid.deformed(np.array([points[k] for k in names]))
+    out = {"problem": problem, "size": size,
+           "size_label": f"{int(size)} cells across" if problem == "problem1" else f"h {size:g} mm",
+           "dofs": solid.dofs, "cells": solid.domain.mesh.topology.index_map(3).size_global,
+           "newton_iterations": record.total_iterations, "load_steps": len(record.load_factors),
+           "failed_steps": record.failures, "setup_s": setup_s, "solve_s": record.wall_s,
+           "wall_s": time.perf_counter() - t0, "ranks": comm.size,
+           "positions_mm": {k: deformed[i].tolist() for i, k in enumerate(names)},
+           **{k: float(deformed[i][2]) for i, k in enumerate(names)}}
+    if cut_to is not None:
+        _write_cut(solid, problem, cut_to)
+    solid.close()
+    return out
+
+
+def _write_cut(solid, problem: str, path: Path) -> None:
+    """Vertices on the plane y = 0 (the ellipsoid's axis plane; the beam's side face),
+    reference and deformed."""
+    import dolfinx
+
+    mesh = solid.domain.mesh
+    u = solid.displacement()
+    V1 = dolfinx.fem.functionspace(mesh, ("Lagrange", 1, (3,)))
+    u1 = dolfinx.fem.Function(V1)
+    u1.interpolate(u)
+    X = V1.tabulate_dof_coordinates()
+    on = np.abs(X[:, 1]) < 1e-9
+    if mesh.comm.size == 1:
+        np.savez_compressed(path, X=X[on], x=X[on] + u1.x.array.reshape(-1, 3)[on])
+
+
+def case(params: dict, case_dir: Path) -> dict:
+    from mpi4py import MPI
+
+    from mefx.telemetry import machine
+
+    case_dir = Path(case_dir)
+    case_dir.mkdir(parents=True, exist_ok=True)
+    return run_one(params["problem"], params["size"], MPI.COMM_SELF,
+                   case_dir / "cut.npz") | {"machine": machine()}
+
+
+def grid(quick: bool) -> list[dict]:
+    beam = BEAM_N_QUICK if quick else BEAM_N_FULL
+    hs = ELLIPSOID_H_QUICK if quick else ELLIPSOID_H_FULL
+    runs = [{"problem": "problem1", "size": float(n)} for n in beam]
+    runs += [{"problem": p, "size": h} for p in ("problem2", "problem3") for h in hs]
+    # the costliest first: finest ellipsoids, then the rest
+    return sorted(runs, key=lambda r: (r["problem"] == "problem1", r["size"]))
+
+
+def key(p: dict) -> str:
+    return f"{p['problem']}_size={p['size']:g}"
+
+
+def run(ctx) -> dict:
+    from mefx.experiments import plots
+    from mefx.experiments.sweep import Case
+
+    folder = ctx.folder(NAME)
+    params = grid(ctx.mode.quick)
+    cases = [Case(key(p), p) for p in params]
+    res = ctx.sweep(cases, folder / "runs", "Land runs", fn=case)
+    runs = [res[c.key] for c in cases if "dofs" in res[c.key]]
+    failed = [c.key for c in cases if "dofs" not in res[c.key]]
+    finest = {}
+    for problem in ("problem1", "problem2", "problem3"):
+        mine = [r for r in runs if r["problem"] == problem]
+        if mine:
+            best = max(mine, key=lambda r: r["dofs"])
+            finest[problem] = best
+    out = {"experiment": NAME, "title": TITLE, "benchmark": True, "runs": runs, "failed": failed,
+           "rows": [], "claims": [], "options": {}, "spec_item": "BENCHMARKS.md §2"}
+    notes, table_rows = [], []
+    for problem, best in finest.items():
+        for k in (k for k in best if k.startswith(problem + ".")):
+            out[k] = best[k]
+            if k in PUBLISHED:
+                value, text = PUBLISHED[k]
+                rel = abs(best[k] - value) / abs(value)
+                within = rel <= TOLERANCE[k]
+                notes.append(f"{k} = {best[k]:.3f} mm at the finest mesh ({best['size_label']}, "
+                             f"{best['dofs']} dofs); published {text}: {100 * rel:.2f} % off, "
+                             + ("within" if within else "**outside**")
+                             + f" the {100 * TOLERANCE[k]:g} % band.")
+    for problem in ("problem1", "problem2", "problem3"):
+        series = sorted((r for r in runs if r["problem"] == problem), key=lambda r: r["dofs"])
+        for k in (k for k in (series[0] if series else {}) if k.startswith(problem + ".")):
+            values = [r[k] for r in series]
+            steps = np.diff(values)
+            trend = ("converging: each refinement moves it less" if len(steps) > 1
+                     and np.all(np.abs(steps[1:]) < np.abs(steps[:-1])) else
+                     "not yet in the asymptotic range (the changes do not shrink)")
+            notes.append(f"{k} against refinement: " + ", ".join(f"{v:.3f}" for v in values)
+                         + f" mm ({trend}).")
+    for r in sorted(runs, key=lambda r: (r["problem"], r["dofs"])):
+        z = [f"{r[k]:.4f}" for k in r if k.startswith(r["problem"] + ".")] + [""]
+        table_rows.append([r["problem"], r["size_label"], r["dofs"], r["newton_iterations"],
+                           r["load_steps"], z[0], z[1], f"{r['wall_s']:.0f}"])
+    if failed:
+        notes.append(f"FAILED runs: {', '.join(failed)} (see runs/KEY/error.txt)")
+    out["notes"] = notes
+    out["tables"] = [{"title": "Every run: reported z (mm), Newton iterations in total, wall time (s)",
+                      "header": ["problem", "mesh", "dofs", "Newton", "load steps",
+                                 "z (mm): beam point / endo apex", "z epi apex (mm)", "wall s"],
+                      "rows": table_rows}]
+    figures = []
+    if runs:
+        plots.land_convergence(folder / "convergence.png", runs, PUBLISHED)
+        figures.append({"file": "convergence.png",
+                        "caption": "Reported z against dofs, the published values dashed"})
+    for problem, name, caption in (("problem1", "beam.png", "The deformed beam (side y = 0)"),
+                                   ("problem2", "ellipsoid.png",
+                                    "Problem 2: the ellipsoid cut through its axis, before and after"),
+                                   ("problem3", "ellipsoid_active.png",
+                                    "Problem 3: the ellipsoid cut through its axis, before and after")):
+        best = finest.get(problem)
+        cut = folder / "runs" / key(best) / "cut.npz" if best else None
+        if cut is not None and cut.exists():
+            d = np.load(cut)
+            plots.land_cut(folder / name, d["X"], d["x"], caption)
+            figures.append({"file": name, "caption": caption + f" ({best['size_label']})"})
+    out["figures"] = figures
+    return out

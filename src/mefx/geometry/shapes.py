@@ -1,0 +1,78 @@
+"""Shapes generated with gmsh (its OpenCASCADE kernel), read by dolfinx's gmsh reader."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from mpi4py import MPI
+
+from mefx.geometry.domain import Domain
+
+
+@dataclass(frozen=True)
+class TruncatedEllipsoid:
+    """The ventricle of Land et al. 2015: the shell between the ellipsoids
+    x = (r_s sin u cos v, r_s sin u sin v, r_l cos u) with (r_s, r_l) = ``endo`` and ``epi``,
+    cut by the base plane z = ``base_z``; tetrahedra of size ``h`` (mesh units, mm for the
+    benchmark). Regions: base, endo, epi (facets) and wall (cells)."""
+
+    endo: tuple[float, float] = (7.0, 17.0)
+    epi: tuple[float, float] = (10.0, 20.0)
+    base_z: float = 5.0
+    h: float = 2.0
+    order: int = 1
+
+    @property
+    def name(self) -> str:
+        return f"truncated ellipsoid, h = {self.h:g}"
+
+    def domain(self, comm: MPI.Comm = MPI.COMM_WORLD) -> Domain:
+        import gmsh
+        from dolfinx.io.gmsh import model_to_mesh
+
+        if comm.rank == 0:
+            gmsh.initialize(interruptible=False)
+            gmsh.option.setNumber("General.Terminal", 0)
+            gmsh.model.add("ellipsoid")
+            occ = gmsh.model.occ
+            shells = []
+            for rs, rl in (self.epi, self.endo):
+                s = occ.addSphere(0, 0, 0, 1.0)
+                occ.dilate([(3, s)], 0, 0, 0, rs, rs, rl)
+                shells.append(s)
+            wall, _ = occ.cut([(3, shells[0])], [(3, shells[1])])
+            big = 2 * max(self.epi)
+            box = occ.addBox(-big, -big, self.base_z, 2 * big, 2 * big, big)
+            wall, _ = occ.cut(wall, [(3, box)])
+            occ.synchronize()
+            surfaces = {"base": [], "endo": [], "epi": []}
+            curved = []
+            for _, tag in gmsh.model.getBoundary(wall, oriented=False):
+                z0, z1 = gmsh.model.getBoundingBox(2, tag)[2::3]
+                if abs(z1 - z0) < 1e-3 * self.epi[1]:       # OCC pads its boxes a little
+                    surfaces["base"].append(tag)
+                else:
+                    curved.append((occ.getMass(2, tag), tag))
+            curved.sort()                                    # the endocardium is the smaller
+            surfaces["endo"].append(curved[0][1])
+            surfaces["epi"] += [t for _, t in curved[1:]]
+            gmsh.model.addPhysicalGroup(3, [t for _, t in wall], 1, name="wall")
+            for k, (name, tags) in enumerate(surfaces.items(), start=1):
+                gmsh.model.addPhysicalGroup(2, tags, k, name=name)
+            gmsh.option.setNumber("Mesh.MeshSizeMax", self.h)
+            gmsh.option.setNumber("Mesh.MeshSizeMin", 0.5 * self.h)
+            gmsh.option.setNumber("Mesh.Optimize", 1)
+            gmsh.model.mesh.generate(3)
+            if self.order > 1:
+                gmsh.model.mesh.setOrder(self.order)
+        try:
+            data = model_to_mesh(gmsh.model, comm, 0, gdim=3)
+        finally:
+            if comm.rank == 0:
+                gmsh.finalize()
+        regions = {name: (g.dim, (int(g.tag),)) for name, g in data.physical_groups.items()}
+        return Domain(data.mesh, self.name, {3: data.cell_tags, 2: data.facet_tags}, regions)
+
+    def apex(self, which: str) -> np.ndarray:
+        return np.array([0.0, 0.0, -(self.endo if which == "endo" else self.epi)[1]])

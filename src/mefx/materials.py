@@ -1,0 +1,130 @@
+"""Hyperelastic materials as strain energies Ψ(C; f0, s0, n0); every stress comes from
+differentiating Ψ (S = 2 ∂Ψ/∂C, by UFL), so no formula is written twice.
+
+Units are the caller's (the Land benchmark: kPa and mm). Each material is a frozen
+dataclass whose docstring prints its Ψ; ``strain_energy(C, fibres)`` returns it as UFL,
+``fibres`` the (f0, s0, n0) vectors in the reference configuration (None for isotropic
+ones). The incompressibility constraint is not part of Ψ: the solid adds −p (J − 1) or a
+volumetric penalty.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import ufl
+
+
+def invariants(C):
+    """I1 = tr C, I2 = ½ (I1² − tr C²)."""
+    i1 = ufl.tr(C)
+    return i1, 0.5 * (i1 ** 2 - ufl.tr(C * C))
+
+
+def green_lagrange(C):
+    return 0.5 * (C - ufl.Identity(ufl.shape(C)[0]))
+
+
+@dataclass(frozen=True)
+class NeoHookean:
+    """Ψ = μ/2 (I1 − 3)."""
+
+    mu: float
+
+    def strain_energy(self, C, fibres=None):
+        return 0.5 * self.mu * (invariants(C)[0] - 3)
+
+
+@dataclass(frozen=True)
+class MooneyRivlin:
+    """Ψ = c1 (I1 − 3) + c2 (I2 − 3)   (the paper's solid: c1 = 2, c2 = 6)."""
+
+    c1: float
+    c2: float
+
+    def strain_energy(self, C, fibres=None):
+        i1, i2 = invariants(C)
+        return self.c1 * (i1 - 3) + self.c2 * (i2 - 3)
+
+
+@dataclass(frozen=True)
+class Guccione:
+    """Ψ = C/2 (e^Q − 1),
+    Q = b_f E_ff² + b_t (E_ss² + E_nn² + E_sn² + E_ns²) + b_fs (E_fs² + E_sf² + E_fn² + E_nf²),
+
+    E = ½ (C − I) in the fibre basis (f0, s0, n0). Transversely isotropic, so only f0 is
+    needed: with E_f = E f0, E_ff = f0·E f0,
+    Q = b_f E_ff² + b_t (E:E − 2 |E_f|² + E_ff²) + 2 b_fs (|E_f|² − E_ff²).
+    b_f = b_t = b_fs gives the isotropic Q = b E:E (Land et al. 2015, problem 2)."""
+
+    C: float
+    b_f: float
+    b_t: float
+    b_fs: float
+
+    def strain_energy(self, C, fibres=None):
+        E = green_lagrange(C)
+        if fibres is None:
+            if not (self.b_f == self.b_t == self.b_fs):
+                raise ValueError("a transversely isotropic Guccione material needs fibres")
+            Q = self.b_f * ufl.inner(E, E)
+        else:
+            f = fibres[0]
+            Ef = E * f
+            Eff = ufl.inner(f, Ef)
+            EfEf = ufl.inner(Ef, Ef)
+            Q = (self.b_f * Eff ** 2 + self.b_t * (ufl.inner(E, E) - 2 * EfEf + Eff ** 2)
+                 + 2 * self.b_fs * (EfEf - Eff ** 2))
+        return 0.5 * self.C * (ufl.exp(Q) - 1)
+
+
+@dataclass(frozen=True)
+class HolzapfelOgden:
+    """Ψ = a/(2b) (e^{b (I1 − 3)} − 1)
+         + a_f/(2 b_f) (e^{b_f (I4f − 1)₊²} − 1) + a_s/(2 b_s) (e^{b_s (I4s − 1)₊²} − 1)
+         + a_fs/(2 b_fs) (e^{b_fs I8fs²} − 1),
+
+    I4f = f0·C f0, I4s = s0·C s0, I8fs = f0·C s0; (x)₊ = max(x, 0): the fibres and sheets
+    bear no load in compression (Holzapfel & Ogden 2009). Default parameters: their Table 1
+    (kPa)."""
+
+    a: float = 0.059
+    b: float = 8.023
+    a_f: float = 18.472
+    b_f: float = 16.026
+    a_s: float = 2.481
+    b_s: float = 11.120
+    a_fs: float = 0.216
+    b_fs: float = 11.436
+
+    def strain_energy(self, C, fibres=None):
+        if fibres is None or len(fibres) < 2:
+            raise ValueError("a Holzapfel–Ogden material needs the fibre and sheet directions")
+        f, s = fibres[0], fibres[1]
+        i1 = ufl.tr(C)
+        i4f, i4s, i8fs = ufl.inner(f, C * f), ufl.inner(s, C * s), ufl.inner(f, C * s)
+
+        def plus(x):
+            return ufl.conditional(ufl.gt(x, 0), x, 0)
+
+        return (self.a / (2 * self.b) * (ufl.exp(self.b * (i1 - 3)) - 1)
+                + self.a_f / (2 * self.b_f) * (ufl.exp(self.b_f * plus(i4f - 1) ** 2) - 1)
+                + self.a_s / (2 * self.b_s) * (ufl.exp(self.b_s * plus(i4s - 1) ** 2) - 1)
+                + self.a_fs / (2 * self.b_fs) * (ufl.exp(self.b_fs * i8fs ** 2) - 1))
+
+
+MATERIALS = {"neo-hookean": NeoHookean, "mooney-rivlin": MooneyRivlin, "guccione": Guccione,
+             "holzapfel-ogden": HolzapfelOgden}
+
+
+def pk2(material, F, fibres=None):
+    """S = 2 ∂Ψ/∂C at C = FᵀF (UFL), its symmetric part: UFL differentiates with respect to
+    each of the nine entries of C, so a term such as |E f0|² (which reads E₂₁ but not E₁₂)
+    would otherwise give half its shear stress to one side of the diagonal only."""
+    C = ufl.variable(F.T * F)
+    return ufl.sym(2 * ufl.diff(material.strain_energy(C, fibres), C))
+
+
+def describe(material) -> dict:
+    name = next(k for k, v in MATERIALS.items() if isinstance(material, v))
+    return {"material": name, **asdict(material)}

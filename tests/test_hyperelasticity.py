@@ -1,0 +1,105 @@
+"""The 3D solid against closed forms: a homogeneous incompressible cube under a dead
+traction, a follower pressure and fibre active stress; the Land beam converging; 2 ranks
+as 1."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import ufl
+from scipy.optimize import brentq
+
+from conftest import BIN, ROOT
+from mefx.geometry import Block
+from mefx.hyperelasticity import ActiveStress, Fixed, Pressure, Solid, Traction
+from mefx.materials import NeoHookean
+
+MU = 3.0
+SYMMETRY = [Fixed("x0", (0,)), Fixed("y0", (1,)), Fixed("z0", (2,))]
+
+
+def cube(loads=(), active=None, n=2):
+    domain = Block(1.0, 1.0, 1.0, n, n, n).domain()
+    return Solid(domain, NeoHookean(MU), SYMMETRY, loads,
+                 fibres=(ufl.as_vector([1.0, 0.0, 0.0]),) if active else None, active=active)
+
+
+def stretch_of(solid):
+    """λ along x, checked homogeneous: every corner moves as x → λx, (y, z) → (y, z)/√λ."""
+    corners = np.array([[1.0, 1.0, 1.0], [1.0, 0.0, 0.5], [0.5, 1.0, 0.25]])
+    x = solid.deformed(corners)
+    lam = x[0, 0]
+    np.testing.assert_allclose(x, corners * [lam, lam ** -0.5, lam ** -0.5], atol=1e-9)
+    assert solid.volume() == pytest.approx(1.0, abs=1e-10)
+    return lam
+
+
+def test_a_dead_traction_stretches_as_the_first_piola_kirchhoff_stress_says():
+    """P11 = μ (λ − λ⁻²) = t."""
+    t = 2.0
+    s = cube([Traction("x1", (t, 0.0, 0.0))])
+    s.solve(steps=4)
+    assert stretch_of(s) == pytest.approx(brentq(lambda l: MU * (l - l ** -2) - t, 1, 3), abs=1e-9)
+
+
+def test_a_follower_pressure_stretches_as_the_cauchy_stress_says():
+    """A pull −π on the deformed face: σ11 = μ (λ² − λ⁻¹) = π, so a stiffer answer than the
+    same value as a dead load (the face shrinks by 1/λ)."""
+    pull = 2.0
+    s = cube([Pressure("x1", -pull)])
+    s.solve(steps=4)
+    lam = stretch_of(s)
+    assert lam == pytest.approx(brentq(lambda l: MU * (l ** 2 - 1 / l) - pull, 1, 3), abs=1e-9)
+    assert lam < brentq(lambda l: MU * (l - l ** -2) - pull, 1, 3)
+
+
+@pytest.mark.parametrize("transverse", [0.0, 0.3])
+def test_fibre_active_stress_contracts_a_free_cube_to_the_closed_form(transverse):
+    """S = μ I − p C⁻¹ + T_a (f f + η (I − f f)), lateral faces free:
+    (μ + T_a) λ³ = μ + η T_a (η = 0: λ = (μ/(μ + T_a))^⅓)."""
+    Ta = 1.5
+    s = cube(active=ActiveStress(Ta, transverse))
+    s.solve(steps=3)
+    lam = stretch_of(s)
+    assert lam == pytest.approx(((MU + transverse * Ta) / (MU + Ta)) ** (1 / 3), abs=1e-9)
+
+
+def test_the_land_beam_converges_towards_the_published_deflection():
+    """Problem 1 at 1, 2, 3 cells across: z of (10, 0.5, 1) rises towards 4.17 mm and each
+    refinement moves it less (measured 4.068, 4.141, 4.155)."""
+    from mefx.experiments.land import run_one
+
+    z = [run_one("problem1", n)["problem1.z_mm"] for n in (1, 2, 3)]
+    print(z)
+    assert z[0] < z[1] < z[2] < 4.19
+    assert z[2] - z[1] < (z[1] - z[0]) / 3
+    assert abs(z[2] - 4.17) / 4.17 < 0.01
+
+
+def test_an_unknown_region_stops_the_solid_with_its_name():
+    from mefx.geometry import GeometryError
+
+    with pytest.raises(GeometryError, match="no region 'base'"):
+        Solid(Block(1, 1, 1, 1, 1, 1).domain(), NeoHookean(1.0), [Fixed("base")])
+
+
+@pytest.mark.mpi
+def test_the_beam_bends_alike_on_one_and_two_ranks():
+    mpiexec = BIN / "mpiexec"
+    if not mpiexec.exists():
+        pytest.skip("no mpiexec beside the interpreter")
+    code = ("import json, mefx; from mefx.experiments.land import run_one; "
+            "from mpi4py import MPI; r = run_one('problem1', 2); "
+            "MPI.COMM_WORLD.rank or print(json.dumps(r))")
+    out = {}
+    for ranks in (1, 2):
+        cmd = [sys.executable, "-c", code]
+        if ranks > 1:
+            cmd = [str(mpiexec), "-n", "2", *cmd]
+        r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stderr
+        out[ranks] = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out[2]["ranks"] == 2 and out[1]["dofs"] == out[2]["dofs"]
+    assert abs(out[1]["problem1.z_mm"] - out[2]["problem1.z_mm"]) < 1e-8
