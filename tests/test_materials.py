@@ -70,3 +70,26 @@ def test_holzapfel_ogden_and_its_fibres_that_bear_no_compression(stretch):
     one = dolfinx.fem.Constant(MESH, 1.0)
     got = evaluate(pk2(m, one * ufl.as_matrix(F.tolist()), fibres()))
     assert np.allclose(got, want, rtol=1e-11, atol=1e-11 * np.abs(want).max())
+
+
+@pytest.mark.parametrize("trace", ["plane-strain", "2d"])
+def test_the_papers_hand_written_mooney_rivlin_is_the_differentiated_energy(trace):
+    """The 2D solid's S (mechanics.MooneyRivlin.pk2, p = T_a = 0) is 2 ∂Ψ/∂C of Ψ = c1 (I1 − 3)
+    + c2 (I2 − 3): on the 3×3 C with C33 = 1 (plane strain), or on the 2×2 C (2d)."""
+    from mefx.mechanics import MooneyRivlin as PaperSolid
+
+    one = dolfinx.fem.Constant(MESH, 1.0)
+    F2 = F_NP[:2, :2]
+    hand = PaperSolid(6.0, 2.0, trace).pk2(one * ufl.as_matrix(F2.tolist()), 0.0, 0.0)
+    if trace == "plane-strain":
+        F3 = np.eye(3)
+        F3[:2, :2] = F2
+        S = pk2(MooneyRivlin(6.0, 2.0), one * ufl.as_matrix(F3.tolist()))
+        derived = ufl.as_matrix([[S[i, j] for j in range(2)] for i in range(2)])
+    else:
+        derived = pk2(MooneyRivlin(6.0, 2.0), one * ufl.as_matrix(F2.tolist()))
+    zero = dolfinx.fem.Constant(MESH, 0.0) * ufl.Identity(2)
+    a = dolfinx.fem.Expression(hand + zero, np.array([[0.25] * 3]), comm=MPI.COMM_SELF)
+    b = dolfinx.fem.Expression(derived + zero, np.array([[0.25] * 3]), comm=MPI.COMM_SELF)
+    cell = np.array([0], dtype=np.int32)
+    np.testing.assert_allclose(a.eval(MESH, cell), b.eval(MESH, cell), rtol=1e-13)

@@ -1,7 +1,8 @@
 """The Land et al. 2015 cardiac mechanics benchmark (BENCHMARKS.md §2), ``mefx reproduce
 land``: the Guccione beam under a follower pressure (problem 1), the inflated truncated
 ellipsoid (problem 2) and the same with fibres and active stress (problem 3), each at
-several mesh sizes, incompressible on Taylor–Hood P2/P1 tetrahedra (mm, kPa).
+several mesh sizes, incompressible on Taylor–Hood P2/P1 tetrahedra (mm, kPa), the
+ellipsoid's cells curved (second-order geometry), the loads ramped in equal steps.
 
 The published values are placed beside the numbers, never used to choose them.
 """
@@ -22,10 +23,14 @@ TOLERANCE = {"problem1.z_mm": 0.01, "problem2.apex_endo_z_mm": 0.005,
              "problem2.apex_epi_z_mm": 0.005}
 """The issue's acceptance bands (relative): 1 % for the beam, 0.5 % for the apices."""
 
-BEAM_N_FULL = (1, 2, 3, 4)          # cells across the 1 mm section (10 n along)
+BEAM_N_FULL = (1, 2, 3, 4, 6)       # cells across the 1 mm section (10 n along)
 BEAM_N_QUICK = (1, 2, 3)
-ELLIPSOID_H_FULL = (3.0, 2.0, 1.5)  # mm
+ELLIPSOID_H_FULL = (3.0, 2.0, 1.5, 1.25)   # mm
 ELLIPSOID_H_QUICK = (4.0, 3.0, 2.5)
+GEOMETRY_ORDER = 2
+"""The ellipsoid's cells are curved (second-order gmsh geometry): with straight-sided cells
+the cavity is smaller than the ellipsoid's and the apex of problem 2 converges from 1 %
+away (measured −26.34 mm at h 2.5 mm, −26.57 curved)."""
 STEPS = {"problem1": 4, "problem2": 10, "problem3": 20}
 
 
@@ -50,7 +55,7 @@ def ellipsoid(problem: str, h: float, comm):
     from mefx.hyperelasticity import ActiveStress, Fixed, Pressure, Solid
     from mefx.materials import Guccione
 
-    shape = TruncatedEllipsoid(h=h)
+    shape = TruncatedEllipsoid(h=h, order=GEOMETRY_ORDER)
     domain = shape.domain(comm)
     points = {f"{problem}.apex_endo_z_mm": shape.apex("endo"),
               f"{problem}.apex_epi_z_mm": shape.apex("epi")}
@@ -166,9 +171,12 @@ def run(ctx) -> dict:
         for k in (k for k in (series[0] if series else {}) if k.startswith(problem + ".")):
             values = [r[k] for r in series]
             steps = np.diff(values)
-            trend = ("converging: each refinement moves it less" if len(steps) > 1
-                     and np.all(np.abs(steps[1:]) < np.abs(steps[:-1])) else
-                     "not yet in the asymptotic range (the changes do not shrink)")
+            monotone = bool(np.all(steps > 0) or np.all(steps < 0))
+            shrinking = bool(np.all(np.abs(steps[1:]) < np.abs(steps[:-1])))
+            trend = ("converging monotonically: each refinement moves it less"
+                     if len(steps) > 1 and monotone and shrinking else
+                     "changes shrink but change sign: not yet monotone" if len(steps) > 1
+                     and shrinking else "not yet in the asymptotic range")
             notes.append(f"{k} against refinement: " + ", ".join(f"{v:.3f}" for v in values)
                          + f" mm ({trend}).")
     for r in sorted(runs, key=lambda r: (r["problem"], r["dofs"])):
