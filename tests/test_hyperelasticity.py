@@ -103,3 +103,50 @@ def test_the_beam_bends_alike_on_one_and_two_ranks():
         out[ranks] = json.loads(r.stdout.strip().splitlines()[-1])
     assert out[2]["ranks"] == 2 and out[1]["dofs"] == out[2]["dofs"]
     assert abs(out[1]["problem1.z_mm"] - out[2]["problem1.z_mm"]) < 1e-8
+
+
+@pytest.mark.parametrize("cell", ["tetrahedron", "hexahedron"])
+def test_hexahedra_q2q1_and_tetrahedra_p2p1_give_the_closed_form(cell):
+    t = 2.0
+    domain = Block(1.0, 1.0, 1.0, 2, 2, 2, cell=cell).domain()
+    s = Solid(domain, NeoHookean(MU), SYMMETRY, [Traction("x1", (t, 0.0, 0.0))])
+    s.solve(steps=4)
+    assert stretch_of(s) == pytest.approx(brentq(lambda l: MU * (l - l ** -2) - t, 1, 3), abs=1e-9)
+
+
+def test_the_penalty_solid_is_the_closed_form_of_its_own_energy_and_nears_the_limit():
+    """Ψ = μ/2 (J^(−2/3) I1 − 3) + κ/2 (J − 1)² under a dead traction: F = diag(λ, a, a) with
+    P11 = t, P22 = 0, P from central differences of that energy in numpy (independent of
+    UFL); and as κ grows, λ tends to the incompressible μ (λ − λ⁻²) = t at O(μ/κ)."""
+    from scipy.optimize import fsolve
+
+    t = 2.0
+
+    def energy(F, kappa):
+        J = np.linalg.det(F)
+        return 0.5 * MU * (J ** (-2 / 3) * np.trace(F.T @ F) - 3) + 0.5 * kappa * (J - 1) ** 2
+
+    def P(F, kappa, h=1e-6):
+        out = np.zeros((3, 3))
+        for i in range(3):
+            for j in range(3):
+                d = np.zeros((3, 3))
+                d[i, j] = h
+                out[i, j] = (energy(F + d, kappa) - energy(F - d, kappa)) / (2 * h)
+        return out
+
+    limit = brentq(lambda l: MU * (l - l ** -2) - t, 1, 3)
+    gaps = []
+    for kappa in (30.0, 300.0):
+        def balance(x):
+            p = P(np.diag([x[0], x[1], x[1]]), kappa)
+            return [p[0, 0] - t, p[1, 1]]
+
+        lam, lateral = fsolve(balance, [1.3, 0.9], xtol=1e-11)
+        domain = Block(1.0, 1.0, 1.0, 2, 2, 2).domain()
+        s = Solid(domain, NeoHookean(MU), SYMMETRY, [Traction("x1", (t, 0.0, 0.0))], kappa=kappa)
+        s.solve(steps=4)
+        x = s.deformed(np.array([[1.0, 1.0, 1.0]]))[0]
+        assert x == pytest.approx([lam, lateral, lateral], abs=1e-7)
+        gaps.append(abs(lam - limit))
+    assert gaps[1] < gaps[0] / 5

@@ -10,9 +10,11 @@ Find (u, p) with, for all (v, q),
 F = I + ∇u, J = det F: incompressible on Taylor–Hood (P2/P1 on simplices, Q2/Q1 on
 hexahedra). A follower pressure π acts on the deformed surface (Nanson: n da = J F⁻ᵀ N dA)
 against its outward normal; a dead traction t̄ per reference area. With ``kappa`` the
-solid is nearly incompressible instead: no pressure field, Ψ + κ/2 (J − 1)² and the
-deviatoric part of Ψ is not split off (stated, not hidden). Newton (PETSc SNES, MUMPS),
-the loads ramped by a load factor that halves its increment where Newton fails.
+solid is nearly incompressible instead, displacement only: Ψ(C̄) + κ/2 (J − 1)² with the
+isochoric C̄ = J^(−2/3) C, so the reference state stays stress-free for every material
+(the incompressible limit is κ → ∞; the answer differs from it by O(μ/κ)). Newton (PETSc
+SNES, MUMPS), the loads ramped by a load factor that halves its increment where Newton
+fails.
 """
 
 from __future__ import annotations
@@ -109,7 +111,12 @@ class Solid:
         F = ufl.variable(Id + ufl.grad(u))
         J = ufl.det(F)
         self.fibres = fibres
-        S = pk2(material, F, fibres)
+        if kappa is None:
+            S = pk2(material, F, fibres)
+        else:
+            C = ufl.variable(F.T * F)
+            Cbar = ufl.det(C) ** (-1.0 / 3.0) * C
+            S = ufl.sym(2 * ufl.diff(material.strain_energy(Cbar, fibres), C))
         if active is not None:
             if fibres is None:
                 raise ValueError("active stress needs fibres")
@@ -123,7 +130,7 @@ class Solid:
             P = P - p * J * ufl.inv(F).T
             residual = ufl.inner(P, ufl.grad(v)) * dx + q * (J - 1) * dx
         else:
-            P = P + kappa * (J - 1) * J * ufl.inv(F).T
+            P = P + kappa * (J - 1) * J * ufl.inv(F).T        # ∂/∂F of κ/2 (J − 1)²
             residual = ufl.inner(P, ufl.grad(v)) * dx
         fdim = mesh.topology.dim - 1
         facet_tags = domain.tags.get(fdim)

@@ -69,10 +69,12 @@ def diagonal_mm(n: int = DIAGONAL_POINTS) -> np.ndarray:
 
 
 def run_one(dx_mm: float, dt: float, mass: str = "consistent", current: str = "nodal",
-            t_end: float = T_END_MS, comm=None, faces_to: Path | None = None) -> dict:
+            t_end: float = T_END_MS, comm=None, faces_to: Path | None = None,
+            observers=()) -> dict:
     """One run of the benchmark: activation at P1–P9 and along P1–P8, the wall time, its
     split and the memory peak. ``faces_to``: also write the activation times of the nodes of
-    the faces z = 0 and z = 3 mm there (npz, rank 0). Collective."""
+    the faces z = 0 and z = 3 mm there (npz, rank 0). ``observers``: more observers of the
+    run (progress). Collective."""
     import resource
 
     from mpi4py import MPI
@@ -85,7 +87,7 @@ def run_one(dx_mm: float, dt: float, mass: str = "consistent", current: str = "n
     with Simulation(setup(dx_mm, dt, mass, current), comm) as sim:
         act = ActivationTimes(threshold=0.0)
         setup_s = time.perf_counter() - t0
-        summary = sim.run(t_end, [act])
+        summary = sim.run(t_end, [act, *observers])
         names = list(POINTS_MM)
         at = at_points(sim.V, act.times, np.array([POINTS_MM[k] for k in names], float) * MM)
         line = at_points(sim.V, act.times, diagonal_mm() * MM)
@@ -116,13 +118,15 @@ def case(params: dict, case_dir: Path) -> dict:
     """The sweep's case function (one run on one process)."""
     from mpi4py import MPI
 
+    from mefx.experiments.display import PROGRESS_FILE, ProgressFile
     from mefx.telemetry import machine
 
     case_dir = Path(case_dir)
     case_dir.mkdir(parents=True, exist_ok=True)
     faces = case_dir / "faces.npz" if params.get("faces") else None
+    t_end = params.get("t_end_ms", T_END_MS)
     r = run_one(params["dx_mm"], params["dt_ms"], params["mass"], params["ionic_current"],
-                params.get("t_end_ms", T_END_MS), MPI.COMM_SELF, faces)
+                t_end, MPI.COMM_SELF, faces, [ProgressFile(case_dir / PROGRESS_FILE, t_end)])
     return r | {"machine": machine()}
 
 
