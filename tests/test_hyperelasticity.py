@@ -150,3 +150,15 @@ def test_the_penalty_solid_is_the_closed_form_of_its_own_energy_and_nears_the_li
         assert x == pytest.approx([lam, lateral, lateral], abs=1e-7)
         gaps.append(abs(lam - limit))
     assert gaps[1] < gaps[0] / 5
+
+
+def test_the_papers_hydrostatic_active_tension_leaves_an_incompressible_cube_at_rest():
+    """J C⁻¹ T_a is a Cauchy T_a I: the pressure takes it all (p = T_a), nothing moves;
+    C⁻¹ T_a likewise at rest (J = 1)."""
+    for kind in ("J-Cinv", "Cinv"):
+        s = cube(active=ActiveStress(1.5, kind=kind))
+        s.solve(steps=2)
+        u = s.displacement().x.array
+        assert np.abs(u).max() < 1e-10
+        p = s.state.sub(1).collapse().x.array
+        assert np.allclose(p, 1.5 + MU, atol=1e-9)        # S = μI − pC⁻¹ + T_a C⁻¹ = 0 at F = I

@@ -61,12 +61,34 @@ class Traction:
     vector: tuple[float, ...]
 
 
+ACTIVE_KINDS = ("fibre", "J-Cinv", "Cinv")
+
+
 @dataclass(frozen=True)
 class ActiveStress:
-    """S_active = T_a × load factor (f0⊗f0 + η (I − f0⊗f0)); η = ``transverse``."""
+    """S_active = T_a × load factor × one of
+    ``fibre``: f0⊗f0 + η (I − f0⊗f0) (η = ``transverse``);
+    ``J-Cinv``: J C⁻¹, a hydrostatic Cauchy T_a I (the paper's reading, mefx.mechanics);
+    ``Cinv``: C⁻¹ (the paper's literal Step 2)."""
 
     T_a: float
     transverse: float = 0.0
+    kind: str = "fibre"
+
+    def __post_init__(self):
+        if self.kind not in ACTIVE_KINDS:
+            raise ValueError(f"active stress kind must be one of {ACTIVE_KINDS}, got {self.kind!r}")
+
+    def pk2(self, F, fibres):
+        C = F.T * F
+        if self.kind == "J-Cinv":
+            return self.T_a * ufl.det(F) * ufl.inv(C)
+        if self.kind == "Cinv":
+            return self.T_a * ufl.inv(C)
+        if fibres is None:
+            raise ValueError("fibre active stress needs fibres")
+        ff = ufl.outer(fibres[0], fibres[0])
+        return self.T_a * (ff + self.transverse * (ufl.Identity(ufl.shape(F)[0]) - ff))
 
 
 class SolidDiverged(RuntimeError):
@@ -118,11 +140,7 @@ class Solid:
             Cbar = ufl.det(C) ** (-1.0 / 3.0) * C
             S = ufl.sym(2 * ufl.diff(material.strain_energy(Cbar, fibres), C))
         if active is not None:
-            if fibres is None:
-                raise ValueError("active stress needs fibres")
-            f0 = fibres[0]
-            ff = ufl.outer(f0, f0)
-            S = S + self.load_factor * active.T_a * (ff + active.transverse * (Id - ff))
+            S = S + self.load_factor * active.pk2(F, fibres)
         P = F * S
         # Ψ's exponentials would make UFL estimate a very high degree: fix it (pulse: 4)
         dx = ufl.dx(metadata={"quadrature_degree": quadrature_degree})
