@@ -237,30 +237,13 @@ class Solid:
     def deformed(self, points: np.ndarray) -> np.ndarray:
         """Deformed positions x = X + u(X) of reference points (rows, mesh units); the same
         on every rank (collective)."""
-        u = self.displacement()
-        mesh = self.domain.mesh
+        from mefx.geometry.nodes import evaluate_at
+
         points = np.atleast_2d(np.asarray(points, float))
-        x = np.zeros((len(points), 3))
-        x[:, : points.shape[1]] = points
-        tree = dolfinx.geometry.bb_tree(mesh, mesh.topology.dim)
-        cells = dolfinx.geometry.compute_colliding_cells(
-            mesh, dolfinx.geometry.compute_collisions_points(tree, x), x)
-        n_owned = mesh.topology.index_map(mesh.topology.dim).size_local
-        gdim = mesh.geometry.dim
-        local = np.full((len(x), gdim), np.nan)
-        for i in range(len(x)):
-            c = cells.links(i)
-            c = c[c < n_owned]
-            if len(c):
-                local[i] = np.asarray(u.eval(x[i : i + 1], c[:1])).reshape(-1)[:gdim]
-        found = np.array(mesh.comm.allgather(local))
-        disp = np.full((len(x), gdim), np.nan)
-        for row in found:
-            take = np.isnan(disp[:, 0]) & ~np.isnan(row[:, 0])
-            disp[take] = row[take]
+        disp = evaluate_at(self.displacement(), points)
         if np.isnan(disp).any():
             raise ValueError("a point is outside the mesh")
-        return points[:, :gdim] + disp
+        return points[:, : self.domain.gdim] + disp
 
     def volume(self) -> float:
         """The deformed volume ∫ J dX."""

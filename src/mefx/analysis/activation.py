@@ -78,25 +78,8 @@ def at_points(V, times: np.ndarray, points: np.ndarray) -> np.ndarray:
     outside the mesh. The same on every rank (collective)."""
     import dolfinx
 
-    mesh = V.mesh
+    from mefx.geometry.nodes import evaluate_at
+
     f = dolfinx.fem.Function(V)
     f.x.array[:] = np.nan_to_num(times, nan=np.inf)
-    points = np.atleast_2d(np.asarray(points, dtype=float))
-    x = np.zeros((len(points), 3))
-    x[:, : points.shape[1]] = points
-    tree = dolfinx.geometry.bb_tree(mesh, mesh.topology.dim)
-    n_owned = mesh.topology.index_map(mesh.topology.dim).size_local
-    colliding = dolfinx.geometry.compute_colliding_cells(
-        mesh, dolfinx.geometry.compute_collisions_points(tree, x), x)
-    local = np.full(len(x), np.nan)
-    for i in range(len(x)):
-        cells = colliding.links(i)
-        cells = cells[cells < n_owned]
-        if len(cells):
-            local[i] = f.eval(x[i : i + 1], cells[:1])[0]
-    found = np.array(mesh.comm.allgather(local))
-    first = np.full(len(x), np.nan)
-    for row in found:                       # the lowest rank that holds the point decides
-        take = np.isnan(first) & ~np.isnan(row)
-        first[take] = row[take]
-    return first
+    return evaluate_at(f, points)[:, 0]

@@ -27,3 +27,30 @@ def nearest_node(V: dolfinx.fem.FunctionSpace, point) -> tuple[int, int, np.ndar
     d_min, owner = comm.allreduce(best, op=MPI.MINLOC)
     coords = comm.bcast(x[i] if comm.rank == owner else None, root=owner)
     return owner, (i if comm.rank == owner else -1), np.asarray(coords)
+
+
+def evaluate_at(f: dolfinx.fem.Function, points: np.ndarray) -> np.ndarray:
+    """Values of ``f`` at arbitrary points (rows, mesh units), (n, value size): each from
+    the lowest rank whose owned cells hold the point, NaN outside the mesh; the same on
+    every rank (collective)."""
+    mesh = f.function_space.mesh
+    points = np.atleast_2d(np.asarray(points, dtype=float))
+    x = np.zeros((len(points), 3))
+    x[:, : points.shape[1]] = points
+    tree = dolfinx.geometry.bb_tree(mesh, mesh.topology.dim)
+    colliding = dolfinx.geometry.compute_colliding_cells(
+        mesh, dolfinx.geometry.compute_collisions_points(tree, x), x)
+    n_owned = mesh.topology.index_map(mesh.topology.dim).size_local
+    size = int(np.prod(f.ufl_shape)) if f.ufl_shape else 1
+    local = np.full((len(x), size), np.nan)
+    for i in range(len(x)):
+        cells = colliding.links(i)
+        cells = cells[cells < n_owned]
+        if len(cells):
+            local[i] = np.asarray(f.eval(x[i : i + 1], cells[:1])).reshape(-1)[:size]
+    found = np.array(mesh.comm.allgather(local))
+    first = np.full((len(x), size), np.nan)
+    for rank_values in found:
+        take = np.isnan(first[:, 0]) & ~np.isnan(rank_values[:, 0])
+        first[take] = rank_values[take]
+    return first
