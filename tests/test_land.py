@@ -60,3 +60,15 @@ def test_results_hold_every_run_and_the_keys_at_the_finest_mesh(tiny):
     report = (out / "report.md").read_text()
     assert "## Land et al. 2015 mechanics benchmark" in report
     assert "problem2.apex_endo_z_mm = " in report and "published about −26.61" in report
+
+
+def test_the_html_report_is_one_file_with_every_figure_inside(tiny):
+    import re
+
+    out, res = tiny
+    page = (out / "report.html").read_text()
+    assert page.startswith("<!DOCTYPE html>") and "<title>mefx: reproduction" in page
+    images = re.findall(r'<img[^>]*src="([^"]+)"', page)
+    assert len(images) == len(res["figures"]) == 4
+    assert all(src.startswith("data:image/png;base64,") for src in images)
+    assert "<table>" in page and "problem2.apex_endo_z_mm" in page and "<footer>mefx " in page

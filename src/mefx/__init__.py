@@ -3,8 +3,75 @@
 The PyPI build of dolfinx links against the MPI that mpi4py loads: ``mpi4py.MPI`` must be
 imported before dolfinx or petsc4py, or ``libmpi.so.12`` is not found. Importing it here,
 first, makes every ``import mefx...`` safe in any order.
+
+The public API (imported on first use, so that ``import mefx`` stays light)::
+
+    import mefx
+    sc = mefx.load_scenario("s.toml")            # or mefx.builtin_scenario("demo")
+    result = mefx.run(sc, "out/run")             # the summary dict (rank 0)
+
+    setup = mefx.ElectroSetup(geometry=mefx.Block.with_spacing(2.0, 0.7, 0.3, 0.02),
+                              ionic=mefx.OdeModel.load("tentusscher-panfilov-2006-epi"),
+                              diffusion=mefx.Tissue().tensor(), dt=0.05)
+    with mefx.Simulation(setup) as sim:
+        act = mefx.ActivationTimes(threshold=0.0)
+        sim.run(150.0, [act])                      # any observer: start / after_step / finish
 """
 
 from mpi4py import MPI  # noqa: F401  (must precede dolfinx / petsc4py)
 
 __version__ = "0.1.0"
+
+_API = {
+    # scenarios and runs
+    "load_scenario": ("mefx.scenario", "load"), "builtin_scenario": ("mefx.scenario", "builtin"),
+    "scenario_from_dict": ("mefx.scenario", "from_dict"), "Scenario": ("mefx.scenario", "Scenario"),
+    "ScenarioError": ("mefx.scenario", "ScenarioError"), "run": ("mefx.runner", "run"),
+    "electro_setup": ("mefx.runner", "electro_setup"),
+    "ElectroSetup": ("mefx.coupling", "ElectroSetup"), "Simulation": ("mefx.coupling", "Simulation"),
+    "reproduce": ("mefx.experiments", "reproduce"),
+    # geometry, tissue, stimuli
+    "Slab": ("mefx.geometry", "Slab"), "Block": ("mefx.geometry", "Block"),
+    "MeshFile": ("mefx.geometry", "MeshFile"), "Domain": ("mefx.geometry", "Domain"),
+    "GeometryError": ("mefx.geometry", "GeometryError"),
+    "TruncatedEllipsoid": ("mefx.geometry.shapes", "TruncatedEllipsoid"),
+    "ConstantFibres": ("mefx.geometry.fibres", "ConstantFibres"),
+    "RotatingFibres": ("mefx.geometry.fibres", "RotatingFibres"),
+    "FibreFile": ("mefx.geometry.fibres", "FibreFile"),
+    "Tissue": ("mefx.tissue", "Tissue"), "FibreDiffusion": ("mefx.tissue", "FibreDiffusion"),
+    "Stimulus": ("mefx.stimulus", "Stimulus"), "Box": ("mefx.stimulus", "Box"),
+    "Ball": ("mefx.stimulus", "Ball"), "Disc": ("mefx.stimulus", "Disc"),
+    "Tagged": ("mefx.stimulus", "Tagged"),
+    # cell models
+    "FentonKarma": ("mefx.ionic", "FentonKarma"), "OdeModel": ("mefx.cells", "OdeModel"),
+    "integrate_cell": ("mefx.cells", "integrate"),
+    # mechanics
+    "MechanicsSetup": ("mefx.feedback", "MechanicsSetup"),
+    "Solid": ("mefx.hyperelasticity", "Solid"), "Fixed": ("mefx.hyperelasticity", "Fixed"),
+    "Pressure": ("mefx.hyperelasticity", "Pressure"), "Traction": ("mefx.hyperelasticity", "Traction"),
+    "ActiveStress": ("mefx.hyperelasticity", "ActiveStress"),
+    "NeoHookean": ("mefx.materials", "NeoHookean"), "MooneyRivlin": ("mefx.materials", "MooneyRivlin"),
+    "Guccione": ("mefx.materials", "Guccione"), "HolzapfelOgden": ("mefx.materials", "HolzapfelOgden"),
+    # analysis
+    "ActivationTimes": ("mefx.analysis.activation", "ActivationTimes"),
+    "planar_cv": ("mefx.analysis.cv", "planar_cv"),
+    "SpiralTips": ("mefx.analysis.tips", "SpiralTips"),
+    "read_fields": ("mefx.io.fields", "read_fields"),
+}
+
+__all__ = ["__version__", *_API]
+
+
+def __getattr__(name: str):
+    if name not in _API:
+        raise AttributeError(f"module 'mefx' has no attribute {name!r}")
+    from importlib import import_module
+
+    module, attr = _API[name]
+    value = getattr(import_module(module), attr)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(__all__)

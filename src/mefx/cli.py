@@ -280,6 +280,20 @@ def reproduce(name: Annotated[str, typer.Argument(help="baseline-cv | cv-sweep |
         _fail(f"failed: {', '.join(failed)} (tracebacks in their results.json)", code=4)
 
 
+@app.command("report")
+def report_(folder: Annotated[Path, typer.Argument(help="a reproduction folder (mefx reproduce --out)")],
+            html: Annotated[bool, typer.Option("--html", help="print the HTML report's path instead")] = False):
+    """Rewrite DIR/report.md and the self-contained DIR/report.html (figures embedded) from
+    every DIR/NAME/results.json."""
+    from mefx import report
+
+    if not folder.is_dir():
+        _fail(f"{folder}: no such folder")
+    path = report.write(folder)
+    if _root:
+        typer.echo(path.with_suffix(".html") if html else path)
+
+
 def main() -> None:
     try:
         app()

@@ -144,8 +144,59 @@ def _benchmark_sections(found: dict[str, dict]) -> list[str]:
 
 
 def write(out: Path) -> Path:
+    """``report.md`` and, beside it, the self-contained ``report.html``."""
     path = Path(out) / "report.md"
-    tmp = path.with_name(".report.md.tmp")
-    tmp.write_text(render(out))
-    tmp.replace(path)
+    text = render(out)
+    for target, content in ((path, text), (path.with_suffix(".html"), html(text, Path(out)))):
+        tmp = target.with_name(f".{target.name}.tmp")
+        tmp.write_text(content)
+        tmp.replace(target)
     return path
+
+
+_CSS = """
+body { font-family: system-ui, sans-serif; max-width: 70rem; margin: 2rem auto; padding: 0 1rem;
+       line-height: 1.45; color: #222; }
+table { border-collapse: collapse; margin: 0.5rem 0 1.5rem; font-size: 0.85rem; }
+th, td { border: 1px solid #ccc; padding: 0.2rem 0.5rem; text-align: left; }
+th { background: #f2f2f2; }
+tr:nth-child(even) td { background: #fafafa; }
+img { max-width: 100%; border: 1px solid #ddd; }
+blockquote { border-left: 4px solid #e0a000; margin: 0; padding: 0.2rem 1rem; background: #fff8e6; }
+strong { color: #a00; }
+footer { margin-top: 3rem; font-size: 0.8rem; color: #666; }
+"""
+
+
+def html(markdown_text: str, out: Path) -> str:
+    """One HTML file: the report's Markdown (python-markdown, tables), every figure embedded
+    as a data URI, the version and the machine at the foot."""
+    import base64
+    import html as escape
+    import re
+    from datetime import datetime, timezone
+
+    import markdown
+
+    from mefx import __version__
+    from mefx.telemetry import machine
+
+    body = markdown.markdown(markdown_text, extensions=["tables"], output_format="html")
+
+    def inline(match):
+        src = match.group(2)
+        path = out / src
+        if not path.is_file():
+            return match.group(0)
+        data = base64.b64encode(path.read_bytes()).decode()
+        return f'{match.group(1)}data:image/png;base64,{data}{match.group(3)}'
+
+    body = re.sub(r'(<img[^>]*src=")([^"]+\.png)(")', inline, body)
+    m = machine()
+    stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    foot = (f"mefx {__version__}, written {stamp} on {escape.escape(m['cpu'])} "
+            f"({m['cores']} cores, Python {m['python']}, {escape.escape(m['platform'])})")
+    title = next((line[2:] for line in markdown_text.splitlines() if line.startswith("# ")), "mefx report")
+    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<title>{escape.escape(title)}</title><style>{_CSS}</style></head><body>\n"
+            f"{body}\n<footer>{foot}</footer>\n</body></html>\n")
