@@ -162,3 +162,15 @@ def test_the_papers_hydrostatic_active_tension_leaves_an_incompressible_cube_at_
         assert np.abs(u).max() < 1e-10
         p = s.state.sub(1).collapse().x.array
         assert np.allclose(p, 1.5 + MU, atol=1e-9)        # S = μI − pC⁻¹ + T_a C⁻¹ = 0 at F = I
+
+
+def test_a_load_history_is_a_sequence_of_solves_and_unloading_returns_to_rest():
+    """Up to the full traction and back down (a time law, step by step): each state is the
+    closed form of its load, and the cube returns to its reference shape."""
+    t = 2.0
+    s = cube([Traction("x1", (t, 0.0, 0.0))])
+    for factor in (0.5, 1.0, 0.25, 0.0):
+        s.solve(steps=2, to=factor)
+        want = brentq(lambda l: MU * (l - l ** -2) - factor * t, 0.5, 3)
+        assert stretch_of(s) == pytest.approx(want, abs=1e-9)
+    assert np.abs(s.displacement().x.array).max() < 1e-9

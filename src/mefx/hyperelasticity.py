@@ -208,20 +208,21 @@ class Solid:
             return None
         return snes.getIterationNumber()
 
-    def solve(self, steps: int = 10, min_step: float = 1e-4) -> SolveRecord:
-        """Ramp the load factor from its current value to 1 in ``steps`` equal increments,
-        halving an increment where Newton fails (SolidDiverged below ``min_step``)."""
+    def solve(self, steps: int = 10, min_step: float = 1e-4, to: float = 1.0) -> SolveRecord:
+        """Ramp the load factor from its current value to ``to`` in ``steps`` equal
+        increments, halving an increment where Newton fails (SolidDiverged below
+        ``min_step``). A time law is a sequence of calls: ``solid.solve(1, to=law(t))``."""
         t0 = time.perf_counter()
         current = float(self.load_factor.value)
-        step = (1.0 - current) / steps if steps else 1.0 - current
-        while current < 1.0 - 1e-12:
-            target = min(1.0, current + step)
+        step = (to - current) / steps if steps else to - current
+        while abs(to - current) > 1e-12:
+            target = min(to, current + step) if step > 0 else max(to, current + step)
             its = self._newton(target)
             if its is None:
                 self.record.failures += 1
                 self.load_factor.value = current
                 step *= 0.5
-                if step < min_step:
+                if abs(step) < min_step:
                     raise SolidDiverged(f"Newton fails from load factor {current:.4g} even with "
                                         f"an increment of {2 * step:.2g}")
                 continue
