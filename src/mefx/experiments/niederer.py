@@ -127,6 +127,8 @@ def case(params: dict, case_dir: Path) -> dict:
     t_end = params.get("t_end_ms", T_END_MS)
     r = run_one(params["dx_mm"], params["dt_ms"], params["mass"], params["ionic_current"],
                 t_end, MPI.COMM_SELF, faces, [ProgressFile(case_dir / PROGRESS_FILE, t_end)])
+    # a pool process runs several cases: its peak is that of every run it did so far
+    r["process_memory_peak_mib"] = r.pop("memory_peak_mib")
     return r | {"machine": machine()}
 
 
@@ -204,6 +206,8 @@ def run(ctx) -> dict:
     notes += findings(runs)
     if failed:
         notes.append(f"FAILED runs: {', '.join(failed)} (see runs/KEY/error.txt)")
+    notes.append("Wall times: each run on one core of a pool that shares the machine's cores "
+                 "(and whatever else ran beside it); benchmarks/niederer.py times one run alone.")
     table = {"title": "Activation (ms) at P1–P9; wall time on one core",
              "header": ["Δx mm", "Δt ms", "mass", "I_ion", "vertices", *POINTS_MM, "wall s"],
              "rows": [[r["dx_mm"], r["dt_ms"], r["mass"], r["ionic_current"], r["vertices"],
