@@ -212,7 +212,9 @@ def run(ctx) -> dict:
              "header": ["Δx mm", "Δt ms", "mass", "I_ion", "vertices", *POINTS_MM, "wall s"],
              "rows": [[r["dx_mm"], r["dt_ms"], r["mass"], r["ionic_current"], r["vertices"],
                        *(("—" if v is None else f"{v:.2f}") for v in r["activation_ms"].values()),
-                       f"{r['wall_s']:.0f}"] for r in runs]}
+                       f"{r['wall_s']:.0f}"]
+                      for r in sorted(runs, key=lambda r: (-r["dx_mm"], -r["dt_ms"], r["mass"],
+                                                           r["ionic_current"]))]}
     figures = []
     if runs:
         plots.niederer_p8(folder / "p8_vs_dx.png", runs, PUBLISHED_P8_MS)
