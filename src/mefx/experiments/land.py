@@ -25,7 +25,7 @@ TOLERANCE = {"problem1.z_mm": 0.01, "problem2.apex_endo_z_mm": 0.005,
 
 BEAM_N_FULL = (1, 2, 3, 4, 6)       # cells across the 1 mm section (10 n along)
 BEAM_N_QUICK = (1, 2, 3)
-ELLIPSOID_H_FULL = (3.0, 2.5, 2.0, 1.5)   # mm (1.25: ~74 000 dofs, estimated > 10 min for problem 3 alone)
+ELLIPSOID_H_FULL = (3.0, 2.5, 2.0, 1.75, 1.5)   # mm (1.25: ~74 000 dofs, estimated > 10 min for problem 3 alone)
 ELLIPSOID_H_QUICK = (4.0, 3.0, 2.5)
 GEOMETRY_ORDER = 2
 """The ellipsoid's cells are curved (second-order gmsh geometry): with straight-sided cells
