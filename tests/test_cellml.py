@@ -71,7 +71,8 @@ def test_beeler_reuter_from_cellml_beats_as_myokit_reads_it():
         errors.append((abs(peak - peak_ref), abs(t90 - t90_ref)))
     print(f"BR1977: reference peak {peak_ref:.3f} mV, t90 {t90_ref:.3f} ms; errors {errors}")
     assert peak_ref > 20 and 200 < t90_ref < 400
-    assert 1.5 < errors[0][0] / errors[1][0] < 2.5
+    ratio = errors[0][0] / errors[1][0]
+    assert 1.5 < ratio < 2.5                    # first order
     assert errors[1][0] < 0.2 and max(e[1] for e in errors) < 0.1
 
 

@@ -34,8 +34,17 @@ def _vector_functions(V: dolfinx.fem.FunctionSpace, arrays: list[np.ndarray], na
     return tuple(out)
 
 
+class _FibreField:
+    """``build(V)``: the unit vectors ``arrays(x)`` gives at V's dof coordinates, as f0 (s0,
+    n0) vector Functions of V's degree."""
+
+    def build(self, V):
+        x = V.tabulate_dof_coordinates()[:, : V.mesh.geometry.dim]
+        return _vector_functions(V, self.arrays(x), ("f0", "s0", "n0"))
+
+
 @dataclass(frozen=True)
-class ConstantFibres:
+class ConstantFibres(_FibreField):
     """f0 everywhere (s0, n0 optional: both or neither, orthogonal to f0)."""
 
     f0: tuple[float, ...] = (1.0, 0.0, 0.0)
@@ -59,13 +68,10 @@ class ConstantFibres:
             out.append(np.tile(_unit(v[:gdim]), (len(x), 1)))
         return out
 
-    def build(self, V):
-        return _vector_functions(V, self.arrays(V.tabulate_dof_coordinates()[:, : V.mesh.geometry.dim]),
-                                 ("f0", "s0", "n0"))
 
 
 @dataclass(frozen=True)
-class RotatingFibres:
+class RotatingFibres(_FibreField):
     """The fibre angle α turns linearly through the thickness along ``axis`` from
     ``angle_deg[0]`` at ``bounds[0]`` to ``angle_deg[1]`` at ``bounds[1]`` (cm), in the plane
     of the other two axes (in order, e.g. x, y for axis z):
@@ -97,12 +103,10 @@ class RotatingFibres:
         n[:, k] = 1.0
         return [f, sh, n]
 
-    def build(self, V):
-        return _vector_functions(V, self.arrays(V.tabulate_dof_coordinates()), ("f0", "s0", "n0"))
 
 
 @dataclass(frozen=True)
-class FibreFile:
+class FibreFile(_FibreField):
     """Vectors at points, from an ``.npz`` holding ``points`` (N, gdim; cm × ``scale``) and
     ``f0`` (N, gdim), optionally ``s0`` and ``n0``: each node takes the vectors of the
     nearest point, which must lie within ``tolerance`` cm (the file describes this mesh,
@@ -143,13 +147,10 @@ class FibreFile:
             out.append(_unit(v[idx, :gdim]))
         return out
 
-    def build(self, V):
-        return _vector_functions(V, self.arrays(V.tabulate_dof_coordinates()[:, : V.mesh.geometry.dim]),
-                                 ("f0", "s0", "n0"))
 
 
 @dataclass(frozen=True)
-class EllipsoidFibres:
+class EllipsoidFibres(_FibreField):
     """The fibre rule of Land et al. 2015, problem 3, on the truncated ellipsoid: each point
     lies on the ellipsoid r_s = rs0 + Δ t, r_l = rl0 + Δ t of the family through the wall
     (t ∈ [0, 1] endocardium → epicardium, found by bisection), at parameters (u, v) of
@@ -188,5 +189,3 @@ class EllipsoidFibres:
         f[degenerate] = du[degenerate]
         return [f]
 
-    def build(self, V):
-        return _vector_functions(V, self.arrays(V.tabulate_dof_coordinates()), ("f0",))
