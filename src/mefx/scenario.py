@@ -32,7 +32,7 @@ NonNegFloat = Annotated[float, Field(ge=0)]
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, use_attribute_docstrings=True)
 
 
 class SlabMesh(_Section):
@@ -40,12 +40,19 @@ class SlabMesh(_Section):
     triangles along ``diagonal`` or quadrilaterals (``cell``). The default ``kind``."""
 
     kind: Literal["slab"] = "slab"
+    """``slab`` (the default mesh kind)."""
     length: PositiveFloat = 6.2
+    """Side along x, cm (paper: 6.2)."""
     height: PositiveFloat | None = None
+    """Side along y, cm; ``length`` when not given."""
     n: int = Field(100, ge=2)
+    """Squares along x (paper: 100)."""
     ny: int | None = Field(None, ge=1)
+    """Squares along y; ``n`` when not given."""
     diagonal: Literal[DIAGONALS] = "right"
+    """How each square is cut into two triangles."""
     cell: Literal[geo.CELLS[2]] = "triangle"
+    """``triangle`` or ``quadrilateral`` cells."""
 
     def slab(self) -> Slab:
         return Slab(self.length, self.height or self.length, self.n,
@@ -60,9 +67,13 @@ class BoxMesh(_Section):
     tetrahedra or hexahedra; its boundary planes are the regions x0, x1, y0, y1, z0, z1."""
 
     kind: Literal["box"]
+    """``box``: a 3D block."""
     size: tuple[PositiveFloat, PositiveFloat, PositiveFloat]
+    """Sides (x, y, z) of the block, cm."""
     h: PositiveFloat
+    """Side of the cubes, cm; must divide each side."""
     cell: Literal[geo.CELLS[3]] = "tetrahedron"
+    """``tetrahedron`` (six per cube) or ``hexahedron`` cells."""
 
     @model_validator(mode="after")
     def _divides(self):
@@ -83,13 +94,21 @@ class FileMesh(_Section):
     names its regions by its physical groups."""
 
     kind: Literal["file"]
+    """``file``: a mesh read from disk."""
     path: str
+    """The mesh file (.msh or .xdmf), relative to the scenario file."""
     unit: str = "cm"
+    """Length unit of the file's coordinates (any pint length: mm, um, cm, m)."""
     mesh_name: str = "mesh"
+    """Name of the mesh grid inside an XDMF file."""
     cell_tags: str | None = None
+    """Name of the XDMF grid of cell tags, if any."""
     facet_tags: str | None = None
+    """Name of the XDMF grid of facet tags, if any."""
     cell_regions: dict[str, int] = Field(default_factory=dict)
+    """Region names for cell tag values (name = value)."""
     facet_regions: dict[str, int] = Field(default_factory=dict)
+    """Region names for facet tag values (name = value)."""
 
     @model_validator(mode="after")
     def _readable(self):
@@ -114,7 +133,9 @@ MeshConfig = Annotated[Union[Annotated[SlabMesh, Tag("slab")], Annotated[BoxMesh
 
 class TimeConfig(_Section):
     dt: PositiveFloat = 0.1
+    """Time step, ms."""
     duration: PositiveFloat = 500.0
+    """Simulated time, ms."""
 
 
 class IonicConfig(_Section):
@@ -128,12 +149,19 @@ class IonicConfig(_Section):
     solve, ``nodal`` or at the ``quadrature`` points (:mod:`mefx.ionic_current`)."""
 
     preset: Literal[tuple(ionic.PRESETS)] = "paper"
+    """Named Fenton–Karma parameter set."""
     overrides: dict[str, float] = Field(default_factory=dict)
+    """Fenton–Karma parameters changed from the preset (name = value)."""
     model: str | None = None
+    """A gotranx ``.ode`` or CellML file, or a built-in model name; replaces the Fenton–Karma kernel."""
     potential: str = "V"
+    """The state of ``model`` that diffuses (the membrane potential)."""
     parameters: dict[str, float] = Field(default_factory=dict)
+    """Parameters of ``model`` replaced (name = value)."""
     rush_larsen: Literal["auto"] | tuple[str, ...] = "auto"
+    """States advanced by Rush–Larsen: ``auto`` or a list of names ([] for forward Euler)."""
     current: Literal[CURRENTS] = "nodal"
+    """Where the ionic current enters the diffusion solve: ``nodal`` or ``quadrature``."""
 
     @model_validator(mode="after")
     def _one_kind(self):
@@ -171,7 +199,9 @@ class DiffusionConfig(_Section):
     """Isotropic ``d0`` (cm²/ms), or a constant symmetric positive-definite ``tensor``."""
 
     d0: PositiveFloat = 1e-3
+    """Isotropic diffusivity D0, cm²/ms (paper: 1e-3)."""
     tensor: tuple[tuple[float, float], tuple[float, float]] | None = None
+    """A constant symmetric positive-definite 2×2 diffusion tensor, cm²/ms (replaces d0)."""
 
     @field_validator("tensor")
     @classmethod
@@ -195,9 +225,13 @@ class FibreRuleConfig(_Section):
     (:class:`mefx.geometry.fibres.RotatingFibres`)."""
 
     kind: Literal["rule"]
+    """``rule``: the fibre angle turns linearly through the wall."""
     axis: Literal["x", "y", "z"] = "z"
+    """Axis across the wall."""
     bounds: tuple[float, float]
+    """Positions of the two walls along ``axis``, cm."""
     angle_deg: tuple[float, float] = (60.0, -60.0)
+    """Fibre angle at the two walls, degrees."""
 
     @model_validator(mode="after")
     def _ordered(self):
@@ -214,9 +248,13 @@ class FibreFileConfig(_Section):
     ``n0``; :class:`mefx.geometry.fibres.FibreFile`), points in ``unit``."""
 
     kind: Literal["file"]
+    """``file``: fibre vectors read from an ``.npz``."""
     path: str
+    """The ``.npz`` file (points, f0, optionally s0, n0), relative to the scenario file."""
     unit: str = "cm"
+    """Length unit of the file's points."""
     tolerance: PositiveFloat = 1e-6
+    """Largest distance, cm, between a mesh node and its point in the file."""
 
     @model_validator(mode="after")
     def _exists(self):
@@ -241,16 +279,27 @@ class TissueConfig(_Section):
     volume ("50000 uA/cm^3")."""
 
     chi: str = "1400 /cm"
+    """Membrane surface-to-volume ratio χ, with its unit."""
     cm: str = "1 uF/cm^2"
+    """Membrane capacitance C_m per area, with its unit."""
     sigma_l: str | None = None
+    """Monodomain conductivity along the fibres, with its unit."""
     sigma_t: str | None = None
+    """Monodomain conductivity across the fibres, with its unit."""
     sigma_il: str | None = None
+    """Intracellular conductivity along the fibres (with ``sigma_el``: harmonic mean)."""
     sigma_el: str | None = None
+    """Extracellular conductivity along the fibres."""
     sigma_it: str | None = None
+    """Intracellular conductivity across the fibres."""
     sigma_et: str | None = None
+    """Extracellular conductivity across the fibres."""
     sigma_n: str | None = None
+    """Conductivity across the sheets (needs [tissue.fibres] with sheets)."""
     fibre: tuple[float, float] | tuple[float, float, float] = (1.0, 0.0)
+    """A constant fibre direction (2 or 3 components; normalised)."""
     fibres: Annotated[Union[FibreRuleConfig, FibreFileConfig], Field(discriminator="kind")] | None = None
+    """A fibre field: a ``rule`` or a ``file`` (replaces ``fibre``)."""
 
     @field_validator("chi", "cm", "sigma_l", "sigma_t", "sigma_il", "sigma_el", "sigma_it",
                      "sigma_et", "sigma_n", mode="before")
@@ -305,9 +354,13 @@ class MonodomainConfig(_Section):
     ``rtol`` and ``preconditioner`` jacobi | icc (see :class:`mefx.monodomain.LinearSolver`)."""
 
     mass: Literal[MASS_KINDS] = "consistent"
+    """``consistent`` or ``lumped`` mass matrix."""
     solver: Literal[SOLVERS] = "cg"
+    """Linear solver of each step: ``cg`` or ``lu`` (MUMPS)."""
     rtol: float = Field(1e-10, gt=0, lt=1)
+    """Relative tolerance of CG."""
     preconditioner: Literal[PRECONDITIONERS] = "jacobi"
+    """Preconditioner of CG: ``jacobi`` or ``icc``."""
 
     def linear_solver(self) -> LinearSolver:
         return LinearSolver(self.solver, self.rtol, preconditioner=self.preconditioner)
@@ -318,10 +371,15 @@ class _StimulusBase(_Section):
     current per volume with its unit ("50000 uA/cm^3", divided by χ C_m)."""
 
     start: NonNegFloat = 0.0
+    """Onset, ms."""
     duration: PositiveFloat = 2.0
+    """Length of each pulse, ms."""
     amplitude: float | str = 2.0
+    """Added to du/dt (potential per ms), or a current per volume with its unit (needs [tissue])."""
     period: PositiveFloat | None = None
+    """Time between pulses of a train, ms."""
     count: int = Field(1, ge=1)
+    """Number of pulses."""
 
     @model_validator(mode="after")
     def _train(self):
@@ -355,9 +413,13 @@ class StripStimulus(_StimulusBase):
     """A band along one edge; width in cm, or ``cells`` × h (S1: left edge, 3 cells)."""
 
     region: Literal["strip"]
+    """``strip``: a band along one edge of the slab."""
     edge: Literal["left", "right", "bottom", "top"] = "left"
+    """The edge the band lies along."""
     width: PositiveFloat | None = None
+    """Width of the band, cm."""
     cells: int | None = Field(None, ge=0)
+    """Width of the band in mesh cells (3 when neither width nor cells is given)."""
 
     def region_for(self, slab):
         width = self.width if self.width is not None else (3 if self.cells is None else self.cells) * slab.h
@@ -368,7 +430,9 @@ class QuadrantStimulus(_StimulusBase):
     """S2: a quarter of the slab (lower-left by default, SPEC §7)."""
 
     region: Literal["quadrant"]
+    """``quadrant``: a quarter of the slab."""
     quadrant: Literal["lower-left", "upper-left", "lower-right", "upper-right"] = "lower-left"
+    """Which quarter."""
 
     def region_for(self, slab):
         return stim.quadrant(self.quadrant, slab.lx, slab.ly)
@@ -378,9 +442,13 @@ class BoxStimulus(_StimulusBase):
     """[x] × [y] (× [z] in 3D; all of z when not given), cm."""
 
     region: Literal["box"]
+    """``box``: an axis-aligned box."""
     x: tuple[float, float]
+    """[low, high] along x, cm."""
     y: tuple[float, float]
+    """[low, high] along y, cm."""
     z: tuple[float, float] | None = None
+    """[low, high] along z, cm (all of z when not given)."""
 
     @field_validator("x", "y", "z")
     @classmethod
@@ -395,11 +463,14 @@ class BoxStimulus(_StimulusBase):
 
 
 class BallStimulus(_StimulusBase):
-    """|X − centre| ≤ radius, cm (2D or 3D)."""
+    """‖X − centre‖ ≤ radius, cm (2D or 3D)."""
 
     region: Literal["ball"]
+    """``ball``: a disc in 2D, a ball in 3D."""
     centre: tuple[float, float] | tuple[float, float, float]
+    """Centre, cm (2 or 3 components)."""
     radius: PositiveFloat
+    """Radius, cm."""
 
     def region_for(self, slab):
         return stim.Ball(tuple(self.centre), self.radius)
@@ -410,7 +481,9 @@ class TaggedStimulus(_StimulusBase):
     named XDMF tag value, a boundary plane of a box or the slab)."""
 
     region: Literal["tagged"]
+    """``tagged``: a named region of the geometry."""
     name: str
+    """The region's name."""
 
     def region_for(self, slab):
         return stim.Tagged(self.name)
@@ -420,8 +493,11 @@ class DiscStimulus(_StimulusBase):
     """A disc; ``centre`` defaults to the slab centre (point stimulation, radius ~0.1 cm)."""
 
     region: Literal["disc"]
+    """``disc``: a disc on the slab."""
     centre: tuple[float, float] | None = None
+    """Centre, cm; the slab centre when not given."""
     radius: PositiveFloat = 0.1
+    """Radius, cm."""
 
     def region_for(self, slab):
         cx, cy = self.centre if self.centre is not None else slab.centre
@@ -437,10 +513,15 @@ StimulusConfig = Annotated[
 
 class OutputConfig(_Section):
     fields: bool = True
+    """Write u (and the mechanics fields) for ParaView (``fields/``, VTX)."""
     field_interval: PositiveFloat = 2.0
+    """Time between field outputs, ms."""
     snapshots: tuple[NonNegFloat, ...] = ()
+    """Times, ms, of PNG frames of u (``frames/``)."""
     isochrone_step: PositiveFloat = 10.0
+    """Spacing of the isochrone lines of the activation map, ms."""
     checkpoint_interval: PositiveFloat | None = 100.0
+    """Time between checkpoints for ``--resume``, ms (none: no checkpoints)."""
 
 
 class AnalysisConfig(_Section):
@@ -452,35 +533,54 @@ class AnalysisConfig(_Section):
     line, SPEC §8) at that time, deformed and reference."""
 
     activation_threshold: float = 0.5
+    """Potential at which a node counts as activated."""
     probe: tuple[float, float] | tuple[float, float, float] | None = None
+    """Where the action potential is recorded, cm (default: the mesh centre)."""
     apd_threshold: float = 0.1
+    """Potential that ends the action potential at the probe (APD)."""
     planar_cv: bool = True
+    """Measure the planar conduction velocity (slab only)."""
     spiral_tips: bool = False
+    """Track spiral-wave tips (tips.csv, tips.png)."""
     tips_every: int = Field(10, ge=1)
+    """Steps between tip searches."""
     tips_from_ms: NonNegFloat = 0.0
+    """Time the tip search starts, ms."""
     wavelength_at_ms: NonNegFloat | None = None
+    """Time at which the AP wavelength is measured, ms."""
     wavelength_threshold: float = Field(0.1, gt=0, lt=1)
+    """Potential above which a node is inside the action potential (wavelength)."""
 
 
 class TimeLawConfig(_Section):
     """Load factor in time: constant | step | sin2 | rise, τ = t − t2 unless ``absolute``."""
 
     kind: Literal[ld.LAWS] = "constant"
+    """Shape of the load factor in time."""
     t2: NonNegFloat = 250.0
+    """Onset of the load, ms (the S2 time of the paper)."""
     period: PositiveFloat = 400.0
+    """Period of ``sin2``, ms."""
     tau: PositiveFloat = 5.0
+    """Rise time of ``rise``, ms."""
     absolute: bool = False
+    """Measure time from 0 instead of from ``t2``."""
 
 
 class DisplacedConfig(_Section):
     edge: Literal[ld.EDGE_NAMES]
+    """The edge whose displacement is prescribed."""
     x: float | None = 0.0
+    """Displacement along x, cm (none: free)."""
     y: float | None = 0.0
+    """Displacement along y, cm (none: free)."""
 
 
 class TractionConfig(_Section):
     edge: Literal[ld.EDGE_NAMES]
+    """The edge the traction acts on."""
     scale: float = 1.0
+    """Multiplies the loading's amplitude on this edge."""
 
 
 class LoadPathConfig(_Section):
@@ -489,9 +589,13 @@ class LoadPathConfig(_Section):
     than ``tol_D`` (relative, D) or ``tol_lambda`` (λ), at most ``max_depth`` times."""
 
     initial_nodes: int = Field(9, ge=2)
+    """Load factors of the first table (evenly spaced)."""
     tol_D: PositiveFloat = 1e-3
+    """Largest relative interpolation error of D at a midpoint."""
     tol_lambda: PositiveFloat = 1e-4
+    """Largest interpolation error of the stretch λ at a midpoint."""
     max_depth: int = Field(10, ge=1)
+    """Most halvings of one interval."""
 
 
 class MechanicsConfig(_Section):
@@ -500,23 +604,41 @@ class MechanicsConfig(_Section):
     preset's. Material and Newton options with SPEC §4's defaults."""
 
     loading: str = "cv-static"
+    """A loading preset of SPEC §6 (``mefx mechanics --list``) or ``custom``."""
     amplitude: float | None = None
+    """Replaces the preset's load amplitude (stress or displacement units)."""
     law: TimeLawConfig | None = None
+    """Replaces the preset's load factor in time."""
     clamped: tuple[str, ...] | None = None
+    """Edges held fixed (custom loading)."""
     displaced: tuple[DisplacedConfig, ...] | None = None
+    """Edges with a prescribed displacement (custom loading)."""
     tractions: tuple[TractionConfig, ...] | None = None
+    """Edges with a traction (custom loading)."""
     c1: PositiveFloat = 6.0
+    """Mooney–Rivlin c1 (paper: 6)."""
     c2: NonNegFloat = 2.0
+    """Mooney–Rivlin c2 (paper: 2)."""
     trace: Literal[TRACES] = "plane-strain"
+    """Which trace of C enters the 2D strain energy: ``plane-strain`` or ``2d``."""
     active: Literal[ACTIVE_TERMS] = "J-Cinv"
+    """Active stress term: ``J-Cinv`` (T_a J C⁻¹), ``Cinv`` (paper literal) or ``fibre``."""
     linear: Literal["mumps", "bicgstab-ilu"] = "mumps"
+    """Linear solver of Newton's steps."""
     jacobian: Literal["modified", "full"] = "modified"
+    """``modified`` (reused) or ``full`` Newton Jacobian."""
     rtol: float = Field(1e-6, gt=0, lt=1)
+    """Relative residual tolerance of Newton."""
     continuation: bool = True
+    """Cut a load step that fails to converge."""
     max_cuts: int = Field(8, ge=0)
+    """Most cuts of one load step."""
     max_it: int = Field(25, ge=1)
+    """Newton iterations per load step."""
     scheme: Literal["auto", "literal", "load-path"] = "auto"
+    """``auto``, ``literal`` (a solve per step) or ``load-path`` (a table along the load)."""
     load_path: LoadPathConfig = LoadPathConfig()
+    """Refinement of the load-path table."""
 
     @field_validator("loading")
     @classmethod
@@ -572,16 +694,27 @@ class MefConfig(_Section):
     tenth (D2 = D1/10) | zero. ``on_indefinite``: error | record (sweeps)."""
 
     case: Literal[tuple(CASES)] | None = None
+    """A case of the paper (A–D) that sets d1 and gs."""
     d1: float | None = None
+    """SAD coefficient D1 of σ in D (replaces the case's)."""
     d2: float = 1e-5
+    """SAD coefficient D2 of σ² in D (with ``d2_rule = table``)."""
     d2_rule: Literal[D2_RULES] = "table"
+    """How D2 is chosen: ``table``, ``tenth`` (D1/10) or ``zero``."""
     pullback: Literal[PULLBACKS] = "exact"
+    """How the stress enters D: ``exact`` or ``paper``."""
     gs: NonNegFloat | None = None
+    """SAC conductance G_s (replaces the case's)."""
     u_sac: float = 0.4
+    """SAC reversal potential u_sac."""
     k_ta: float = 9.58
+    """Active tension gain k_Ta."""
     eps0: PositiveFloat = 0.1
+    """Active tension rate ε0, 1/ms."""
     ta0: float = 0.2
+    """Initial active tension T_a(0)."""
     on_indefinite: Literal["error", "record"] = "error"
+    """What an indefinite D does: ``error`` stops the run, ``record`` notes it (sweeps)."""
 
     def values(self) -> dict:
         base = CASES[self.case] if self.case else {"d1": 0.0, "gs": 0.0}
@@ -601,18 +734,31 @@ class MefConfig(_Section):
 
 class Scenario(_Section):
     name: str = "scenario"
+    """A name for the run (in summary.json)."""
     description: str = ""
+    """Free text."""
     mesh: MeshConfig = SlabMesh()
+    """The geometry: ``slab``, ``box`` or ``file``."""
     time: TimeConfig = TimeConfig()
+    """Time step and duration."""
     ionic: IonicConfig = IonicConfig()
+    """The cell model."""
     diffusion: DiffusionConfig = DiffusionConfig()
+    """The diffusion tensor in nondimensional units (without [tissue])."""
     monodomain: MonodomainConfig = MonodomainConfig()
+    """The monodomain solve."""
     stimulus: tuple[StimulusConfig, ...] = ()
+    """The stimuli ([[stimulus]] tables, one per stimulus)."""
     output: OutputConfig = OutputConfig()
+    """What a run writes."""
     analysis: AnalysisConfig = AnalysisConfig()
+    """What a run measures."""
     mechanics: MechanicsConfig | None = None
+    """The solid (absent: electrophysiology only)."""
     mef: MefConfig = MefConfig()
+    """Mechano-electric feedback: SAD, SAC and active tension."""
     tissue: TissueConfig | None = None
+    """Tissue in physical units (replaces [diffusion])."""
 
     @model_validator(mode="after")
     def _isotropic_with_mechanics(self):
