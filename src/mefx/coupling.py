@@ -1,9 +1,9 @@
-"""The staggered time loop of SPEC §5.
+"""The staggered time loop of SPEC §5::
 
-Step 1  electrophysiology with D^n, λ^n: I_ion, I_sac(λ^n, u^n), I_ext, the gates and T_a
-        explicit at the nodes, the diffusion implicit;
-Step 2  mechanics with T_a^{n+1} and the loading at t^{n+1};
-Step 3  D^{n+1} and λ^{n+1} from the new mechanical state.
+    Step 1  electrophysiology with D^n, λ^n: I_ion, I_sac(λ^n, u^n), I_ext, the gates and T_a
+            explicit at the nodes, the diffusion implicit;
+    Step 2  mechanics with T_a^{n+1} and the loading at t^{n+1};
+    Step 3  D^{n+1} and λ^{n+1} from the new mechanical state.
 
 Without mechanics Steps 2–3 are empty and D stays what it was (plain EP). Observers
 (analysis, output) see the state after each step and never change it. A run that cannot go

@@ -44,8 +44,8 @@ SCHEMES = ("auto", "literal", "load-path")
 @dataclass(frozen=True)
 class LoadPathSettings:
     """Refine an interval of the table while linear interpolation at its midpoint misses
-    the solved midpoint by more than ``tol_D`` (max over cells of |ΔD| / max(|D|, D0)) or
-    ``tol_lambda`` (max |Δλ|), down to intervals of 2^-max_depth."""
+    the solved midpoint by more than ``tol_D`` (max over cells of abs(ΔD) / max(abs(D), D0)) or
+    ``tol_lambda`` (max abs(Δλ)), down to intervals of 2^-max_depth."""
 
     initial_nodes: int = 9
     tol_D: float = 1e-3

@@ -8,7 +8,7 @@ right-hand side is M (u^n + Δt f^n).
 u and every state are interpolated to the quadrature points of each cell and the current
 is evaluated there,
 
-    b_i = ∫ (u^n + Δt i_extra) φ_i dX + Σ_K Σ_q w_q |J_K| Δt f(Πu^n, Πs^n)(x_q) φ_i(x_q),
+    b_i = ∫ (u^n + Δt i_extra) φ_i dX + Σ_K Σ_q w_q det J_K Δt f(Πu^n, Πs^n)(x_q) φ_i(x_q),
 
 f = dV/dt of the cell model (at the nodes the states still advance as before). With a
 nonlinear current the two differ by O(h²) where the front is; on a coarse mesh that is
@@ -67,7 +67,7 @@ class QuadratureCurrent:
         return out
 
     def integrate(self, at_points: np.ndarray) -> np.ndarray:
-        """The local vector Σ_K Σ_q w_q |J_K| g(x_q) φ_i(x_q) (owned and ghost rows)."""
+        """The local vector Σ_K Σ_q w_q det J_K g(x_q) φ_i(x_q) (owned and ghost rows)."""
         per_cell = (self._w * at_points.reshape(self._w.shape)) @ self._phi
         return np.bincount(self._dofs.ravel(), per_cell.ravel(), minlength=self._n_local)
 

@@ -54,7 +54,7 @@ class Guccione:
 
     E = ½ (C − I) in the fibre basis (f0, s0, n0). Transversely isotropic, so only f0 is
     needed: with E_f = E f0, E_ff = f0·E f0,
-    Q = b_f E_ff² + b_t (E:E − 2 |E_f|² + E_ff²) + 2 b_fs (|E_f|² − E_ff²).
+    Q = b_f E_ff² + b_t (E:E − 2 ‖E_f‖² + E_ff²) + 2 b_fs (‖E_f‖² − E_ff²).
     b_f = b_t = b_fs gives the isotropic Q = b E:E (Land et al. 2015, problem 2)."""
 
     C: float
@@ -119,7 +119,7 @@ MATERIALS = {"neo-hookean": NeoHookean, "mooney-rivlin": MooneyRivlin, "guccione
 
 def pk2(material, F, fibres=None):
     """S = 2 ∂Ψ/∂C at C = FᵀF (UFL), its symmetric part: UFL differentiates with respect to
-    each of the nine entries of C, so a term such as |E f0|² (which reads E₂₁ but not E₁₂)
+    each of the nine entries of C, so a term such as ‖E f0‖² (which reads E₂₁ but not E₁₂)
     would otherwise give half its shear stress to one side of the diagonal only."""
     C = ufl.variable(F.T * F)
     return ufl.sym(2 * ufl.diff(material.strain_energy(C, fibres), C))

@@ -1,6 +1,6 @@
 """Moving a UFL expression of the mechanical state onto what the electrophysiology uses.
 
-- ``CellAverage``: (1/|T|) ∫_T e dX per local cell with a degree-2 rule. For P1 diffusion
+- ``CellAverage``: (1/vol T) ∫_T e dX per local cell with a degree-2 rule. For P1 diffusion
   a cell's stiffness depends on D only through this average, so a DG0 D of cell averages
   assembles exactly the operator of D written as a UFL expression at quadrature degree 2.
 - ``LumpedProjection``: nodal values e_i = ∫ e φ_i dX / ∫ φ_i dX (the L2 projection onto P1

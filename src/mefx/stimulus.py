@@ -49,7 +49,7 @@ class Tagged:
 
 @dataclass(frozen=True)
 class Ball:
-    """|X − centre| ≤ radius in 2D or 3D, cm."""
+    """‖X − centre‖ ≤ radius in 2D or 3D, cm."""
 
     centre: tuple[float, ...]
     radius: float
@@ -62,7 +62,7 @@ class Ball:
 
 @dataclass(frozen=True)
 class Disc:
-    """|X − centre| ≤ radius, cm."""
+    """‖X − centre‖ ≤ radius, cm."""
 
     cx: float
     cy: float

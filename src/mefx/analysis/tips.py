@@ -144,8 +144,8 @@ def find_tips(coords: np.ndarray, cells: np.ndarray, f: np.ndarray, g: np.ndarra
 @dataclass(frozen=True)
 class RotationEstimate:
     """Mean angular velocity ω of an angle θ(t): the least-squares slope of unwrapped θ,
-    period 2π/|ω|; ``direction`` +1 counter-clockwise, −1 clockwise; ``turns`` =
-    |θ(t_end) − θ(t_0)| / 2π (below ~1 the period is a guess)."""
+    period 2π/abs(ω); ``direction`` +1 counter-clockwise, −1 clockwise; ``turns`` =
+    abs(θ(t_end) − θ(t_0)) / 2π (below ~1 the period is a guess)."""
 
     period_ms: float | None
     direction: int

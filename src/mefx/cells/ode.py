@@ -7,7 +7,7 @@ SPEC §5 Step 1, from the values at t^n:
   diffusion solve then takes rhs to V^{n+1});
 - a gating variable y (dy/dt linear in y: ∂f/∂y does not depend on y):  Rush–Larsen,
   y ← y + f/g (e^{g Δt} − 1), g = ∂f/∂y, exact for frozen coefficients (forward Euler
-  where |g| < 1e-8, its limit);
+  where abs(g) < 1e-8, its limit);
 - every other state: forward Euler.
 
 Which states are gates is found from the model (``rush_larsen="auto"``) or given by name;

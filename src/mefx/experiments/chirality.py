@@ -57,7 +57,7 @@ def field_times(ctx: Context) -> tuple[float, float]:
 
 
 def field_asymmetry(dir_a, dir_b, mapping, t: float) -> float | None:
-    """max |u_a(X) − u_b(g(X))| over the nodes, g the symmetry taking protocol a onto b."""
+    """max abs(u_a(X) − u_b(g(X))) over the nodes, g the symmetry taking protocol a onto b."""
     pa, pb = snapshots.path(dir_a, t), snapshots.path(dir_b, t)
     if not (pa.exists() and pb.exists()):
         return None
