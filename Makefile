@@ -1,11 +1,12 @@
 # Two entry points do all set-up on a fresh machine:
 #   make demo   builds .venv/ and runs the built-in default scenario into out/demo
 #   make test   builds .venv/ and runs the test suite
+#   make docs   builds the documentation site into docs/_build/html (offline)
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test venv bench clean
+.PHONY: demo test venv bench docs browser clean
 venv: $(STAMP)
 
 $(STAMP): pyproject.toml scripts/find-python.sh
@@ -18,11 +19,19 @@ $(STAMP): pyproject.toml scripts/find-python.sh
 demo: $(STAMP)
 	$(VENV)/bin/mefx demo --out out/demo
 
-test: $(STAMP)
+test: $(STAMP) browser
 	$(VENV)/bin/python -m pytest -q
+
+# the browser tests need a chromium; installed from Debian's packages where we may
+browser:
+	@scripts/ensure-chromium.sh
+
+docs: $(STAMP)
+	$(PY) -m sphinx -b html -W --keep-going -q docs docs/_build/html
+	@echo "docs: docs/_build/html/index.html"
 
 bench: $(STAMP)
 	$(PY) benchmarks/ep.py
 
 clean:
-	rm -rf $(VENV) out
+	rm -rf $(VENV) out docs/_build docs/_generated docs/demos

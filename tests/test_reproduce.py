@@ -302,3 +302,21 @@ def test_under_mpiexec_the_cases_run_on_the_other_ranks(tmp_path):
     assert "MPI" in r.stdout
     res = json.loads((tmp_path / "out" / "corners" / "results.json").read_text())
     assert res["ranks"] == 3 and res["sweeps"]["corners"]["run_now"] == 2
+
+
+def test_the_html_report_renders_in_a_browser(reproduced):
+    """report.html in headless chromium: its title, every embedded figure loads, the table
+    of our numbers beside the paper's with verdicts, no console errors (screenshot kept)."""
+    from browser import render
+
+    out, _ = reproduced
+    page = render(out / "report.html", "report")
+    assert page.title == "mefx: reproduction of Loppini et al. (2018)"
+    figures = sum(len(r.get("figures", [])) for r in
+                  (json.loads((out / n / "results.json").read_text()) for n in ORDER))
+    assert len(page.images) >= figures > 0
+    assert page.broken_images() == []
+    assert any("paper" in t and "verdict" in t for t in page.tables), page.tables
+    assert "Ours vs the paper" in page.headings
+    assert page.console_errors == [] and page.failed_requests == []
+    assert page.screenshot.stat().st_size > 10_000

@@ -164,6 +164,8 @@ tr:nth-child(even) td { background: #fafafa; }
 img { max-width: 100%; border: 1px solid #ddd; }
 blockquote { border-left: 4px solid #e0a000; margin: 0; padding: 0.2rem 1rem; background: #fff8e6; }
 strong { color: #a00; }
+td.match { color: #075; font-weight: 600; }
+td.mismatch { color: #a00; font-weight: 600; }
 footer { margin-top: 3rem; font-size: 0.8rem; color: #666; }
 """
 
@@ -192,6 +194,8 @@ def html(markdown_text: str, out: Path) -> str:
         return f'{match.group(1)}data:image/png;base64,{data}{match.group(3)}'
 
     body = re.sub(r'(<img[^>]*src=")([^"]+\.png)(")', inline, body)
+    body = re.sub(r"<td>(<strong>)?(match|mismatch)(</strong>)?</td>",
+                  r'<td class="\2">\1\2\3</td>', body)
     m = machine()
     stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
     foot = (f"mefx {__version__}, written {stamp} on {escape.escape(m['cpu'])} "

@@ -1,0 +1,110 @@
+"""The documentation: the scenario reference is generated from the schema and covers every
+field, the demos run at their smallest size, and the site builds without a warning and
+renders in a real browser."""
+
+import os
+import subprocess
+import sys
+from typing import Literal
+
+import pytest
+from pydantic import BaseModel
+
+from conftest import ROOT
+from mefx import scenario as scn
+from mefx import scenario_reference as ref
+
+DEMOS = sorted((ROOT / "demos").glob("demo_*.py"))
+
+
+def test_every_scenario_field_is_documented():
+    assert ref.undocumented() == []
+
+
+def test_a_field_without_documentation_is_found():
+    class Extra(scn.TimeConfig):
+        substeps: int = 1
+
+    class WithExtra(scn.Scenario):
+        time: Extra = Extra()
+        """Time step, duration and sub-steps."""
+
+    assert ref.undocumented(WithExtra) == ["[time].substeps"]
+
+
+def test_the_reference_shows_every_section_field_type_and_default():
+    text = ref.rst()
+    for section in ref.sections():
+        assert section.heading in text
+        for name in section.model.model_fields:
+            assert f"``{name}``" in text, (section.heading, name)
+    assert '[[stimulus]] region = "ball"' in text and '[mesh] kind = "box"' in text
+    assert "[mechanics.load_path]" in text and '[tissue.fibres] kind = "rule"' in text
+    dt = text.split("[time]")[1].split("``duration``")[0]
+    assert "float (> 0)" in dt and "``0.1``" in dt and "Time step, ms." in dt
+
+
+def test_type_names_read_as_a_user_writes_them():
+    assert ref.type_name(Literal["a", "b"]) == '"a" | "b"'
+    assert ref.type_name(tuple[float, float]) == "[float, float]"
+    assert ref.type_name(tuple[int, ...]) == "list of int"
+    assert ref.type_name(float | None) == "float (optional)"
+    assert ref.type_name(dict[str, float]) == "table of float"
+
+
+@pytest.mark.parametrize("demo", DEMOS, ids=[d.stem for d in DEMOS])
+def test_the_demo_runs_at_its_smallest_size(demo):
+    env = {**os.environ, "MEFX_DEMO_SIZE": "test", "MPLBACKEND": "Agg"}
+    r = subprocess.run([sys.executable, demo.name], cwd=demo.parent, env=env,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+
+
+def test_the_demos_are_cells_a_notebook_opens():
+    for demo in DEMOS:
+        text = demo.read_text()
+        assert text.startswith('"""') and "\n# %%\n" in text, demo.name
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    """The site, built as ``make docs`` builds it (warnings are errors), demos at test size."""
+    html = tmp_path_factory.mktemp("docs") / "html"
+    env = {**os.environ, "MEFX_DEMO_SIZE": "test", "MPLBACKEND": "Agg"}
+    r = subprocess.run([sys.executable, "-m", "sphinx", "-b", "html", "-W", "--keep-going", "-q",
+                        str(ROOT / "docs"), str(html)], env=env, capture_output=True, text=True,
+                       timeout=900)
+    assert r.returncode == 0, (r.stdout[-2000:], r.stderr[-4000:])
+    return html
+
+
+def test_the_site_has_every_page(site):
+    for page in ("index", "getting-started", "model", "scenarios", "reproduction",
+                 "benchmarks", "api", "demos/index", *(f"demos/{d.stem}" for d in DEMOS)):
+        assert (site / f"{page}.html").is_file(), page
+    api = (site / "api.html").read_text()
+    import mefx
+    for name in mefx.__all__[1:]:
+        assert f"mefx.</span></span><span class=\"sig-name descname\"><span class=\"pre\">{name}<" in api, name
+
+
+@pytest.mark.parametrize("page, heading", [
+    ("index.html", "mefx"), ("model.html", "The model"),
+    ("scenarios.html", "Scenario reference"), ("demos/demo_02_spiral_tips.html", None)])
+def test_a_docs_page_renders_in_a_browser(site, page, heading):
+    import mefx
+    from browser import render
+
+    shown = render(site / page, "docs-" + page.replace("/", "-").removesuffix(".html"))
+    assert shown.title.endswith(f"mefx {mefx.__version__}"), shown.title
+    if heading:
+        assert any(heading in h for h in shown.headings[1:]), shown.headings
+    assert shown.broken_images() == []
+    assert shown.console_errors == [] and shown.failed_requests == []
+    if page == "model.html":
+        equations = (ROOT / "docs" / "model.rst").read_text().count(".. mathmpl::")
+        assert equations > 5 and len(shown.images) >= equations   # rendered offline
+    if page == "scenarios.html":
+        assert any("default" in t for t in shown.tables)
+    if page.startswith("demos/"):
+        assert any(im["src"].startswith("../_images/sphx_glr_demo_02") for im in shown.images)
