@@ -119,6 +119,16 @@ def test_wavelength_of_a_trapezoid_and_a_step():
     assert w.length_cm == pytest.approx(1.1 * (20 * h + 1.8 * ramp), abs=1e-12)
 
 
+def test_wavelength_on_a_mesh_with_no_centre_row_takes_one_row():
+    """An odd number of rows: y = L/2 lies between two; a zigzag over both would count
+    every step across them too."""
+    odd = Slab.square(6.2, 51)
+    X, _ = mesh_arrays(odd)
+    w = ap_wavelength(X, np.ones(len(X)), odd.ly)
+    assert w.length_cm == pytest.approx(6.2) and w.nodes == 52
+    assert w.line_y_cm == pytest.approx(25 * odd.h)
+
+
 def test_wavelength_observer_at_a_time():
     """A trapezoid moving one cell per 10 ms: its kinks are on nodes at t = 100 ms."""
     h = SLAB.h

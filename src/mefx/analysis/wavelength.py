@@ -32,9 +32,12 @@ class Wavelength:
 
 
 def centre_row(coords: np.ndarray, ly: float) -> np.ndarray:
-    """Indices of the nodes on the mesh row nearest y = Ly/2, ordered by x."""
+    """Indices of the nodes on the mesh row nearest y = Ly/2, ordered by x (one row: with
+    an odd number of rows the two beside the centre are as near, and the lower is taken)."""
     dy = np.abs(coords[:, 1] - 0.5 * ly)
-    row = np.flatnonzero(dy <= dy.min() + 1e-9)
+    near = np.flatnonzero(dy <= dy.min() + 1e-9)
+    y0 = coords[near, 1].min()
+    row = np.flatnonzero(np.abs(coords[:, 1] - y0) <= 1e-9)
     return row[np.argsort(coords[row, 0])]
 
 
