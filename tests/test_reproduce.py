@@ -320,3 +320,35 @@ def test_the_html_report_renders_in_a_browser(reproduced):
     assert "Ours vs the paper" in page.headings
     assert page.console_errors == [] and page.failed_requests == []
     assert page.screenshot.stat().st_size > 10_000
+
+
+def test_the_spiral_study_on_a_larger_slab_keeps_h_and_reports_meander(tmp_path):
+    """--length: twice the side at the same h is twice the squares; the loads and S2 scale
+    with it; the results sit beside the paper's slab's and carry the meander metrics."""
+    from mefx.experiments import sized
+
+    mode = sized("spiral-drift", TINY, 12.4)
+    assert mode.slab_n == 2 * TINY.n and mode.h_cm == TINY.h_cm
+    # S2 when the S1 waveback reaches the centre line, the load 50 ms after it
+    assert mode.spiral_s2_ms == pytest.approx(157.4 + 6.2 / 0.04506, abs=0.05)
+    assert mode.spiral_t2_ms == mode.spiral_s2_ms + 50.0
+    with pytest.raises(ValueError, match="only spiral-drift and chirality"):
+        sized("s1s2", TINY, 12.4)
+    with pytest.raises(ValueError, match="at least"):
+        sized("chirality", TINY, 3 * TINY.h_cm)
+    small = TINY.with_(spiral_ms=mode.spiral_t2_ms + 40.0)
+    done = reproduce("spiral-drift", tmp_path, mode=small, workers=2, progress=False, length=12.4)
+    res = done["spiral-drift"]
+    assert res["length_cm"] == 12.4 and "12.4 cm slab" in res["title"]
+    folder = tmp_path / "spiral-drift-L12.4"
+    case = json.loads((folder / "cases" / "static-traction-D" / "summary.json").read_text())
+    assert case["scenario"]["mesh"]["length"] == 12.4 and case["scenario"]["mesh"]["n"] == 20
+    assert case["scenario"]["mechanics"]["law"]["t2"] == mode.spiral_t2_ms
+    assert case["scenario"]["mechanics"]["law"]["kind"] == "rise"      # static traction's law
+    for s in res["stats"].values():
+        assert {"lifetime_ms", "core_hull_area_cm2", "drift_velocity_cm_per_s", "meander",
+                "length_cm"} <= set(s) and s["length_cm"] == 12.4
+        assert s["meander"] in ("none", "circular", "epicycloidal", "erratic")
+    assert "spiral-drift-L12.4" in (tmp_path / "report.md").read_text()
+    r = mefx_cmd("reproduce", "s1s2", "--length", "12.4", "--out", tmp_path / "x")
+    assert r.returncode == 2 and "only spiral-drift and chirality" in r.stderr

@@ -247,7 +247,13 @@ def reproduce(name: Annotated[str, typer.Argument(help="baseline-cv | cv-sweep |
               out: Annotated[Path, typer.Option("--out", "-o", help="reproduction folder")] = Path("out/reproduce"),
               quick: Annotated[bool, typer.Option("--quick", help="coarse mesh, short runs: every step, in minutes")] = False,
               workers: Annotated[Optional[int], typer.Option(
-                  help="processes running cases (default: the cores; 1: here, serially)")] = None):
+                  help="processes running cases (default: the cores; 1: here, serially)")] = None,
+              length: Annotated[Optional[float], typer.Option(
+                  "--length", help="spiral-drift, chirality: side of the slab in cm at the paper's h "
+                                   "(12.4: 200 × 200); results in DIR/NAME-L<side>")] = None,
+              stress_scale: Annotated[Optional[float], typer.Option(
+                  "--stress-scale", help="baseline-cv, s1s2, spiral-drift, chirality: every stress in D "
+                                         "scaled by s (D1 → sD1, D2 → s²D2); DIR/NAME-s<s>")] = None):
     """Reproduce an experiment of the paper (SPEC §9) or a community benchmark
     (BENCHMARKS.md): DIR/NAME/results.json, figures, and DIR/report.md over everything run
     so far. Resumable: a rerun skips finished cases.
@@ -258,8 +264,16 @@ def reproduce(name: Annotated[str, typer.Argument(help="baseline-cv | cv-sweep |
         _fail(f"unknown experiment {name!r}; known: {', '.join(experiments.NAMES)}")
     if workers is not None and workers < 1:
         _fail("--workers must be >= 1")
+    if length is not None or stress_scale is not None:
+        from mefx.experiments.modes import FULL, QUICK
+
+        try:
+            experiments.sized(name, QUICK if quick else FULL, length, stress_scale)
+        except ValueError as e:
+            _fail(str(e))
     _check_folder(out)
-    done = experiments.reproduce(name, out, quick=quick, workers=workers)
+    done = experiments.reproduce(name, out, quick=quick, workers=workers, length=length,
+                                 stress_scale=stress_scale)
     if done is None:
         return
     for exp, res in done.items():

@@ -14,9 +14,9 @@ from mefx.experiments import BENCHMARKS, ORDER
 def _load(out: Path, names=ORDER) -> dict[str, dict]:
     found = {}
     for name in names:
-        path = out / name / "results.json"
-        if path.exists():
-            found[name] = json.loads(path.read_text())
+        for path in [out / name / "results.json", *sorted(out.glob(f"{name}-[Ls]*/results.json"))]:
+            if path.exists():
+                found[path.parent.name] = json.loads(path.read_text())
     return found
 
 
@@ -96,6 +96,7 @@ def render(out: Path) -> str:
         lines += ["Qualitative claims:", ""]
         lines += _table(["experiment", "paper's claim", "verdict", "our test", "detail"], claims)
 
+    lines += _spiral_claims(found)
     lines += ["## Readings of the [choice]s", "",
               "Which reading of each ambiguity of SPEC each experiment ran with (the "
               "ambiguities section varies the diffusion ones).", ""]
@@ -125,6 +126,39 @@ def render(out: Path) -> str:
         for f in r.get("figures", []):
             lines += [f"![{f['caption']}]({n}/{f['file']})", "", f"*{f['caption']}*", ""]
     return "\n".join(lines + _benchmark_sections(benchmarks))
+
+
+def _variant(r: dict) -> str:
+    m = r.get("mode", {})
+    s = m.get("stress_scale", 1.0)
+    reading = "literal" if s == 1.0 else f"calibrated s = {s:.4g}"
+    return f"{m.get('length_cm', 6.2):g} cm, {reading}"
+
+
+def _spiral_claims(found: dict[str, dict]) -> list[str]:
+    """The spiral claims side by side over every slab and reading that was run."""
+    lines = []
+    for base in ("spiral-drift", "chirality"):
+        runs = {n: r for n, r in found.items()
+                if n == base or n.startswith(f"{base}-L") or n.startswith(f"{base}-s")}
+        if len(runs) < 2 or not any(r.get("claims") for r in runs.values()):
+            continue
+        names = list(runs)
+        claims = list(dict.fromkeys(c["claim"] for r in runs.values() for c in r.get("claims", [])))
+        rows = [[c, *[next((x["verdict"] for x in runs[n].get("claims", []) if x["claim"] == c), "—")
+                      for n in names]] for c in claims]
+        lives = []
+        for n in names:
+            got = [s.get("lifetime_ms") for s in runs[n].get("stats", {}).values()
+                   if s.get("lifetime_ms") is not None]
+            lives.append(f"{min(got):.0f}–{max(got):.0f}" if got else "—")
+        rows.append(["tip lifetime after t2 / S2 (ms), min–max over the runs", *lives])
+        lines += [f"### The {base} claims by slab and reading", "",
+                  "The same claims, tested on every slab side and reading that was run "
+                  "(literal: the default reading; calibrated: every stress in D scaled by s, "
+                  "fitted to case A's CV — a calibration, not the paper's reading).", ""]
+        lines += _table(["claim", *[f"{_variant(runs[n])} (`{n}`)" for n in names]], rows)
+    return lines
 
 
 def _benchmark_sections(found: dict[str, dict]) -> list[str]:

@@ -18,10 +18,14 @@ from mpi4py import MPI
 from mefx import __version__
 
 ORDER = ("baseline-cv", "cv-sweep", "s1s2", "point", "corners", "spiral-drift", "chirality",
-         "ambiguities")
+         "ambiguities", "calibration")
 BENCHMARKS = ("niederer", "land")
 """Community benchmarks: reproduced by name only (not part of ``all``, which is the paper)."""
 NAMES = (*ORDER, *BENCHMARKS, "all")
+SIZED = ("spiral-drift", "chirality")
+"""The experiments that run on a slab of another side (``length``)."""
+SCALED = ("baseline-cv", "s1s2", "spiral-drift", "chirality")
+"""The experiments that run under a stress scale (``stress_scale``)."""
 
 
 def module(name: str):
@@ -29,17 +33,65 @@ def module(name: str):
 
     mod = {"baseline-cv": "baseline_cv", "cv-sweep": "cv_sweep", "s1s2": "s1s2",
            "point": "point", "corners": "corners", "spiral-drift": "spiral_drift",
-           "chirality": "chirality", "ambiguities": "ambiguities", "niederer": "niederer", "land": "land"}[name]
+           "chirality": "chirality", "ambiguities": "ambiguities", "calibration": "calibration", "niederer": "niederer", "land": "land"}[name]
     return import_module(f"mefx.experiments.{mod}")
 
 
+def stamped(res: dict, ctx, wall_s: float) -> dict:
+    """An experiment's results with how, where and when they were computed."""
+    return res | {"mode": ctx.mode.as_dict(), "quick": ctx.mode.quick, "wall_s": wall_s,
+                  "sweeps": ctx.tally,
+                  "case_wall_s": sum(t["case_wall_s"] for t in ctx.tally.values()),
+                  "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                  "mefx": __version__, "ranks": MPI.COMM_WORLD.size,
+                  "executor": type(ctx.executor).__name__ if ctx.executor is not None else "serial"}
+
+
+APD_MS = 157.4
+CV_CM_PER_MS = 0.04506
+S2_TO_T2_MS = 50.0
+
+
+def sized(name: str, mode, length: float | None = None, stress_scale: float | None = None):
+    """``mode`` on a slab of side ``length`` cm and under a stress scale, or ValueError
+    naming why it cannot be.
+
+    On a slab other than the paper's the S2 (the lower-left quadrant, half the side) is
+    timed so that the S1 waveback stands at x = L/2 when it comes, and the spiral's tip
+    forms at the slab's centre: t_S2 = APD + L / (2 CV), with the unloaded slab's APD
+    (157.4 ms) and CV (0.4506 m/s) at the paper's h; the load starts 50 ms later (the
+    paper's spiral runs: S2 ≈ 200 ms, t2 = 250 ms). On the paper's slab t_S2 = 200 ms and
+    t2 = 250 ms are kept."""
+    if length is not None:
+        if name not in SIZED:
+            raise ValueError(f"--length: only {' and '.join(SIZED)} run on another slab, not {name}")
+        if not length >= 6 * mode.h_cm:      # the S1 strip is 3 h, the S2 quadrant half the side
+            raise ValueError(f"--length must be at least {6 * mode.h_cm:g} cm (6 h), got {length:g}")
+        mode = mode.with_(length_cm=float(length))
+        if not mode.paper_length:
+            t_s2 = round(APD_MS + length / (2 * CV_CM_PER_MS), 1)
+            mode = mode.with_(spiral_s2_ms=t_s2, spiral_t2_ms=t_s2 + S2_TO_T2_MS)
+    if stress_scale is not None:
+        if name not in SCALED:
+            raise ValueError(f"--stress-scale: only {', '.join(SCALED)} run under a stress scale, "
+                             f"not {name}")
+        if not stress_scale >= 0:
+            raise ValueError(f"--stress-scale must be >= 0, got {stress_scale:g}")
+        mode = mode.with_(stress_scale=float(stress_scale))
+    return mode
+
+
 def reproduce(name: str, out: Path, quick: bool = False, workers: int | None = None,
-              mode=None, progress: bool = True) -> dict | None:
+              mode=None, progress: bool = True, length: float | None = None,
+              stress_scale: float | None = None) -> dict | None:
     """Run experiment ``name`` (or ``all``, in SPEC order) into ``out``. ``mode``
     overrides the sizes (:mod:`mefx.experiments.modes`); ``quick`` picks ``QUICK``.
     Returns {name: results} on rank 0 (None on the ranks of an mpiexec launch that
     only run cases). Under ``all`` an experiment that raises is recorded (``error`` in its
-    results.json and the report) and the next one runs; alone, it raises."""
+    results.json and the report) and the next one runs; alone, it raises. ``length``: the
+    side of the slab (cm) of a spiral study (``SIZED``) at the mode's h; its results go to
+    ``out/NAME-L<side>``, beside the paper's 6.2 cm ones; ``stress_scale`` likewise
+    (``SCALED``, ``out/NAME-s<scale>``)."""
     from mefx import report
     from mefx.experiments import results
     from mefx.experiments.context import WORKER_RANK, Context, session_executor
@@ -48,6 +100,8 @@ def reproduce(name: str, out: Path, quick: bool = False, workers: int | None = N
     if name not in NAMES:
         raise ValueError(f"unknown experiment {name!r}; known: {', '.join(NAMES)}")
     mode = mode or (QUICK if quick else FULL)
+    if length is not None or stress_scale is not None:
+        mode = sized(name, mode, length, stress_scale)
     out = Path(out)
     todo = ORDER if name == "all" else (name,)
     done = {}
@@ -72,13 +126,7 @@ def reproduce(name: str, out: Path, quick: bool = False, workers: int | None = N
                        "error": f"{type(exc).__name__}: {exc}",
                        "traceback": traceback.format_exc(),
                        "notes": [f"FAILED: {type(exc).__name__}: {exc}"]}
-            res |= {"mode": mode.as_dict(), "quick": mode.quick, "wall_s": time.perf_counter() - t0,
-                    "sweeps": ctx.tally,
-                    "case_wall_s": sum(t["case_wall_s"] for t in ctx.tally.values()),
-                    "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                    "mefx": __version__, "ranks": MPI.COMM_WORLD.size,
-                    "executor": type(pool).__name__ if pool is not None else "serial"}
-            results.write(ctx.folder(exp), res)
+            results.write(ctx.folder(exp), stamped(res, ctx, time.perf_counter() - t0))
             report.write(out)
             done[exp] = res
         if name == "all":

@@ -67,19 +67,27 @@ def stress_scaled(case: str, s: float) -> dict:
     return {**v, "d1": s * v["d1"], "d2": s * s * StressAssistedDiffusion.d2}
 
 
+def scaled(mode: Mode, case):
+    """A paper case under the mode's stress scale (unchanged at s = 1 and for a dict)."""
+    if isinstance(case, str) and mode.stress_scale != 1.0:
+        return stress_scaled(case, mode.stress_scale)
+    return case
+
+
 def scenario(mode: Mode, name: str, duration: float, stimuli: list, loading: str | None = None,
              case: str | dict | None = None, reading: Reading = DEFAULT_READING,
              analysis: dict | None = None, output: dict | None = None,
              mechanics: dict | None = None) -> dict:
     """A run on the mode's slab. ``loading`` None: plain electrophysiology (no solid).
     Indefinite diffusion is recorded as "no propagation" (the sweeps need it)."""
-    d = {"name": name, "mesh": {"n": mode.n}, "time": {"dt": mode.dt, "duration": float(duration)},
+    mesh = {"n": mode.slab_n} | ({} if mode.paper_length else {"length": mode.length_cm})
+    d = {"name": name, "mesh": mesh, "time": {"dt": mode.dt, "duration": float(duration)},
          "stimulus": list(stimuli),
          "output": {"fields": False, "checkpoint_interval": None, **(output or {})},
          "analysis": dict(analysis or {})}
     if loading is not None:
         d["mechanics"] = {"loading": loading, "trace": reading.trace, **(mechanics or {})}
-        mef = case_values(case) if case is not None else {"d1": 0.0, "gs": 0.0}
+        mef = case_values(scaled(mode, case)) if case is not None else {"d1": 0.0, "gs": 0.0}
         d["mef"] = {**mef, "d2_rule": reading.d2_rule, "pullback": reading.pullback,
                     "on_indefinite": "record"}
     return d

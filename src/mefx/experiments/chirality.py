@@ -18,26 +18,25 @@ from scipy.spatial import cKDTree
 from mefx import paper
 from mefx.experiments import build, plots, results, snapshots, tipstats
 from mefx.experiments.context import Context
-from mefx.experiments.spiral_drift import QUIESCENT_MS, spiral_scenario
+from mefx.experiments.spiral_drift import QUIESCENT_MS, meander, spiral_scenario
 from mefx.experiments.sweep import Case
 
 NAME = "chirality"
 TITLE = "Chirality and initiation site under dynamic displacement"
 SPEC_ITEM = 7
 LOADING = "dynamic-displacement"
-L = 6.2
-
 PROTOCOLS = {
     "left-bottom": ("left", "lower-left"),
     "left-top": ("left", "upper-left"),
     "right-bottom": ("right", "lower-right"),
     "right-top": ("right", "upper-right"),
 }
-MAPS = {
-    "mirror-y": lambda X: np.column_stack([X[:, 0], L - X[:, 1]]),
-    "mirror-x": lambda X: np.column_stack([L - X[:, 0], X[:, 1]]),
-    "half-turn": lambda X: L - X,
-}
+def maps(L: float) -> dict:
+    """The symmetries of the square (0, L)² that take one protocol onto another."""
+    return {"mirror-y": lambda X: np.column_stack([X[:, 0], L - X[:, 1]]),
+            "mirror-x": lambda X: np.column_stack([L - X[:, 0], X[:, 1]]),
+            "half-turn": lambda X: L - X}
+
 PAIRS = (  # (a, b, map taking a onto b, what the pair compares)
     ("left-bottom", "right-bottom", "mirror-x", "opposite chirality, both from the bottom (Fig. 3.6a)"),
     ("left-bottom", "right-top", "half-turn", "same chirality, bottom vs top (Fig. 3.6b)"),
@@ -53,7 +52,7 @@ def _cm(value) -> str:
 
 def field_times(ctx: Context) -> tuple[float, float]:
     """When the fields of the protocols are compared: as S2 starts, and as the load does."""
-    return (ctx.mode.spiral_s2_ms, paper.SPIRAL_T2_MS)
+    return (ctx.mode.spiral_s2_ms, ctx.mode.spiral_t2_ms)
 
 
 def field_asymmetry(dir_a, dir_b, mapping, t: float) -> float | None:
@@ -80,12 +79,13 @@ def run(ctx: Context) -> dict:
     res = ctx.sweep(list(cases.values()), folder / "cases", NAME)
     tracks = {k: tipstats.load_tracks(folder / "cases" / k) for k in PROTOCOLS}
     stats = {k: ({"failed": res[k]["error"]} if res[k].get("failed")
-                 else tipstats.stats(res[k], tracks[k], m.spiral_s2_ms)) for k in PROTOCOLS}
-    seps = {}
+                 else tipstats.stats(res[k], tracks[k], m.spiral_s2_ms)
+                 | meander(tracks[k], m.spiral_s2_ms)) for k in PROTOCOLS}
+    seps, symmetry = {}, maps(m.length_cm)
     for a, b, g, what in PAIRS:
-        fields = {f"{t:g}": field_asymmetry(folder / "cases" / a, folder / "cases" / b, MAPS[g], t)
+        fields = {f"{t:g}": field_asymmetry(folder / "cases" / a, folder / "cases" / b, symmetry[g], t)
                   for t in field_times(ctx)}
-        seps[f"{a} vs {b}"] = {**tipstats.separation(tracks[a], tracks[b], MAPS[g], m.spiral_s2_ms),
+        seps[f"{a} vs {b}"] = {**tipstats.separation(tracks[a], tracks[b], symmetry[g], m.spiral_s2_ms),
                                "map": g, "compares": what, "u_asymmetry": fields}
     rows = []
     for k, s in stats.items():
@@ -117,11 +117,12 @@ def run(ctx: Context) -> dict:
                "left-top": "tab:green"}
     panels = [(f"{a} vs {b} ({what})", [(a, tracks[a], colours[a]), (b, tracks[b], colours[b])])
               for a, b, _, what in PAIRS[:2]]
-    plots.tip_panels(folder / "tips.png", panels, (L, L), f"{LOADING}, (D1, G_s) = (0, 0.125)")
-    return {"experiment": NAME, "title": TITLE, "spec_item": SPEC_ITEM, "rows": rows,
+    plots.tip_panels(folder / "tips.png", panels, (m.length_cm, m.length_cm), f"{LOADING}, (D1, G_s) = (0, 0.125)")
+    return {"experiment": NAME, "spec_item": SPEC_ITEM, "length_cm": m.length_cm, "rows": rows,
+            "title": TITLE + ("" if m.paper_length else f", {m.length_cm:g} cm slab"),
             "claims": claims, "stats": stats, "separations": seps,
             "notes": [f"Protocols (S1 edge, S2 quadrant): {PROTOCOLS}; S2 at {m.spiral_s2_ms:g} ms, "
-                      f"load from t2 = {paper.SPIRAL_T2_MS:g} ms, runs of {m.chirality_ms:g} ms "
+                      f"load from t2 = {m.spiral_t2_ms:g} ms, runs of {m.chirality_ms:g} ms "
                       f"(paper 4000) ending early once no node has been excited for {QUIESCENT_MS:g} ms.",
                       "Charge +1: the wave turns counter-clockwise about the tip.",
                       "max |Δu| compares the protocols' fields node by node after the symmetry "

@@ -86,7 +86,8 @@ class Context:
     tally: dict = field(default_factory=dict)
 
     def folder(self, name: str) -> Path:
-        path = self.out / name
+        """``out/name``, or ``out/name-L<side>-s<scale>`` on another slab or stress scale."""
+        path = self.out / f"{name}{self.mode.suffix}"
         path.mkdir(parents=True, exist_ok=True)
         return path
 

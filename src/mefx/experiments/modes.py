@@ -26,7 +26,12 @@ class Mode:
     ``tips_every``: steps between tip samples. ``frames_after_s2``: frames of each
     window run, ms after S2. ``readings``: keys (:attr:`~mefx.experiments.build.Reading.key`)
     of the readings the ambiguities study runs; None: all twelve. ``stress_scales``: the
-    factors s of its stress-scale sensitivity (σ → sσ in D under the default reading)."""
+    factors s of its stress-scale sensitivity (σ → sσ in D under the default reading).
+    ``length_cm``: the side of the slab of the spiral studies (paper 6.2); the mesh keeps
+    h = 6.2/n, so a slab of side L has round(n L / 6.2) squares per side.
+    ``spiral_t2_ms``: when the load of the spiral studies starts (paper 250 ms).
+    ``stress_scale``: s of the calibrated reading, every stress in D scaled by s (D1 → s D1,
+    D2 → s² D2 for the paper's cases; :func:`mefx.experiments.build.stress_scaled`)."""
 
     name: str
     n: int
@@ -41,10 +46,13 @@ class Mode:
     point_ms: float = 200.0
     corners_ms: float = 200.0
     spiral_s2_ms: float = 200.0
+    spiral_t2_ms: float = 250.0
     tips_every: int = 10
     frames_after_s2: tuple[float, ...] = (20.0, 50.0, 100.0)
     readings: tuple[str, ...] | None = None
     stress_scales: tuple[float, ...] = (1.0, 0.5, 1 / 3, 0.25)
+    length_cm: float = 6.2
+    stress_scale: float = 1.0
 
     @property
     def quick(self) -> bool:
@@ -53,6 +61,21 @@ class Mode:
     @property
     def h_cm(self) -> float:
         return 6.2 / self.n
+
+    @property
+    def paper_length(self) -> bool:
+        return abs(self.length_cm - 6.2) < 1e-12
+
+    @property
+    def suffix(self) -> str:
+        """What tells this mode's results apart from the paper's: ``-L<side>``, ``-s<scale>``."""
+        return ("" if self.paper_length else f"-L{self.length_cm:g}") + \
+            ("" if self.stress_scale == 1.0 else f"-s{self.stress_scale:.4g}")
+
+    @property
+    def slab_n(self) -> int:
+        """Squares per side of the slab of side ``length_cm`` at h = 6.2/n."""
+        return self.n if self.paper_length else max(int(round(self.n * self.length_cm / 6.2)), 2)
 
     def with_(self, **changes) -> "Mode":
         return replace(self, **changes)

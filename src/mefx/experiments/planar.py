@@ -64,6 +64,7 @@ class CVResult:
 
 def case(ctx: Context, loading: str | None, paper_case=None,
          reading: Reading = DEFAULT_READING) -> Case:
+    paper_case = build.scaled(ctx.mode, paper_case)
     key = build.cv_key(loading, paper_case, reading)
     return Case(key, {"scenario": build.planar_cv(ctx.mode, loading, paper_case, reading, key),
                       "stop_when_cv_measured": True, "quiescent_ms": QUIESCENT_MS})
