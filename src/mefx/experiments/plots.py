@@ -258,3 +258,19 @@ def land_cut(path: Path, X: np.ndarray, x: np.ndarray, title: str) -> None:
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def calibration(path: Path, evaluations: dict, target: float, scale: float | None) -> None:
+    """CV of case A against the stress scale s: every bisection evaluation, the target."""
+    pts = sorted((s, cv) for s, cv in evaluations.items() if cv is not None)
+    fig, ax = plt.subplots(figsize=(5, 3.4), dpi=120)
+    ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", ms=4, label="case A, cv-static")
+    ax.axhline(target, ls="--", color="k", lw=0.8, label=f"paper {target:g} m/s")
+    if scale is not None:
+        ax.axvline(scale, ls=":", color="C3", label=f"s = {scale:.4g}")
+    ax.set_xlabel("stress scale s (D1 → s D1, D2 → s² D2)")
+    ax.set_ylabel("planar CV (m/s)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
