@@ -14,6 +14,11 @@ paper's). feedback_speedup compares Steps 2–3 alone (solid, D, λ).
 The load-path table is built during set-up (setup_s; wall_with_setup_s adds it).
 
     .venv/bin/python benchmarks/spiral.py [--n 100] [--duration 4000] [--loading dynamic-traction]
+    .venv/bin/mpiexec -n 2 .venv/bin/python benchmarks/spiral.py --length 12.4   # where it lives
+
+``--length L``: the slab of side L at the paper's h (``--n`` squares per 6.2 cm), S2 and the
+load timed as ``mefx reproduce spiral-drift --length L`` times them (the tip forms at the
+centre: t_S2 = APD + L/(2 CV), t2 = t_S2 + 50 ms; mefx.experiments.sized).
 """
 
 from __future__ import annotations
@@ -37,6 +42,8 @@ from mefx.loading import preset
 from mefx.mechanics import NewtonSettings
 from mefx.mef import CASES, StretchActivatedCurrent
 from mefx.diffusion import StressAssistedDiffusion
+from mefx.experiments import sized
+from mefx.experiments.modes import FULL
 from mefx.stimulus import Stimulus, quadrant, strip
 from mefx.telemetry import machine
 
@@ -45,8 +52,8 @@ FEEDBACK = ("mechanics", "d_assembly", "stretch")   # Steps 2-3 of SPEC §5
 
 
 def setup(n: int, loading: str, case: str, t_s2: float, scheme: str, t2: float | None = None,
-          jacobian: str = "modified"):
-    slab = Slab.square(6.2, n)
+          jacobian: str = "modified", length: float = 6.2):
+    slab = Slab.square(length, n)
     L = slab.lx
     load = preset(loading)
     if t2 is not None:
@@ -67,15 +74,27 @@ def main():
     ap.add_argument("--duration", type=float, default=4000.0)
     ap.add_argument("--loading", default="dynamic-traction")
     ap.add_argument("--case", default="C", choices=list(CASES))
-    ap.add_argument("--t-s2", type=float, default=230.0)
+    ap.add_argument("--t-s2", type=float, default=None,
+                    help="S2 time, ms (default 230 on the 6.2 cm slab, else the centred rule)")
+    ap.add_argument("--length", type=float, default=6.2, help="slab side, cm")
     ap.add_argument("--field-interval", type=float, default=10.0)
     ap.add_argument("--literal-steps", type=int, default=100)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     comm = MPI.COMM_WORLD
+    n = int(round(args.n * args.length / 6.2))
+    t2 = None
+    if abs(args.length - 6.2) > 1e-12:
+        timed = sized("spiral-drift", FULL.with_(n=args.n), length=args.length)
+        t2 = timed.spiral_t2_ms
+        if args.t_s2 is None:
+            args.t_s2 = timed.spiral_s2_ms
+    if args.t_s2 is None:
+        args.t_s2 = 230.0
 
     t0 = time.perf_counter()
-    sim = Simulation(setup(args.n, args.loading, args.case, args.t_s2, "auto"), comm)
+    sim = Simulation(setup(n, args.loading, args.case, args.t_s2, "auto", t2=t2,
+                           length=args.length), comm)
     setup_s = time.perf_counter() - t0
     folder = Path(tempfile.mkdtemp(prefix="mefx-spiral-")) if comm.rank == 0 else None
     folder = Path(comm.bcast(str(folder) if folder else None, root=0))
@@ -87,20 +106,22 @@ def main():
     ours = summary["ms_per_step"]
     sim.close()
 
-    literal = Simulation(setup(args.n, args.loading, args.case, args.t_s2, "literal", t2=0.0), comm)
+    literal = Simulation(setup(n, args.loading, args.case, args.t_s2, "literal", t2=0.0,
+                               length=args.length), comm)
     literal.run(args.literal_steps * literal.dt)
     literal_ms = 1e3 * sum(literal.timings.total.values()) / args.literal_steps
     literal.close()
     # the literal scheme with a full Newton step (Jacobian and factorisation every step)
-    full = Simulation(setup(args.n, args.loading, args.case, args.t_s2, "literal", t2=0.0,
-                            jacobian="full"), comm)
+    full = Simulation(setup(n, args.loading, args.case, args.t_s2, "literal", t2=0.0,
+                            jacobian="full", length=args.length), comm)
     full_steps = max(args.literal_steps // 5, 5)
     full.run(full_steps * full.dt)
     full_ms = 1e3 * sum(full.timings.total.values()) / full_steps
     full.close()
 
     tips = summary["spiral_tips"]
-    result = {"benchmark": "spiral", "n": args.n, "duration_ms": args.duration,
+    result = {"benchmark": "spiral", "n": n, "length_cm": args.length, "t2_ms": t2 or 250.0,
+              "duration_ms": args.duration,
               "loading": args.loading, "case": args.case, "t_s2_ms": args.t_s2,
               "scheme": summary["mechanics"]["scheme"], "setup_s": setup_s,
               "wall_s": summary["wall_s"], "steps": summary["steps"], "ms_per_step": ours,
