@@ -252,6 +252,14 @@ def test_check_shared_refuses_what_is_not_shared():
         check_shared(s1, build.scenario(m, "x", 300.0, [build.S1], "static-traction", "B"), 260.0)
     assert "no load" in check_shared(s1, build.scenario(m, "x", 300.0, [build.S1],
                                                         "static-traction", "B"), 249.9)
+    late = {"law": {"kind": "rise", "t2": 400.0, "period": 400.0, "tau": 5.0, "absolute": False}}
+    s1_late = build.scenario(m, "s1", 390.0, [build.S1], "dynamic-traction", "A",
+                             mechanics={"law": late["law"] | {"kind": "sin2"}})
+    assert "no load" in check_shared(s1_late, build.scenario(
+        m, "x", 500.0, [build.S1], "static-traction", "B", mechanics=late), 399.9)
+    with pytest.raises(ValueError, match="acts before"):       # the later law's t2 decides
+        check_shared(s1_late, build.scenario(m, "x", 500.0, [build.S1], "static-traction", "B",
+                                             mechanics=late), 400.5)
 
 
 def test_paper_values_and_their_verdicts():

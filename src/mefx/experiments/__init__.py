@@ -126,7 +126,8 @@ def reproduce(name: str, out: Path, quick: bool = False, workers: int | None = N
                        "error": f"{type(exc).__name__}: {exc}",
                        "traceback": traceback.format_exc(),
                        "notes": [f"FAILED: {type(exc).__name__}: {exc}"]}
-            results.write(ctx.folder(exp), stamped(res, ctx, time.perf_counter() - t0))
+            res = stamped(res, ctx, time.perf_counter() - t0)
+            results.write(ctx.folder(exp), res)
             report.write(out)
             done[exp] = res
         if name == "all":

@@ -98,4 +98,6 @@ def run(ctx: Context) -> dict:
             "claims": [], "notes": notes, "fit": fit, "scale": s, "under_scale": under,
             "target": {"case": "A", "loading": LOADING, "cv_m_per_s": TARGET.value},
             "figures": [{"file": "calibration.png", "caption": "CV of case A under cv-static "
-                         "against the stress scale s: the bisection's evaluations"}], "options": {"stress scale s (calibration)": s}}
+                         "against the stress scale s: the bisection's evaluations"}],
+            "options": build.readings_used(build.planar_cv(m, LOADING, "A"))
+            | {"stress scale s (calibration)": s}}

@@ -22,7 +22,7 @@ import copy
 from pathlib import Path
 
 from mefx.io import checkpoint
-from mefx.loading import PRESETS
+from mefx.loading import PRESETS, TimeLaw
 
 
 def state_folder(case_dir: Path, t: float) -> Path:
@@ -89,9 +89,11 @@ def check_shared(prefix: dict, target: dict, t: float) -> str:
     if a != b or mech_a is None or mech_b is None:
         raise ValueError("prefix and target differ in more than mechanics and MEF")
     for m in (mech_a, mech_b):
-        if set(m) - {"loading", "trace"} or m.get("trace", "plane-strain") != mech_a.get("trace", "plane-strain"):
+        if set(m) - {"loading", "trace", "law"} or m.get("trace", "plane-strain") != mech_a.get("trace", "plane-strain"):
             raise ValueError("a shared unloaded prefix needs preset loadings with the same trace")
         law = PRESETS[m["loading"]].law
+        if "law" in m:                       # the preset's law, maybe started later
+            law = TimeLaw(**m["law"])
         if law.is_constant or law.absolute or not t < law.t2:
             raise ValueError(f"loading {m['loading']!r} acts before t = {t:g} ms")
     return ("no load before t: stress-free slab, D = D0 I and λ = 1 for every case "
