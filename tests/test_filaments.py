@@ -453,3 +453,54 @@ def test_two_ranks_find_the_same_filaments(tmp_path):
     assert np.allclose(one["series"]["length_cm"], two["series"]["length_cm"], atol=1e-12)
     c1, c2 = ([fr["centroid_cm"] for fr in r["frames_kept"]] for r in (res[1], res[2]))
     assert np.allclose(c1, c2, atol=1e-12)
+
+
+def test_a_scenario_tracks_filaments_into_its_run_folder(tmp_path):
+    """[analysis] scroll_filaments on a box of tetrahedra: a cross-field S1-S2 makes a
+    scroll through the slab's thickness; filaments.csv holds its samples, each filament
+    about as long as the slab is thick. On a slab the field is refused, naming it."""
+    import csv
+
+    from conftest import assert_scenario_rejected, mefx_cmd
+
+    toml = """
+name = "scroll"
+[mesh]
+kind = "box"
+size = [2.0, 2.0, 0.25]
+h = 0.125
+[time]
+duration = 260.0
+[[stimulus]]
+region = "box"
+x = [0.0, 0.13]
+y = [0.0, 2.0]
+[[stimulus]]
+region = "box"
+x = [0.0, 2.0]
+y = [0.0, 1.0]
+start = 170.0
+[analysis]
+scroll_filaments = true
+tips_every = 20
+tips_from_ms = 180.0
+[output]
+fields = false
+checkpoint_interval = 100.0
+"""
+    path = tmp_path / "scroll.toml"
+    path.write_text(toml)
+    r = mefx_cmd("run", path, "--out", tmp_path / "out", "--json")
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout.strip().splitlines()[-1])
+    fil = summary["scroll_filaments"]
+    every_ms = 20 * 0.1
+    assert fil["samples"] == round((260.0 - 180.0) / every_ms) + 1
+    assert fil["fraction_with_filaments"] > 0.5
+    rows = list(csv.DictReader(open(tmp_path / "out" / "filaments.csv")))
+    assert rows and {float(r["t"]) for r in rows} <= set(fil["series"]["t"])
+    first = [float(r["length_cm"]) for r in rows if r["filament_id"] == "0"]
+    assert 0.25 <= np.median(first) < 0.25 * 1.1       # through the thickness, nearly straight
+    (tmp_path / "rejected").mkdir()
+    assert_scenario_rejected(tmp_path / "rejected", "[analysis]\nscroll_filaments = true\n",
+                             "analysis.scroll_filaments: filaments need a 3D mesh of tetrahedra")

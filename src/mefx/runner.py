@@ -14,6 +14,7 @@ from mefx.analysis.activation import ActivationTimes
 from mefx.analysis.apd import ProbeTrace
 from mefx.analysis.cv import centre_line_nodes, planar_cv
 from mefx.analysis.tips import SpiralTips, write_tips_csv
+from mefx.analysis.filaments import ScrollFilaments
 from mefx.analysis.wavelength import WavelengthAt
 from mefx.coupling import ElectroSetup, MechanicsSetup, Simulation
 from mefx.feedback import LoadPathSettings
@@ -59,11 +60,13 @@ def local_displacement(sim) -> np.ndarray:
 
 
 def analysis_observers(sc: Scenario) -> list:
-    """The optional observers of ``[analysis]``: spiral tips, AP wavelength."""
+    """The optional observers of ``[analysis]``: spiral tips, scroll filaments, AP wavelength."""
     a, out = sc.analysis, []
     if a.spiral_tips:
         out.append(SpiralTips(every=a.tips_every, t_from=a.tips_from_ms,
                               displacement=local_displacement))
+    if a.scroll_filaments:
+        out.append(ScrollFilaments(every=a.tips_every, t_from=a.tips_from_ms))
     if a.wavelength_at_ms is not None:
         out.append(WavelengthAt(a.wavelength_at_ms, a.wavelength_threshold, local_displacement))
         out.append(WavelengthAt(a.wavelength_at_ms, a.wavelength_threshold,
@@ -73,7 +76,7 @@ def analysis_observers(sc: Scenario) -> list:
 
 #: What a run writes into its folder (``clear_outputs`` removes these and nothing else).
 OUTPUTS = ("summary.json", "final.npz", "activation.npz", "activation*.png", "probe.png",
-           "tips.csv", "tips.png", "fields.bp", "fields-from-*ms.bp", "frames", "checkpoint")
+           "tips.csv", "tips.png", "filaments.csv", "fields.bp", "fields-from-*ms.bp", "frames", "checkpoint")
 
 
 def clear_outputs(out: Path) -> list[str]:
@@ -198,6 +201,8 @@ def _run(sim: Simulation, sc: Scenario, out: Path | None, setup_s: float, show_p
             figures.isochrones(out / "activation_deformed.png", deformed, g.cells, activation.map,
                                sc.output.isochrone_step, "Activation on the deformed slab")
         for obs in extra:
+            if isinstance(obs, ScrollFilaments):
+                obs.write_csv(out / "filaments.csv")
             if isinstance(obs, SpiralTips):
                 write_tips_csv(out / "tips.csv", obs.trajectories)
                 figures.tip_trajectories(obs.trajectories, out / "tips.png",

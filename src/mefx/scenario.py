@@ -542,8 +542,10 @@ class AnalysisConfig(_Section):
     """Measure the planar conduction velocity (slab only)."""
     spiral_tips: bool = False
     """Track spiral-wave tips (tips.csv, tips.png)."""
+    scroll_filaments: bool = False
+    """Track scroll-wave filaments on a 3D mesh of tetrahedra (filaments.csv)."""
     tips_every: int = Field(10, ge=1)
-    """Steps between tip searches."""
+    """Steps between tip (and filament) searches."""
     tips_from_ms: NonNegFloat = 0.0
     """Time the tip search starts, ms."""
     wavelength_at_ms: NonNegFloat | None = None
@@ -794,6 +796,15 @@ class Scenario(_Section):
         if self.mechanics is not None:
             raise ValueError(f"[mechanics] runs on the slab only (so far), not on a "
                              f"{self.mesh.kind} mesh")
+        return self
+
+    @model_validator(mode="after")
+    def _filaments_in_3d(self):
+        mesh = self.mesh
+        if self.analysis.scroll_filaments and (mesh.kind == "slab" or (
+                mesh.kind == "box" and mesh.cell != "tetrahedron")):
+            raise ValueError("analysis.scroll_filaments: filaments need a 3D mesh of tetrahedra "
+                             "(a box of tetrahedra or a mesh file)")
         return self
 
     def stimuli(self) -> tuple[stim.Stimulus, ...]:
