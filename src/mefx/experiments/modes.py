@@ -90,5 +90,6 @@ QUICK = Mode("quick", n=50, gs_grid=(0.0, 0.05, 0.1, 0.125, 0.15, 0.25),
              point_ms=100.0, corners_ms=120.0, tips_every=20, frames_after_s2=(50.0, 100.0))
 """Half the paper's resolution (h = 0.124 cm: the unloaded CV is 0.40 m/s against 0.45 at
 100², SPEC §10), short runs (spirals for 200 ms after the load starts), a 7 × 6 CV grid,
-windows found to ±18 ms: every step of the pipeline; ``all`` takes about 2.5 minutes on
-2 cores (measured: 159 s; 24² took 123 s, since start-up, JIT and table builds dominate)."""
+windows found to ±18 ms: every step of the pipeline; ``all`` takes about 4.5 minutes on
+2 cores (measured: 263 s with the calibration, which reruns s1s2 and spiral-drift under
+its stress scale; 159 s before it)."""
