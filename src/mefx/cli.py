@@ -133,6 +133,8 @@ def cv(n: Annotated[int, typer.Option(help="squares per side")] = 100,
        record_indefinite: Annotated[bool, typer.Option(
            help="for sweeps: an indefinite D is 'no propagation', not an error")] = False,
        duration: Annotated[Optional[float], typer.Option(help="ms (default 60 ms per cm)")] = None,
+       solid_coarsening: Annotated[int, typer.Option(
+           help="the solid on n/k squares per side (non-matching meshes)")] = 1,
        as_json: Annotated[bool, typer.Option("--json")] = False):
     """Planar conduction velocity (S1 from the left edge), unloaded or under a static
     loading with SAD and SAC: deformed-frame (physical) and reference-frame CV."""
@@ -143,7 +145,7 @@ def cv(n: Annotated[int, typer.Option(help="squares per side")] = 100,
             "stimulus": [{"region": "strip", "edge": "left", "cells": 3}],
             "output": {"fields": False}}
     if loading != "none":
-        data["mechanics"] = {"loading": loading, "trace": trace}
+        data["mechanics"] = {"loading": loading, "trace": trace, "solid_coarsening": solid_coarsening}
     mef = {"case": case, "d1": d1, "d2": d2, "d2_rule": d2_rule, "gs": gs, "pullback": pullback,
            "on_indefinite": "record" if record_indefinite else "error"}
     data["mef"] = {k: v for k, v in mef.items() if v is not None}
@@ -151,7 +153,8 @@ def cv(n: Annotated[int, typer.Option(help="squares per side")] = 100,
         sc = scn.from_dict(data, "mefx cv")
     except scn.ScenarioError as e:
         _fail(str(e).replace("mesh.", "--").replace("time.", "--").replace("monodomain.", "--")
-              .replace("ionic.", "--").replace("mef.", "--").replace("mechanics.", "--"))
+              .replace("ionic.", "--").replace("mef.", "--").replace("mechanics.", "--")
+              .replace("solid_coarsening", "solid-coarsening"))
     from mefx import runner
 
     result = runner.run(sc, None, show_progress=not as_json, stop_when_cv_measured=True)
@@ -164,7 +167,7 @@ def cv(n: Annotated[int, typer.Option(help="squares per side")] = 100,
             "loading": loading, "mef": sc.mef.values() | {"d2": sc.mef.sad(sc.diffusion.d0).d2,
                                                           "pullback": pullback},
             "mechanics": result.get("mechanics"), "n": n, "h_cm": result["h_cm"], "dt_ms": dt,
-            "length_cm": length, "mass": mass, "solver": solver, "rtol": rtol, "preset": preset,
+            "length_cm": length, "solid_coarsening": solid_coarsening, "mass": mass, "solver": solver, "rtol": rtol, "preset": preset,
             "fit": result.get("planar_cv"), "steps": result["steps"], "wall_s": result["wall_s"],
             "ms_per_step": result["ms_per_step"], "ranks": result["ranks"]}
     if as_json:

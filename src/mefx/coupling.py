@@ -163,10 +163,7 @@ class Simulation:
         g = self.gatherer
         if self.feedback is None:
             return g.coords
-        self.feedback.prepare_output()
-        phi = self.feedback.fields.displacement
-        phi.interpolate(self.feedback.mech.state.sub(0))
-        disp = phi.x.array.reshape(-1, 2)
+        disp = self.feedback.displacement().x.array.reshape(-1, 2)
         parts = [g.gather(np.ascontiguousarray(disp[:, k])) for k in range(2)]
         return None if not g.is_root else g.coords + np.column_stack(parts)
 

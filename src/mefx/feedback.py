@@ -14,22 +14,29 @@ Two schemes, the same answers:
   values and λ: no solve, no assembly. Where the assumption does not hold (another active
   term) ``auto`` picks ``literal``; where the tolerance cannot be met the run falls back to
   ``literal`` and says so.
+
+The solid runs on the electrophysiology's mesh, or (``solid_coarsening`` k > 1) on the
+same slab with k times fewer squares per side: D and λ then move to the EP mesh, T_a and
+the EP's points to the solid, by non-matching interpolation (:mod:`mefx.transfer`).
 """
 
 from __future__ import annotations
 
 import bisect
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from mpi4py import MPI
 
 import dolfinx
 
-from mefx.diffusion import IndefiniteDiffusion, StressAssistedDiffusion, symmetric_eigenvalues
+from mefx.diffusion import (IndefiniteDiffusion, StressAssistedDiffusion, check_positive_definite,
+                            symmetric_eigenvalues)
 from mefx.geometry import Slab
-from mefx.kinematics import MechanicalFields
+from mefx.kinematics import MechanicalFields, cell_geometry
+from mefx.projection import LumpedProjection
+from mefx.transfer import MeshTransfer
 from mefx.loading import Loading
 from mefx.mechanics import Mechanics, MooneyRivlin, NewtonSettings
 from mefx.mef import ActiveTension, StretchActivatedCurrent
@@ -72,7 +79,8 @@ class MechanicsSetup:
     state is a function of the load factor alone: a hydrostatic active term); ``auto``
     (default) takes ``load-path`` where it is valid, else ``literal``. ``load_path``: how
     finely the load-path table is refined (when it cannot be, the run falls back to
-    ``literal`` and says so)."""
+    ``literal`` and says so). ``solid_coarsening`` k: the solid on the slab with k times
+    fewer squares per side than the EP's (k divides both counts; 1: the same mesh)."""
 
     loading: Loading
     material: MooneyRivlin = MooneyRivlin()
@@ -83,8 +91,11 @@ class MechanicsSetup:
     on_indefinite: str = "error"
     scheme: str = "auto"
     load_path: LoadPathSettings = LoadPathSettings()
+    solid_coarsening: int = 1
 
     def __post_init__(self):
+        if not (isinstance(self.solid_coarsening, int) and self.solid_coarsening >= 1):
+            raise ValueError(f"solid_coarsening must be an integer >= 1, got {self.solid_coarsening!r}")
         if self.scheme == "load-path" and self.material.active != "J-Cinv":
             raise ValueError(f"the load-path scheme needs the hydrostatic active term J-Cinv "
                              f"(T_a does not move the solid); {self.material.active!r} does")
@@ -126,37 +137,101 @@ class MechanicalFeedback:
     def __init__(self, setup: MechanicsSetup, slab: Slab, V: dolfinx.fem.FunctionSpace,
                  timings: Timings):
         self.setup, self.timings = setup, timings
-        mesh = V.mesh
+        ep_mesh = V.mesh
+        k = setup.solid_coarsening
+        self.matching = k == 1
+        if self.matching:
+            mesh, V1 = ep_mesh, V
+        else:
+            if slab.nx % k or slab.ny % k:
+                raise ValueError(f"solid_coarsening {k} must divide the slab's {slab.nx} × "
+                                 f"{slab.ny} squares")
+            mesh = replace(slab, nx=slab.nx // k, ny=slab.ny // k).create_mesh(ep_mesh.comm)
+            V1 = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
         self.mech = Mechanics(mesh, (slab.lx, slab.ly), setup.material, setup.loading,
-                              setup.newton, V1=V)
-        self.fields = MechanicalFields(self.mech, V)
-        T = dolfinx.fem.functionspace(mesh, ("DG", 0, (2, 2)))
+                              setup.newton, V1=V1)
+        self.fields = MechanicalFields(self.mech, V1)
+        self.transfer = MeshTransfer()
+        T = dolfinx.fem.functionspace(ep_mesh, ("DG", 0, (2, 2)))
         self.D = dolfinx.fem.Function(T, name="D")
         self._dg_dofs = T.dofmap.list[:, 0]
         self.D.x.array.reshape(-1, 4)[:] = setup.sad.d0 * np.array([1.0, 0.0, 0.0, 1.0])
+        self._ep_cells = cell_geometry(ep_mesh)
         self.lam = dolfinx.fem.Function(V, name="lambda")
         self.lam.x.array[:] = 1.0
-        self.Ta = self.mech.Ta
+        if self.matching:
+            self.Ta = self.mech.Ta
+            self.ep_displacement = self.fields.displacement
+            self._ep_project = self.fields.project
+        else:
+            self.Ta = dolfinx.fem.Function(V, name="T_a")
+            Ts = dolfinx.fem.functionspace(mesh, ("DG", 0, (2, 2)))
+            self._D_solid = dolfinx.fem.Function(Ts)
+            self._solid_dg_dofs = Ts.dofmap.list[:, 0]
+            self._D_ep = dolfinx.fem.Function(T)
+            self._solid_p1 = dolfinx.fem.Function(V1)
+            self.ep_displacement = dolfinx.fem.Function(
+                dolfinx.fem.functionspace(ep_mesh, ("Lagrange", 1, (ep_mesh.geometry.dim,))),
+                name="displacement")
+            self._ep_project = LumpedProjection(V)
         self.Ta.x.array[:] = setup.active.initial
         self.definiteness = None
         self.solves = 0
         self.newton_iterations = 0
-        self._eig = dolfinx.fem.Function(dolfinx.fem.functionspace(mesh, ("DG", 0)))
+        self._eig = dolfinx.fem.Function(dolfinx.fem.functionspace(ep_mesh, ("DG", 0)))
         assert np.array_equal(self._eig.function_space.dofmap.list[:, 0], self._dg_dofs)
         self.output = {name: dolfinx.fem.Function(V, name=name) for name in
                        ("J", "p", "D_min_eigenvalue", "D_max_eigenvalue")}
 
+    # -- between the solid's mesh and the EP's -----------------------------------------
+    def _diffusion_cells(self) -> np.ndarray:
+        """D of the solid's state on the EP's cells (local incl. ghosts, 2, 2)."""
+        cells = self.fields.diffusion_cells(self.setup.sad)
+        if self.matching:
+            return cells
+        self._D_solid.x.array.reshape(-1, 4)[self._solid_dg_dofs] = cells.reshape(-1, 4)
+        self.transfer(self._D_ep, self._D_solid)
+        return self._D_ep.x.array.reshape(-1, 4)[self._dg_dofs].reshape(-1, 2, 2).copy()
+
+    def _stretch(self, out: dolfinx.fem.Function) -> dolfinx.fem.Function:
+        """λ of the solid's state at the EP's nodes."""
+        if self.matching:
+            return self.fields.stretch(out)
+        return self.transfer(out, self.fields.stretch(self._solid_p1))
+
+    def _active_tension_to_solid(self) -> None:
+        if not self.matching:
+            self.transfer(self.mech.Ta, self.Ta)
+
+    def _solid_to_ep(self, name: str, expr, out: dolfinx.fem.Function) -> dolfinx.fem.Function:
+        """A UFL expression of the solid's state, projected to P1 and moved to the EP's nodes."""
+        if self.matching:
+            return self.fields.project(name, expr, out)
+        return self.transfer(out, self.fields.project(name, expr, self._solid_p1))
+
+    def displacement(self) -> dolfinx.fem.Function:
+        """φ of the current step at the EP's nodes (a P1 vector field on the EP mesh)."""
+        self.prepare_output()
+        self.fields.displacement.interpolate(self.mech.state.sub(0))
+        if not self.matching:
+            self.transfer(self.ep_displacement, self.fields.displacement)
+        return self.ep_displacement
+
     def refresh_output(self) -> None:
         """Bring the output-only fields (J, p, eigenvalues of D, P1 displacement) up to date."""
         self.prepare_output()
-        f, proj = self.output, self.fields.project
-        proj("J", self.mech.J, f["J"])
-        f["p"].interpolate(self.mech.state.sub(1))
+        f = self.output
+        self._solid_to_ep("J", self.mech.J, f["J"])
+        if self.matching:
+            f["p"].interpolate(self.mech.state.sub(1))
+        else:
+            self._solid_p1.interpolate(self.mech.state.sub(1))
+            self.transfer(f["p"], self._solid_p1)
         eig = symmetric_eigenvalues(self.D.x.array.reshape(-1, 2, 2))
         for k, name in enumerate(("D_min_eigenvalue", "D_max_eigenvalue")):
             self._eig.x.array[:] = eig[:, k]
-            proj(name, self._eig, f[name])
-        self.fields.displacement.interpolate(self.mech.state.sub(0))
+            self._ep_project(name, self._eig, f[name])
+        self.displacement()
 
     scheme = "literal"
 
@@ -165,17 +240,23 @@ class MechanicalFeedback:
         diffusion operator."""
         tm = self.timings
         with tm("mechanics"):
+            self._active_tension_to_solid()
             report = self.mech.solve(self.setup.loading.law.factor(t), t=t)
         self.solves += 1
         self.newton_iterations += report.iterations
         with tm("d_assembly"):
-            self._set_diffusion(self.fields.diffusion_cells(self.setup.sad), t)
+            self._set_diffusion(self._diffusion_cells(), t)
             monodomain.rebuild()
         with tm("stretch"):
-            self.fields.stretch(self.lam)
+            self._stretch(self.lam)
+
+    def _check(self, cells: np.ndarray):
+        """Positive definiteness of D on the EP's owned cells."""
+        mid, areas, n = self._ep_cells
+        return check_positive_definite(cells[:n], mid[:n], areas[:n], self.mech.mesh.comm)
 
     def _set_diffusion(self, cells: np.ndarray, t: float) -> None:
-        self.definiteness = self.fields.definiteness(cells)
+        self.definiteness = self._check(cells)
         if not self.definiteness.ok:
             raise IndefiniteDiffusion(self.definiteness, t)
         self.D.x.array.reshape(-1, 4)[self._dg_dofs] = cells.reshape(-1, 4)
@@ -236,11 +317,11 @@ class LoadPathFeedback(MechanicalFeedback):
         report = mech.solve(s, t=t)
         self.solves += 1
         self.newton_iterations += report.iterations
-        cells = self.fields.diffusion_cells(self.setup.sad)
-        pd = self.fields.definiteness(cells)
+        cells = self._diffusion_cells()
+        pd = self._check(cells)
         self.D.x.array.reshape(-1, 4)[self._dg_dofs] = cells.reshape(-1, 4)
         monodomain.rebuild()
-        lam = self.fields.stretch(self.lam).x.array.copy()
+        lam = self._stretch(self.lam).x.array.copy()
         return _Node(s, mech.state.x.array.copy(), lam, cells, monodomain.operator_values(), pd.ok)
 
     def _insert(self, node: _Node) -> None:
@@ -374,7 +455,7 @@ class LoadPathFeedback(MechanicalFeedback):
         a, b, theta = self._bracket_now
         mech = self.mech
         mech.state.x.array[:] = a.state + theta * (b.state - a.state)
-        self._p_extra.interpolate(self.Ta)
+        self.transfer(self._p_extra, self.Ta)
         mech.state.x.array[self._p_dofs] += self._p_extra.x.array
         mech.state.x.scatter_forward()
         D = a.D + theta * (b.D - a.D)

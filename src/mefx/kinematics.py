@@ -23,6 +23,16 @@ MPI_OPS = {np.min: MPI.MIN, np.max: MPI.MAX}
 OUTPUT_NAMES = ("lambda", "J", "sigma_xx", "sigma_xy", "sigma_yy", "d_min_eigenvalue")
 
 
+def cell_geometry(mesh: dolfinx.mesh.Mesh) -> tuple[np.ndarray, np.ndarray, int]:
+    """Midpoints (local cells incl. ghosts, 2) and areas of a mesh of triangles, and the
+    number of owned cells."""
+    g = mesh.geometry
+    nodes = g.x[g.dofmaps[0]][:, :, :2]
+    e1, e2 = nodes[:, 1] - nodes[:, 0], nodes[:, 2] - nodes[:, 0]
+    areas = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+    return nodes.mean(axis=1), areas, mesh.topology.index_map(mesh.topology.dim).size_local
+
+
 class MechanicalFields:
     def __init__(self, mech: Mechanics, V1: dolfinx.fem.FunctionSpace | None = None):
         self.mech = mech
@@ -30,13 +40,7 @@ class MechanicalFields:
         self.V1 = V1 or mech.V1
         self.cell_average = CellAverage(mesh)
         self.project = LumpedProjection(self.V1)
-        tdim = mesh.topology.dim
-        self.n_owned_cells = mesh.topology.index_map(tdim).size_local
-        g = mesh.geometry
-        nodes = g.x[g.dofmaps[0]][:, :, :2]
-        self.midpoints = nodes.mean(axis=1)
-        e1, e2 = nodes[:, 1] - nodes[:, 0], nodes[:, 2] - nodes[:, 0]
-        self.areas = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+        self.midpoints, self.areas, self.n_owned_cells = cell_geometry(mesh)
         lx, ly = mech.size
         m = self.midpoints
         self.interior = ((m[:, 0] > 0.1 * lx) & (m[:, 0] < 0.9 * lx)

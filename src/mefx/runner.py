@@ -32,7 +32,7 @@ def mechanics_setup(sc: Scenario) -> MechanicsSetup | None:
         return None
     return MechanicsSetup(m.build_loading(), m.material(), m.newton(), sc.mef.sad(sc.diffusion.d0),
                           sc.mef.sac(), sc.mef.active_tension(), sc.mef.on_indefinite, m.scheme,
-                          LoadPathSettings(**m.load_path.model_dump()))
+                          LoadPathSettings(**m.load_path.model_dump()), m.solid_coarsening)
 
 
 def electro_setup(sc: Scenario) -> ElectroSetup:
@@ -51,12 +51,7 @@ def local_displacement(sim) -> np.ndarray:
     fb = sim.feedback
     if fb is None:
         return np.zeros((len(sim.u.x.array), 2))
-    prepare = getattr(fb, "prepare_output", None)
-    if prepare is not None:
-        prepare()
-    phi = fb.fields.displacement
-    phi.interpolate(fb.mech.state.sub(0))
-    return phi.x.array.reshape(-1, 2)
+    return fb.displacement().x.array.reshape(-1, 2)
 
 
 def analysis_observers(sc: Scenario) -> list:

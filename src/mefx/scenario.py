@@ -641,6 +641,9 @@ class MechanicsConfig(_Section):
     """``auto``, ``literal`` (a solve per step) or ``load-path`` (a table along the load)."""
     load_path: LoadPathConfig = LoadPathConfig()
     """Refinement of the load-path table."""
+    solid_coarsening: int = Field(1, ge=1)
+    """The solid on the slab with k times fewer squares per side than the EP's (k divides
+    them; D, λ and T_a cross by non-matching interpolation). 1: the EP's mesh."""
 
     @field_validator("loading")
     @classmethod
@@ -796,6 +799,16 @@ class Scenario(_Section):
         if self.mechanics is not None:
             raise ValueError(f"[mechanics] runs on the slab only (so far), not on a "
                              f"{self.mesh.kind} mesh")
+        return self
+
+    @model_validator(mode="after")
+    def _coarsening_divides(self):
+        k = self.mechanics.solid_coarsening if self.mechanics is not None else 1
+        if k > 1 and self.mesh.kind == "slab":
+            nx, ny = self.mesh.n, self.mesh.ny or self.mesh.n
+            if nx % k or ny % k:
+                raise ValueError(f"mechanics.solid_coarsening: {k} must divide the slab's "
+                                 f"{nx} × {ny} squares")
         return self
 
     @model_validator(mode="after")

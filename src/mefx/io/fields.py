@@ -22,8 +22,8 @@ class FieldWriter:
         funcs = sim.output_functions(self.names)
         fb = sim.feedback
         if fb is not None:          # on the deformed slab, with the displacement for reference
-            funcs.append(fb.fields.displacement)
-            self._deformed = DeformedGeometry(fb.fields.displacement)
+            funcs.append(fb.ep_displacement)
+            self._deformed = DeformedGeometry(fb.ep_displacement)
         else:
             self._deformed = None
         self._feedback = fb
