@@ -156,7 +156,7 @@ def _rows(model: type[BaseModel]) -> list[tuple[str, str, str, str]]:
         bounds = _bounds(info)
         rows.append((f"``{name}``", kind + (f" ({bounds})" if bounds else ""),
                      f"``{_default(info)}``" if _default(info) != "required" else "required",
-                     info.description or ""))
+                     " ".join((info.description or "").split())))   # one line per cell
     return rows
 
 
