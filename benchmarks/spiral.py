@@ -52,7 +52,7 @@ FEEDBACK = ("mechanics", "d_assembly", "stretch")   # Steps 2-3 of SPEC §5
 
 
 def setup(n: int, loading: str, case: str, t_s2: float, scheme: str, t2: float | None = None,
-          jacobian: str = "modified", length: float = 6.2):
+          jacobian: str = "modified", length: float = 6.2, coarsening: int = 1):
     slab = Slab.square(length, n)
     L = slab.lx
     load = preset(loading)
@@ -62,7 +62,8 @@ def setup(n: int, loading: str, case: str, t_s2: float, scheme: str, t2: float |
     c = CASES[case]
     ms = MechanicsSetup(load, newton=NewtonSettings(jacobian=jacobian),
                         sad=StressAssistedDiffusion(d1=c["d1"]),
-                        sac=StretchActivatedCurrent(c["gs"]), scheme=scheme)
+                        sac=StretchActivatedCurrent(c["gs"]), scheme=scheme,
+                        solid_coarsening=coarsening)
     stimuli = (Stimulus(strip("left", 3 * slab.h, L, L), 0.0, 2.0, 2.0),
                Stimulus(quadrant("lower-left", L, L), t_s2, 2.0, 2.0))
     return ElectroSetup(geometry=slab, stimuli=stimuli, mechanics=ms)
@@ -77,6 +78,8 @@ def main():
     ap.add_argument("--t-s2", type=float, default=None,
                     help="S2 time, ms (default 230 on the 6.2 cm slab, else the centred rule)")
     ap.add_argument("--length", type=float, default=6.2, help="slab side, cm")
+    ap.add_argument("--solid-coarsening", type=int, default=1,
+                    help="the solid on n/k squares per side (the literal comparison too)")
     ap.add_argument("--field-interval", type=float, default=10.0)
     ap.add_argument("--literal-steps", type=int, default=100)
     ap.add_argument("--json", action="store_true")
@@ -93,8 +96,9 @@ def main():
         args.t_s2 = 230.0
 
     t0 = time.perf_counter()
+    k = args.solid_coarsening
     sim = Simulation(setup(n, args.loading, args.case, args.t_s2, "auto", t2=t2,
-                           length=args.length), comm)
+                           length=args.length, coarsening=k), comm)
     setup_s = time.perf_counter() - t0
     folder = Path(tempfile.mkdtemp(prefix="mefx-spiral-")) if comm.rank == 0 else None
     folder = Path(comm.bcast(str(folder) if folder else None, root=0))
@@ -107,20 +111,20 @@ def main():
     sim.close()
 
     literal = Simulation(setup(n, args.loading, args.case, args.t_s2, "literal", t2=0.0,
-                               length=args.length), comm)
+                               length=args.length, coarsening=k), comm)
     literal.run(args.literal_steps * literal.dt)
     literal_ms = 1e3 * sum(literal.timings.total.values()) / args.literal_steps
     literal.close()
     # the literal scheme with a full Newton step (Jacobian and factorisation every step)
     full = Simulation(setup(n, args.loading, args.case, args.t_s2, "literal", t2=0.0,
-                            jacobian="full", length=args.length), comm)
+                            jacobian="full", length=args.length, coarsening=k), comm)
     full_steps = max(args.literal_steps // 5, 5)
     full.run(full_steps * full.dt)
     full_ms = 1e3 * sum(full.timings.total.values()) / full_steps
     full.close()
 
     tips = summary["spiral_tips"]
-    result = {"benchmark": "spiral", "n": n, "length_cm": args.length, "t2_ms": t2 or 250.0,
+    result = {"benchmark": "spiral", "n": n, "length_cm": args.length, "solid_coarsening": k, "t2_ms": t2 or 250.0,
               "duration_ms": args.duration,
               "loading": args.loading, "case": args.case, "t_s2_ms": args.t_s2,
               "scheme": summary["mechanics"]["scheme"], "setup_s": setup_s,
