@@ -281,7 +281,7 @@ def reproduce(name: Annotated[str, typer.Argument(help="baseline-cv | cv-sweep |
         return
     for exp, res in done.items():
         if res.get("benchmark"):
-            typer.echo(f"{exp}: {len(res['runs'])} runs, {res['wall_s']:.0f} s -> {out / exp}/results.json")
+            typer.echo(f"{exp}: {len(res['runs'])} runs, {res['wall_s']:.0f} s -> {out / res.get('folder', exp)}/results.json")
             for note in res["notes"][:2]:
                 typer.echo(f"  {note}")
             if res["failed"]:

@@ -126,7 +126,7 @@ def reproduce(name: str, out: Path, quick: bool = False, workers: int | None = N
                        "error": f"{type(exc).__name__}: {exc}",
                        "traceback": traceback.format_exc(),
                        "notes": [f"FAILED: {type(exc).__name__}: {exc}"]}
-            res = stamped(res, ctx, time.perf_counter() - t0)
+            res = stamped(res, ctx, time.perf_counter() - t0) | {"folder": ctx.folder(exp).name}
             results.write(ctx.folder(exp), res)
             report.write(out)
             done[exp] = res
