@@ -70,3 +70,55 @@ cells = 3
 field_interval = 5.0
 checkpoint_interval = 5.0
 """
+
+
+def coupled_runs_on_one_and_two_ranks(tmp_path, scenario_text: str) -> dict:
+    """``mefx run`` of the scenario on 1 and 2 ranks: {ranks: (final.npz, summary)}."""
+    import json
+
+    import numpy as np
+
+    (tmp_path / "s.toml").write_text(scenario_text)
+    runs = {}
+    for ranks in (1, 2):
+        out = tmp_path / f"n{ranks}"
+        r = mefx_cmd("run", tmp_path / "s.toml", "--out", out, "--json", ranks=ranks)
+        assert r.returncode == 0, r.stderr
+        runs[ranks] = np.load(out / "final.npz"), json.loads((out / "summary.json").read_text())
+    return runs
+
+
+def assert_final_fields_match(a, b, names=("u", "v", "w", "T_a", "lambda"), atol=1e-8) -> None:
+    """Two final.npz of one run on different partitions: nodes matched by position, each
+    field and the deformed coordinates equal to ``atol``."""
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    dist, idx = cKDTree(b["coords"]).query(a["coords"])
+    assert dist.max() < 1e-12
+    for name in names:
+        diff = np.abs(a[name] - b[name][idx]).max()
+        print(f"{name}: max |1 rank - 2 ranks| = {diff:.2e}")
+        assert diff < atol, name
+    np.testing.assert_allclose(a["deformed_coords"], b["deformed_coords"][idx], atol=atol)
+
+
+def json_from_ranks(tmp_path, script_text: str, name: str) -> dict:
+    """Run a script (which writes ``{argv[1]}.{rank}.json``) on 1 and 2 ranks:
+    {ranks: [each rank's JSON]}."""
+    import json
+
+    mpiexec = BIN / "mpiexec"
+    if not mpiexec.exists():
+        pytest.skip("no mpiexec beside the interpreter")
+    script = tmp_path / f"{name}.py"
+    script.write_text(script_text)
+    out = {}
+    for ranks in (1, 2):
+        stem = tmp_path / f"{name}-n{ranks}"
+        r = subprocess.run([str(mpiexec), "-n", str(ranks), sys.executable, str(script), str(stem)],
+                           capture_output=True, text=True, timeout=300,
+                           env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        assert r.returncode == 0, r.stderr
+        out[ranks] = [json.loads(Path(f"{stem}.{k}.json").read_text()) for k in range(ranks)]
+    return out

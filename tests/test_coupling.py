@@ -10,9 +10,9 @@ import weakref
 
 import numpy as np
 import pytest
-from scipy.spatial import cKDTree
 
-from conftest import COUPLED, ROOT, mefx_cmd
+from conftest import (COUPLED, ROOT, assert_final_fields_match, coupled_runs_on_one_and_two_ranks,
+                      mefx_cmd)
 from mefx.analysis.activation import ActivationTimes
 from mefx.coupling import ElectroSetup, MechanicsSetup, Simulation
 from mefx.diffusion import StressAssistedDiffusion
@@ -190,21 +190,8 @@ def test_dynamic_traction_follows_its_law_and_reports_the_cost_split(scheme):
 
 @pytest.mark.mpi
 def test_two_ranks_match_one_on_a_coupled_run(tmp_path):
-    (tmp_path / "s.toml").write_text(COUPLED.format(duration=20.0, mechanics=""))
-    final = {}
-    for ranks in (1, 2):
-        out = tmp_path / f"n{ranks}"
-        r = mefx_cmd("run", tmp_path / "s.toml", "--out", out, "--json", ranks=ranks)
-        assert r.returncode == 0, r.stderr
-        final[ranks] = np.load(out / "final.npz")
-    a, b = final[1], final[2]
-    dist, idx = cKDTree(b["coords"]).query(a["coords"])
-    assert dist.max() < 1e-12
-    for name in ("u", "v", "w", "T_a", "lambda"):
-        diff = np.abs(a[name] - b[name][idx]).max()
-        print(f"{name}: max |1 rank - 2 ranks| = {diff:.2e}")
-        assert diff < 1e-8, name
-    np.testing.assert_allclose(a["deformed_coords"], b["deformed_coords"][idx], atol=1e-8)
+    runs = coupled_runs_on_one_and_two_ranks(tmp_path, COUPLED.format(duration=20.0, mechanics=""))
+    assert_final_fields_match(runs[1][0], runs[2][0])
 
 
 def test_resume_after_a_kill_ends_with_the_same_fields(tmp_path):

@@ -427,24 +427,13 @@ with open(f"{{sys.argv[1]}}.{{MPI.COMM_WORLD.rank}}.json", "w") as fh:
 @pytest.mark.mpi
 def test_two_ranks_find_the_same_filaments(tmp_path):
     """The same summary on every rank, and the same as serially, up to round-off."""
-    import os
-    import subprocess
-    import sys
     from pathlib import Path
 
-    mpiexec = Path(sys.executable).parent / "mpiexec"
-    if not mpiexec.exists():
-        pytest.skip("no mpiexec beside the interpreter")
-    script = tmp_path / "filaments_mpi.py"
-    script.write_text(MPI_SCRIPT.format(tests=str(Path(__file__).parent)))
+    from conftest import json_from_ranks
+
     res = {}
-    for ranks in (1, 2):
-        stem = tmp_path / f"n{ranks}"
-        r = subprocess.run([str(mpiexec), "-n", str(ranks), sys.executable, str(script), str(stem)],
-                           capture_output=True, text=True, timeout=300,
-                           env={**os.environ, "PYTHONUNBUFFERED": "1"})
-        assert r.returncode == 0, r.stderr
-        outs = [json.loads(Path(f"{stem}.{k}.json").read_text()) for k in range(ranks)]
+    for ranks, outs in json_from_ranks(tmp_path, MPI_SCRIPT.format(tests=str(Path(__file__).parent)),
+                                       "filaments_mpi").items():
         assert all(o == outs[0] for o in outs)
         res[ranks] = outs[0]
     one, two = res[1]["scroll_filaments"], res[2]["scroll_filaments"]

@@ -2,13 +2,11 @@
 interpolation, the CV converges to the matching-mesh one as the solid is refined, and two
 ranks (different partitions of the two meshes) give what one does."""
 
-import json
-
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from conftest import COUPLED, mefx_cmd
+from conftest import COUPLED, assert_final_fields_match, coupled_runs_on_one_and_two_ranks
 from mefx.coupling import ElectroSetup, Simulation
 from mefx.feedback import MechanicsSetup
 from mefx.geometry import Slab
@@ -97,20 +95,8 @@ def test_the_scenario_refuses_a_coarsening_that_does_not_divide(tmp_path):
 
 @pytest.mark.mpi
 def test_two_ranks_match_one_with_the_solid_on_its_own_mesh(tmp_path):
-    (tmp_path / "s.toml").write_text(COUPLED.format(duration=20.0, mechanics="solid_coarsening = 2"))
-    final = {}
-    for ranks in (1, 2):
-        out = tmp_path / f"n{ranks}"
-        r = mefx_cmd("run", tmp_path / "s.toml", "--out", out, "--json", ranks=ranks)
-        assert r.returncode == 0, r.stderr
-        summary = json.loads((out / "summary.json").read_text())
+    runs = coupled_runs_on_one_and_two_ranks(
+        tmp_path, COUPLED.format(duration=20.0, mechanics="solid_coarsening = 2"))
+    for _, summary in runs.values():
         assert summary["scenario"]["mechanics"]["solid_coarsening"] == 2
-        final[ranks] = np.load(out / "final.npz")
-    a, b = final[1], final[2]
-    dist, idx = cKDTree(b["coords"]).query(a["coords"])
-    assert dist.max() < 1e-12
-    for name in ("u", "v", "w", "T_a", "lambda"):
-        diff = np.abs(a[name] - b[name][idx]).max()
-        print(f"{name}: max |1 rank - 2 ranks| = {diff:.2e}")
-        assert diff < 1e-8, name
-    np.testing.assert_allclose(a["deformed_coords"], b["deformed_coords"][idx], atol=1e-8)
+    assert_final_fields_match(runs[1][0], runs[2][0])

@@ -7,10 +7,6 @@ x0 the point of the front nearest x0. None lies on a node, and tanh makes the fi
 nonlinear inside every triangle, so the P1 answer is not exact by construction.
 """
 
-import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -227,21 +223,12 @@ with open(f"{{sys.argv[1]}}.{{MPI.COMM_WORLD.rank}}.json", "w") as fh:
 
 @pytest.mark.mpi
 def test_two_ranks_find_the_same_tips(tmp_path):
-    mpiexec = Path(sys.executable).parent / "mpiexec"
-    if not mpiexec.exists():
-        pytest.skip("no mpiexec beside the interpreter")
-    script = tmp_path / "tips_mpi.py"
-    script.write_text(MPI_SCRIPT.format(tests=str(Path(__file__).parent)))
+    from conftest import json_from_ranks
+
     res = {}
-    for ranks in (1, 2):
-        stem = tmp_path / f"n{ranks}"
-        r = subprocess.run([str(mpiexec), "-n", str(ranks), sys.executable, str(script), str(stem)],
-                           capture_output=True, text=True, timeout=300,
-                           env={**os.environ, "PYTHONUNBUFFERED": "1"})
-        assert r.returncode == 0, r.stderr
-        outs = {k: json.loads(Path(f"{stem}.{k}.json").read_text()) for k in range(ranks)}
-        summaries = [{k: v for k, v in o.items() if k not in ("X", "x", "t")}
-                     for o in outs.values()]
+    for ranks, outs in json_from_ranks(tmp_path, MPI_SCRIPT.format(tests=str(Path(__file__).parent)),
+                                       "tips_mpi").items():
+        summaries = [{k: v for k, v in o.items() if k not in ("X", "x", "t")} for o in outs]
         assert all(s == summaries[0] for s in summaries)   # same dict on every rank
         res[ranks] = outs[0]
     assert res[1]["spiral_tips"]["series"] == res[2]["spiral_tips"]["series"]

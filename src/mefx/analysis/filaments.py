@@ -36,6 +36,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from mefx.analysis.sampling import FrontSampler
+
 # the face opposite each vertex of a tetrahedron
 _FACES = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])
 _PAIRS = [(i, j) for i in range(4) for j in range(i + 1, 4)]
@@ -245,7 +247,7 @@ def find_filaments(coords: np.ndarray, cells: np.ndarray, f: np.ndarray, g: np.n
     return sorted(out, key=lambda fl: -fl.length)
 
 
-class ScrollFilaments:
+class ScrollFilaments(FrontSampler):
     """Observer: the filaments of u every ``every`` steps from ``t_from`` on, the 3D
     counterpart of :class:`mefx.analysis.tips.SpiralTips`.
 
@@ -260,14 +262,15 @@ class ScrollFilaments:
 
     def __init__(self, u_iso: float = 0.5, every: int = 10, t_from: float = 0.0,
                  min_length: float = 0.0, label: str = "scroll_filaments"):
-        self.u_iso, self.every, self.t_from = u_iso, every, t_from
+        super().__init__(every, t_from)
+        self.u_iso = u_iso
         self.min_length, self.label = min_length, label
         self.frames: list[dict] = []
         self.series: dict[str, list] = {"t": [], "filaments": [], "length_cm": [], "u_max": []}
         self.last: list[Filament] = []
 
     def start(self, sim):
-        self._u_old = sim.u.x.array.copy()
+        super().start(sim)
         self._root = sim.gatherer.is_root
 
     def state(self) -> dict:
@@ -279,16 +282,10 @@ class ScrollFilaments:
         self.frames = copy.deepcopy(state["frames"])
         self.series = {k: list(v) for k, v in state["series"].items()}
 
-    def after_step(self, sim):
-        u = sim.u.x.array
-        if sim.n % self.every == 0 and sim.t >= self.t_from - 1e-9:
-            self._sample(sim, u)
-        self._u_old[:] = u
-
-    def _sample(self, sim, u):
+    def _sample(self, sim, u, dudt):
         gth = sim.gatherer
         ug = gth.gather(u)
-        dudt = gth.gather((u - self._u_old) / sim.dt)
+        dudt = gth.gather(dudt)
         if not gth.is_root:
             return
         fils = find_filaments(gth.coords, gth.cells, ug - self.u_iso, dudt, self.min_length)

@@ -23,6 +23,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from mefx.analysis.sampling import FrontSampler
+
 
 def _groups(points: np.ndarray, radius: float) -> np.ndarray:
     """Single-linkage labels: points closer than ``radius`` share a label."""
@@ -280,7 +282,7 @@ class TipTracker:
                 for k, tr in enumerate(self._tracks)]
 
 
-class SpiralTips:
+class SpiralTips(FrontSampler):
     """Observer: the tips of u every ``every`` steps from ``t_from`` on (SPEC §8).
 
     ∂u/∂t is (u^{n} − u^{n−1})/Δt of the last step. Every sample counts the raw crossings
@@ -295,7 +297,8 @@ class SpiralTips:
     def __init__(self, u_iso: float = 0.5, every: int = 10, t_from: float = 0.0,
                  displacement: Callable | None = None, cluster: float | None = None,
                  max_jump: float = 0.5, max_gap: int = 2, label: str = "spiral_tips"):
-        self.u_iso, self.every, self.t_from = u_iso, every, t_from
+        super().__init__(every, t_from)
+        self.u_iso = u_iso
         self.displacement, self.cluster, self.label = displacement, cluster, label
         self.tracker = TipTracker(max_jump, max_gap)
         self.frames: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []
@@ -303,7 +306,7 @@ class SpiralTips:
         self.trajectories: list[Trajectory] = []
 
     def start(self, sim):
-        self._u_old = sim.u.x.array.copy()
+        super().start(sim)
         gth = sim.gatherer
         self._root = gth.is_root
         if gth.is_root and self.cluster is None:
@@ -322,16 +325,10 @@ class SpiralTips:
         self.series = {k: list(v) for k, v in state["series"].items()}
         self.tracker.restore(state["tracker"])
 
-    def after_step(self, sim):
-        u = sim.u.x.array
-        if sim.n % self.every == 0 and sim.t >= self.t_from - 1e-9:
-            self._sample(sim, u)
-        self._u_old[:] = u
-
-    def _sample(self, sim, u):
+    def _sample(self, sim, u, dudt):
         gth = sim.gatherer
         ug = gth.gather(u)
-        dudt = gth.gather((u - self._u_old) / sim.dt)
+        dudt = gth.gather(dudt)
         phi = gth.gather(np.asarray(self.displacement(sim))) if self.displacement else None
         if not gth.is_root:
             return
