@@ -8,7 +8,6 @@ import sys
 from typing import Literal
 
 import pytest
-from pydantic import BaseModel
 
 from conftest import ROOT
 from mefx import scenario as scn

@@ -69,7 +69,7 @@ def _stress_scales(res, grid, scaled, cv0, target, target_norm) -> dict:
                f"closest at s = {best['scale']:.3g} "
                f"({100 * best['rms_rel_error_normalised']:.0f} % RMS of CV / unloaded CV, "
                f"{best['orderings_matched_of_6']}/6 orderings)")
-            + f". Cases A and B alone (SAD only) at the smallest s: "
+            + ". Cases A and B alone (SAD only) at the smallest s: "
             + ", ".join(f"{c} {_f(ab[min(ab)][c])} vs {target[c]:g}" for c in ("A", "B"))
             + " m/s; C and D carry the SAC, which no stress scale changes.")
     table = {"title": "Stress-scale sensitivity: CV (m/s) of cases A–D under the default "

@@ -179,7 +179,7 @@ def findings(runs: list[dict]) -> list[str]:
 
 
 def run(ctx) -> dict:
-    from mefx.experiments import plots, results
+    from mefx.experiments import plots
     from mefx.experiments.sweep import Case
 
     folder = ctx.folder(NAME)

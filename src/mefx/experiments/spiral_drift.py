@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import asdict
 
-from mefx import loading as ld
+from mefx.loading import PRESETS as LOADINGS
 from mefx import paper
 from mefx.analysis.meander import trajectory_metrics
 from mefx.experiments import build, plots, results, tipstats
@@ -47,7 +47,7 @@ def spiral_scenario(ctx: Context, loading: str, case, duration: float, stimuli=N
     snaps = [t for t in (t2 + 50.0, 0.5 * (t2 + duration), duration) if t <= duration]
     law = None
     if t2 != paper.SPIRAL_T2_MS:          # the preset's time law, started later
-        law = {"law": asdict(ld.PRESETS[loading].law) | {"t2": t2}}
+        law = {"law": asdict(LOADINGS[loading].law) | {"t2": t2}}
     return build.scenario(m, name, duration, stimuli or [build.S1, build.s2(t_s2)], loading, case,
                           mechanics=law,
                           analysis={"spiral_tips": True, "tips_every": m.tips_every,
