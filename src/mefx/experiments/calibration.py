@@ -12,9 +12,11 @@ model says s is right, only that it makes one number agree.
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 
 from mefx import paper
+from mefx.diffusion import StressAssistedDiffusion
 from mefx.experiments import build, planar, plots, results
 from mefx.experiments.context import Context
 
@@ -59,9 +61,7 @@ def bisect(ctx: Context, target: float, tol_s: float) -> dict:
 
 
 def run(ctx: Context) -> dict:
-    from mefx.experiments import module, stamped
-
-    import time
+    from mefx.experiments import module, stamped    # the package imports this module
 
     folder = ctx.folder(NAME)
     m = ctx.mode
@@ -71,7 +71,7 @@ def run(ctx: Context) -> dict:
     rows = [results.row("stress scale s (CV_A = the paper's)", s, None, "A", "",
                         fit["reason"] or f"bisection to Δs ≤ {tol_s:g} or |ΔCV| ≤ {CV_TOLERANCE:g} m/s")]
     notes = [f"Calibration, not a reading of the paper: every stress in D scaled by s "
-             f"(D1 → s D1, D2 → s² D2 = s² × {build.StressAssistedDiffusion.d2:g}), fitted so "
+             f"(D1 → s D1, D2 → s² D2 = s² × {StressAssistedDiffusion.d2:g}), fitted so "
              f"that case A's cv-static CV is {TARGET.value:g} m/s; the SAC is unchanged.",
              "CV_A(s) evaluations (s: m/s): " + ", ".join(
                  f"{k:.4g}: {'—' if v is None else f'{v:.4f}'}" for k, v in fit["evaluations"].items())]
