@@ -101,15 +101,14 @@ def test_operator_written_in_place_equals_an_assembled_one(kind):
     fresh.solve(_bump(V), u1)
     mixed.solve(_bump(V), u2)
     np.testing.assert_allclose(u2.x.array, u1.x.array, atol=1e-12)
-    view = mixed.operator_view()
-    if view is not None:                                    # serial: in place, then notify
-        view *= 0.0
-        view += b.operator_values()
-        mixed.operator_changed()
-        ub, ub_ref = dolfinx.fem.Function(V), dolfinx.fem.Function(V)
-        mixed.solve(_bump(V), ub)
-        Monodomain(V, Db, 0.1, solver=LinearSolver(rtol=1e-13)).solve(_bump(V), ub_ref)
-        np.testing.assert_allclose(ub.x.array, ub_ref.x.array, atol=1e-12)
+    view = mixed.operator_view()                            # in place, then notify
+    view *= 0.0
+    view += b.operator_values()
+    mixed.operator_changed()
+    ub, ub_ref = dolfinx.fem.Function(V), dolfinx.fem.Function(V)
+    mixed.solve(_bump(V), ub)
+    Monodomain(V, Db, 0.1, solver=LinearSolver(rtol=1e-13)).solve(_bump(V), ub_ref)
+    np.testing.assert_allclose(ub.x.array, ub_ref.x.array, atol=1e-12)
 
 
 def _bump(V):
@@ -136,3 +135,63 @@ def test_the_cg_start_extrapolates_the_last_corrections():
         ep._remember(seq[k])
     ep.rebuild(dt=0.1)
     assert not ep._predicted_correction().any()
+
+
+MPI_SCRIPT = """
+import sys, json
+import numpy as np
+import mefx
+import dolfinx
+from mpi4py import MPI
+from mefx.geometry import Slab
+from mefx.monodomain import LinearSolver, Monodomain
+mesh = Slab.square(1.0, 12).create_mesh(MPI.COMM_WORLD)
+V = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
+Da, Db = np.array([[1e-3, 2e-4], [2e-4, 3e-3]]), np.array([[4e-3, -1e-4], [-1e-4, 1e-3]])
+a, b = Monodomain(V, Da, 0.1), Monodomain(V, Db, 0.1)
+bump = dolfinx.fem.Function(V)
+bump.interpolate(lambda x: np.exp(-10 * ((x[0] - 0.3) ** 2 + (x[1] - 0.6) ** 2)))
+fresh = dolfinx.fem.Function(V)
+Monodomain(V, 0.3 * Da + 0.7 * Db, 0.1, solver=LinearSolver(rtol=1e-13)).solve(bump, fresh)
+out = {{"fresh": fresh.x.array[:V.dofmap.index_map.size_local].tolist()}}
+for kind, pc in (("cg", "jacobi"), ("cg", "icc"), ("lu", "jacobi")):
+    mixed = Monodomain(V, Da, 0.1, solver=LinearSolver(kind, rtol=1e-13, preconditioner=pc))
+    mixed.solve(bump, dolfinx.fem.Function(V))
+    view = mixed.operator_view()
+    np.multiply(b.operator_values() - a.operator_values(), 0.7, out=view)
+    view += a.operator_values()
+    mixed.operator_changed()
+    u = dolfinx.fem.Function(V)
+    mixed.solve(bump, u)
+    out[kind + "-" + pc] = u.x.array[:V.dofmap.index_map.size_local].tolist()
+out["x"] = V.tabulate_dof_coordinates()[:V.dofmap.index_map.size_local, :2].tolist()
+with open(f"{{sys.argv[1]}}.{{MPI.COMM_WORLD.rank}}.json", "w") as fh:
+    json.dump(out, fh)
+"""
+
+
+@pytest.mark.mpi
+def test_operator_written_in_place_on_two_ranks():
+    """In parallel the operator's values are one buffer over the on- and off-process
+    blocks: an operator interpolated there solves as on one rank, with CG (Jacobi, block
+    Jacobi ICC) and with MUMPS, whose factorisation must be refreshed."""
+    import tempfile
+    from pathlib import Path
+
+    from scipy.spatial import cKDTree
+
+    from conftest import json_from_ranks
+
+    with tempfile.TemporaryDirectory() as tmp:
+        runs = json_from_ranks(Path(tmp), MPI_SCRIPT.format(), "in_place")
+    one = runs[1][0]
+    two = {k: np.concatenate([np.asarray(r[k]) for r in runs[2]]) for k in one}
+    dist, idx = cKDTree(two["x"]).query(np.asarray(one["x"]))
+    assert dist.max() < 1e-12
+    fresh = np.asarray(one["fresh"])
+    assert np.abs(fresh - two["fresh"][idx]).max() < 1e-10
+    for key in ("cg-jacobi", "cg-icc", "lu-jacobi"):
+        diff = np.abs(fresh - two[key][idx]).max()
+        print(f"{key}: max |assembled on 1 rank - written in place on 2| = {diff:.1e}")
+        assert diff < 1e-10, key
+        assert np.abs(fresh - np.asarray(one[key])).max() < 1e-10, key

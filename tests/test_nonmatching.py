@@ -100,3 +100,56 @@ def test_two_ranks_match_one_with_the_solid_on_its_own_mesh(tmp_path):
     for _, summary in runs.values():
         assert summary["scenario"]["mechanics"]["solid_coarsening"] == 2
     assert_final_fields_match(runs[1][0], runs[2][0])
+
+
+TRANSFER_SCRIPT = """
+import sys, json
+import numpy as np
+import mefx
+import dolfinx
+from mpi4py import MPI
+from mefx.transfer import MeshTransfer, evaluation_matrix_applies
+comm = MPI.COMM_WORLD
+tri = [dolfinx.mesh.create_rectangle(comm, [[0, 0], [1.5, 1.0]], [n, m]) for n, m in ((6, 4), (15, 10))]
+tet = [dolfinx.mesh.create_box(comm, [[0, 0, 0], [1.0, 0.5, 0.5]], [n, m, m]) for n, m in ((4, 2), (8, 4))]
+quad = [dolfinx.mesh.create_rectangle(comm, [[0, 0], [1.5, 1.0]], [n, m],
+                                      dolfinx.mesh.CellType.quadrilateral) for n, m in ((6, 4), (15, 10))]
+spaces = [("Lagrange", 1), ("Lagrange", 1, (2,)), ("DG", 0, (2, 2)), ("Lagrange", 2)]
+out = {{}}
+for name, (a, b) in (("2d", tri), ("3d", tet), ("quadrilateral", quad)):
+    for el in spaces:
+        for src_mesh, dst_mesh, way in ((a, b, "up"), (b, a, "down")):
+            V0, V1 = dolfinx.fem.functionspace(src_mesh, el), dolfinx.fem.functionspace(dst_mesh, el)
+            bs = V0.dofmap.index_map_bs
+            u = dolfinx.fem.Function(V0)
+            u.interpolate(lambda x: np.vstack([np.sin(1 + x[0] + k * x[1] - x[2] ** 2)
+                                               for k in range(bs)]))
+            ref, got = dolfinx.fem.Function(V1), dolfinx.fem.Function(V1)
+            imap = dst_mesh.topology.index_map(dst_mesh.topology.dim)
+            cells = np.arange(imap.size_local + imap.num_ghosts, dtype=np.int32)
+            ref.interpolate_nonmatching(u, cells, dolfinx.fem.create_interpolation_data(
+                V1, V0, cells, padding=1e-10))
+            ref.x.scatter_forward()
+            MeshTransfer()(got, u)
+            key = f"{{name}} {{el}} {{way}}"
+            out[key] = [float(np.abs(got.x.array - ref.x.array).max()),
+                        bool(evaluation_matrix_applies(V1, V0))]
+with open(f"{{sys.argv[1]}}.{{comm.rank}}.json", "w") as fh:
+    json.dump(out, fh)
+"""
+
+
+@pytest.mark.mpi
+def test_the_evaluation_matrix_gives_what_dolfinx_interpolation_gives(tmp_path):
+    """The transfer's sparse matrix M_ij = φ_j(x_i) against dolfinx's own non-matching
+    interpolation, coarse to fine and back, triangles and tetrahedra, scalar, vector and
+    tensor fields, P1 and P2 (dofs off the vertices), on one rank and on two (where points
+    cross ranks): equal to round-off. Quadrilaterals (not affine simplices) go through
+    dolfinx's own path."""
+    from conftest import json_from_ranks
+
+    for ranks, outs in json_from_ranks(tmp_path, TRANSFER_SCRIPT.format(), "transfer").items():
+        for out in outs:
+            for key, (err, by_matrix) in out.items():
+                assert err < 1e-12, (ranks, key, err)
+                assert by_matrix == (not key.startswith("quadrilateral")), key

@@ -429,18 +429,11 @@ class LoadPathFeedback(MechanicalFeedback):
     def _interpolate_operator(self, a: _Node, b: _Node, theta: float, monodomain) -> None:
         view = monodomain.operator_view()
         if theta == 0.0:
-            if view is None:
-                monodomain.set_operator_values(a.A)
-                return
             view[:] = a.A
         else:
             if self._difference is None or self._difference[0] is not a:
                 self._difference = (a, b.A - a.A)
-            dA = self._difference[1]
-            if view is None:
-                monodomain.set_operator_values(a.A + theta * dA)
-                return
-            np.multiply(dA, theta, out=view)
+            np.multiply(self._difference[1], theta, out=view)
             view += a.A
         monodomain.operator_changed()
 

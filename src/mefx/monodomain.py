@@ -87,19 +87,21 @@ class Monodomain:
         self.M.assemble()
         self.A = dolfinx.fem.petsc.assemble_matrix(self._a_form)
         self.A.assemble()
-        # The solver's operator. In serial it shares its values with a numpy array, so an
-        # operator interpolated between tabulated ones is written in place (15 µs) instead
-        # of through MatSetValuesCSR (~0.4 ms at 100²).
+        # The solver's operator shares its values with a numpy array, so an operator
+        # interpolated between tabulated ones is written in place (15 µs at 100² in
+        # serial) instead of through MatSetValuesCSR and an assembly (~0.4 ms serial, and
+        # an allocation and a communication in parallel). In parallel the array holds the
+        # on-process ("diagonal") block's values, then the off-process block's, in one buffer
+        # (MatCreateMPIAIJWithSplitArrays copies neither).
         ai, aj, av = self.A.getValuesCSR()
-        self._csr = (ai, aj)
         if comm.size == 1:
+            self._order = None
             self._values = av.copy()
-            self.operator = PETSc.Mat().createAIJWithArrays(self.A.getSizes(), (ai, aj, self._values),
-                                                           comm=comm)
-            self.operator.assemble()
+            csr = (ai, aj, self._values)
         else:
-            self._values = None
-            self.operator = self.A
+            csr = self._split_csr(ai, aj, av)
+        self.operator = PETSc.Mat().createAIJWithArrays(self.A.getSizes(), csr, comm=comm)
+        self.operator.assemble()
         self._b = dolfinx.fem.Function(V)
         # the CG start (see LinearSolver): the last three corrections u^{n+1} − rhs^n and how
         # many of them are known, an array so that a checkpoint stores it with the fields
@@ -134,6 +136,28 @@ class Monodomain:
         self.ksp.setFromOptions()
         self.iterations = 0
 
+    def _split_csr(self, ai, aj, av):
+        """The local rows' CSR (global columns) as diagonal and off-diagonal blocks over one
+        value buffer, and the order that takes ``getValuesCSR``'s values into it."""
+        c0, c1 = self.A.getOwnershipRangeColumn()
+        rows = np.repeat(np.arange(len(ai) - 1), np.diff(ai))
+        on = (aj >= c0) & (aj < c1)
+        self._order = np.concatenate([np.flatnonzero(on), np.flatnonzero(~on)])
+        self._values = av[self._order].copy()
+        nd = int(on.sum())
+
+        def offsets(mask):
+            counts = np.bincount(rows[mask], minlength=len(ai) - 1)
+            return np.concatenate([[0], np.cumsum(counts)]).astype(PETSc.IntType)
+
+        dj = (aj[on] - c0).astype(PETSc.IntType)
+        oj = aj[~on].astype(PETSc.IntType)          # PETSc compacts these in place
+        return ((offsets(on), dj, self._values[:nd]), (offsets(~on), oj, self._values[nd:]))
+
+    def _assembled_values(self) -> np.ndarray:
+        av = self.A.getValuesCSR()[2]
+        return av if self._order is None else av[self._order]
+
     def close(self) -> None:
         for obj in {id(o): o for o in (self.ksp, self.operator, self.A, self.M)}.values():
             obj.destroy()
@@ -151,33 +175,28 @@ class Monodomain:
         self.A.zeroEntries()
         dolfinx.fem.petsc.assemble_matrix(self.A, self._a_form)
         self.A.assemble()
-        if self._values is not None:
-            self._values[:] = self.A.getValuesCSR()[2]
+        self._values[:] = self._assembled_values()
         self.operator_changed()
 
     def operator_values(self) -> np.ndarray:
-        """A copy of the local CSR values of M + Δt K (for a caller that tabulates them)."""
-        return self._values.copy() if self._values is not None else self.A.getValuesCSR()[2].copy()
+        """A copy of the operator's local values of M + Δt K (for a caller that tabulates
+        them; in the order of :meth:`operator_view`)."""
+        return self._values.copy()
 
-    def operator_view(self) -> np.ndarray | None:
-        """The operator's values themselves (serial only; None in parallel): write them,
-        then call :meth:`operator_changed`."""
+    def operator_view(self) -> np.ndarray:
+        """The operator's values themselves: write them, then call :meth:`operator_changed`."""
         return self._values
 
     def operator_changed(self) -> None:
-        if self._values is not None:
-            self.operator.stateIncrease()
+        self.operator.stateIncrease()
+        if self._order is not None:         # block Jacobi's sub-solvers read the diagonal block
+            self.operator.getDiagonalBlock().stateIncrease()
         self.ksp.setOperators(self.operator)
 
     def set_operator_values(self, values: np.ndarray) -> None:
-        """Replace the operator's values (same sparsity as ``operator_values``): an operator
-        interpolated between tabulated ones, without assembly."""
-        if self._values is not None:
-            self._values[:] = values
-        else:
-            ai, aj = self._csr
-            self.A.setValuesCSR(ai, aj, values)
-            self.A.assemble()
+        """Replace the operator's values (same sparsity and order as ``operator_values``):
+        an operator interpolated between tabulated ones, without assembly."""
+        self._values[:] = values
         self.operator_changed()
 
     def solve(self, rhs: dolfinx.fem.Function, u: dolfinx.fem.Function,
