@@ -135,10 +135,22 @@ def cv(n: Annotated[int, typer.Option(help="squares per side")] = 100,
        duration: Annotated[Optional[float], typer.Option(help="ms (default 60 ms per cm)")] = None,
        solid_coarsening: Annotated[int, typer.Option(
            help="the solid on n/k squares per side (non-matching meshes)")] = 1,
+       dim: Annotated[int, typer.Option(help="2: the slab; 3: the slab extruded to nz cubes "
+                                             "of side h in z, tetrahedra")] = 2,
+       nz: Annotated[int, typer.Option(help="with --dim 3: cells through the thickness")] = 1,
+       z_faces: Annotated[str, typer.Option(
+           help="with --dim 3: plane (u_z = 0 on both z faces) | free")] = "plane",
        as_json: Annotated[bool, typer.Option("--json")] = False):
     """Planar conduction velocity (S1 from the left edge), unloaded or under a static
     loading with SAD and SAC: deformed-frame (physical) and reference-frame CV."""
-    data = {"name": "planar-cv", "mesh": {"length": length, "n": n},
+    if dim not in (2, 3):
+        _fail(f"--dim must be 2 or 3, got {dim}")
+    if nz < 1:
+        _fail(f"--nz must be >= 1, got {nz}")
+    h = length / n
+    mesh = ({"length": length, "n": n} if dim == 2 else
+            {"kind": "box", "size": [length, length, nz * h], "h": h})
+    data = {"name": "planar-cv", "mesh": mesh,
             "time": {"dt": dt, "duration": duration or 60.0 * length},
             "ionic": {"preset": preset},
             "monodomain": {"mass": mass, "solver": solver, "rtol": rtol},
@@ -146,6 +158,8 @@ def cv(n: Annotated[int, typer.Option(help="squares per side")] = 100,
             "output": {"fields": False}}
     if loading != "none":
         data["mechanics"] = {"loading": loading, "trace": trace, "solid_coarsening": solid_coarsening}
+        if dim == 3:
+            data["mechanics"]["z_faces"] = z_faces
     mef = {"case": case, "d1": d1, "d2": d2, "d2_rule": d2_rule, "gs": gs, "pullback": pullback,
            "on_indefinite": "record" if record_indefinite else "error"}
     data["mef"] = {k: v for k, v in mef.items() if v is not None}
@@ -154,7 +168,7 @@ def cv(n: Annotated[int, typer.Option(help="squares per side")] = 100,
     except scn.ScenarioError as e:
         _fail(str(e).replace("mesh.", "--").replace("time.", "--").replace("monodomain.", "--")
               .replace("ionic.", "--").replace("mef.", "--").replace("mechanics.", "--")
-              .replace("solid_coarsening", "solid-coarsening"))
+              .replace("solid_coarsening", "solid-coarsening").replace("z_faces", "z-faces"))
     from mefx import runner
 
     result = runner.run(sc, None, show_progress=not as_json, stop_when_cv_measured=True)
@@ -167,7 +181,8 @@ def cv(n: Annotated[int, typer.Option(help="squares per side")] = 100,
             "loading": loading, "mef": sc.mef.values() | {"d2": sc.mef.sad(sc.diffusion.d0).d2,
                                                           "pullback": pullback},
             "mechanics": result.get("mechanics"), "n": n, "h_cm": result["h_cm"], "dt_ms": dt,
-            "length_cm": length, "solid_coarsening": solid_coarsening, "mass": mass, "solver": solver, "rtol": rtol, "preset": preset,
+            "length_cm": length, "dim": dim, "nz": nz if dim == 3 else None,
+            "solid_coarsening": solid_coarsening, "mass": mass, "solver": solver, "rtol": rtol, "preset": preset,
             "fit": result.get("planar_cv"), "steps": result["steps"], "wall_s": result["wall_s"],
             "ms_per_step": result["ms_per_step"], "ranks": result["ranks"]}
     if as_json:

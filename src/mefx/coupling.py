@@ -24,7 +24,7 @@ import dolfinx
 
 from mefx.diffusion import IndefiniteDiffusion
 from mefx.feedback import MechanicsSetup, make_feedback
-from mefx.geometry import Slab
+from mefx.geometry import Block, Slab
 from mefx.io.gather import P1Gatherer
 from mefx.ionic import FentonKarma
 from mefx.ionic_current import CURRENTS, QuadratureCurrent
@@ -72,10 +72,11 @@ class Simulation:
         self.comm = comm
         self.timings = Timings()
         geometry = setup.geometry
-        if setup.mechanics is not None and not (isinstance(geometry, Slab)
-                                                and geometry.cell == "triangle"):
-            raise ValueError("the solid runs on the 2D slab of triangles only (so far): a "
-                             f"{type(geometry).__name__} takes no [mechanics]")
+        if setup.mechanics is not None and not (isinstance(geometry, (Slab, Block)) and
+                                                geometry.cell in ("triangle", "tetrahedron")):
+            raise ValueError("the solid runs on a slab of triangles or a block of tetrahedra "
+                             f"only (so far): a {type(geometry).__name__} of "
+                             f"{getattr(geometry, 'cell', 'cells')} takes no [mechanics]")
         self.domain = geometry.domain(comm)
         self.mesh = self.domain.mesh
         self.V = dolfinx.fem.functionspace(self.mesh, ("Lagrange", 1))
@@ -163,8 +164,9 @@ class Simulation:
         g = self.gatherer
         if self.feedback is None:
             return g.coords
-        disp = self.feedback.displacement().x.array.reshape(-1, 2)
-        parts = [g.gather(np.ascontiguousarray(disp[:, k])) for k in range(2)]
+        d = self.mesh.geometry.dim
+        disp = self.feedback.displacement().x.array.reshape(-1, d)
+        parts = [g.gather(np.ascontiguousarray(disp[:, k])) for k in range(d)]
         return None if not g.is_root else g.coords + np.column_stack(parts)
 
     def step(self) -> None:

@@ -65,13 +65,16 @@ class StressAssistedDiffusion:
         return self.d0 * Cinv + (self.d1 / J) * S + (self.d2 / J ** 2) * S * S
 
     def spatial_array(self, sigma: np.ndarray) -> np.ndarray:
-        """d for an array of 2 × 2 stresses (..., 2, 2)."""
+        """d for an array of stresses (..., d, d)."""
         I = np.eye(sigma.shape[-1])
         return self.d0 * I + self.d1 * sigma + self.d2 * sigma @ sigma
 
 
 def symmetric_eigenvalues(T: np.ndarray) -> np.ndarray:
-    """Eigenvalues (ascending) of the symmetric parts of an array of 2 × 2 tensors."""
+    """Eigenvalues (ascending) of the symmetric parts of an array of 2 × 2 (closed form)
+    or 3 × 3 tensors."""
+    if T.shape[-1] != 2:
+        return np.linalg.eigvalsh(0.5 * (T + np.swapaxes(T, -1, -2)))
     a, d = T[..., 0, 0], T[..., 1, 1]
     b = 0.5 * (T[..., 0, 1] + T[..., 1, 0])
     mean, radius = 0.5 * (a + d), np.hypot(0.5 * (a - d), b)
@@ -84,7 +87,7 @@ class Definiteness:
     is indefinite."""
 
     min_eigenvalue: float
-    location: tuple[float, float]
+    location: tuple[float, ...]
     indefinite_fraction: float
 
     @property
@@ -92,9 +95,9 @@ class Definiteness:
         return self.min_eigenvalue > 0
 
     def describe(self, what: str = "D") -> str:
-        x, y = self.location
+        where = ", ".join(f"{c:.4g}" for c in self.location)
         return (f"{what} is not positive definite: smallest eigenvalue "
-                f"{self.min_eigenvalue:.4g} at ({x:.4g}, {y:.4g}) cm (reference), "
+                f"{self.min_eigenvalue:.4g} at ({where}) cm (reference), "
                 f"{100 * self.indefinite_fraction:.3g} % of the slab indefinite")
 
 
@@ -110,7 +113,7 @@ def check_positive_definite(T: np.ndarray, midpoints: np.ndarray, areas: np.ndar
     lam = symmetric_eigenvalues(T)[..., 0] if len(T) else np.empty(0)
     i = int(np.argmin(lam)) if len(lam) else -1
     local = (float(lam[i]) if i >= 0 else np.inf,
-             tuple(map(float, midpoints[i, :2])) if i >= 0 else (np.nan, np.nan))
+             tuple(map(float, midpoints[i])) if i >= 0 else (np.nan,) * midpoints.shape[-1])
     bad, total = float(areas[lam <= 0].sum()), float(areas.sum())
     if comm is not None and comm.size > 1:
         candidates = comm.allgather(local)

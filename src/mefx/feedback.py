@@ -33,7 +33,7 @@ import dolfinx
 
 from mefx.diffusion import (IndefiniteDiffusion, StressAssistedDiffusion, check_positive_definite,
                             symmetric_eigenvalues)
-from mefx.geometry import Slab
+from mefx.geometry import Block, Slab
 from mefx.kinematics import MechanicalFields, cell_geometry
 from mefx.projection import LumpedProjection
 from mefx.transfer import MeshTransfer
@@ -80,7 +80,9 @@ class MechanicsSetup:
     (default) takes ``load-path`` where it is valid, else ``literal``. ``load_path``: how
     finely the load-path table is refined (when it cannot be, the run falls back to
     ``literal`` and says so). ``solid_coarsening`` k: the solid on the slab with k times
-    fewer squares per side than the EP's (k divides both counts; 1: the same mesh)."""
+    fewer squares per side than the EP's (k divides both counts; 1: the same mesh).
+    ``z_faces`` (a 3D slab): ``plane``, u_z = 0 on both z faces (the 2D plane-strain slab
+    extruded), or ``free``."""
 
     loading: Loading
     material: MooneyRivlin = MooneyRivlin()
@@ -92,6 +94,7 @@ class MechanicsSetup:
     scheme: str = "auto"
     load_path: LoadPathSettings = LoadPathSettings()
     solid_coarsening: int = 1
+    z_faces: str = "plane"
 
     def __post_init__(self):
         if not (isinstance(self.solid_coarsening, int) and self.solid_coarsening >= 1):
@@ -134,10 +137,11 @@ class MechanicalFeedback:
     """Steps 2–3: the solid at t^{n+1} with T_a^{n+1}, then D (cell averages, a DG0 tensor
     the monodomain assembles) and λ (nodal) from it."""
 
-    def __init__(self, setup: MechanicsSetup, slab: Slab, V: dolfinx.fem.FunctionSpace,
+    def __init__(self, setup: MechanicsSetup, slab: Slab | Block, V: dolfinx.fem.FunctionSpace,
                  timings: Timings):
         self.setup, self.timings = setup, timings
         ep_mesh = V.mesh
+        self.gdim = d = ep_mesh.geometry.dim
         k = setup.solid_coarsening
         self.matching = k == 1
         if self.matching:
@@ -148,14 +152,15 @@ class MechanicalFeedback:
                                  f"{slab.ny} squares")
             mesh = replace(slab, nx=slab.nx // k, ny=slab.ny // k).create_mesh(ep_mesh.comm)
             V1 = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
-        self.mech = Mechanics(mesh, (slab.lx, slab.ly), setup.material, setup.loading,
-                              setup.newton, V1=V1)
+        size = (slab.lx, slab.ly) if d == 2 else (slab.lx, slab.ly, slab.lz)
+        self.mech = Mechanics(mesh, size, setup.material, setup.loading, setup.newton, V1=V1,
+                              z_faces=setup.z_faces)
         self.fields = MechanicalFields(self.mech, V1)
         self.transfer = MeshTransfer()
-        T = dolfinx.fem.functionspace(ep_mesh, ("DG", 0, (2, 2)))
+        T = dolfinx.fem.functionspace(ep_mesh, ("DG", 0, (d, d)))
         self.D = dolfinx.fem.Function(T, name="D")
         self._dg_dofs = T.dofmap.list[:, 0]
-        self.D.x.array.reshape(-1, 4)[:] = setup.sad.d0 * np.array([1.0, 0.0, 0.0, 1.0])
+        self.D.x.array.reshape(-1, d * d)[:] = setup.sad.d0 * np.eye(d).reshape(-1)
         self._ep_cells = cell_geometry(ep_mesh)
         self.lam = dolfinx.fem.Function(V, name="lambda")
         self.lam.x.array[:] = 1.0
@@ -165,10 +170,15 @@ class MechanicalFeedback:
             self._ep_project = self.fields.project
         else:
             self.Ta = dolfinx.fem.Function(V, name="T_a")
-            Ts = dolfinx.fem.functionspace(mesh, ("DG", 0, (2, 2)))
-            self._D_solid = dolfinx.fem.Function(Ts)
-            self._solid_dg_dofs = Ts.dofmap.list[:, 0]
-            self._D_ep = dolfinx.fem.Function(T)
+            # D crosses as a continuous P1 field (lumped projection on the solid, evaluated
+            # at the EP's vertices, averaged per EP cell): a DG0 field evaluated at the EP's
+            # cell midpoints would be ambiguous where a midpoint lies on a face of the solid's
+            # mesh (3D slabs), and the cell chosen there depends on the partition.
+            self._D_solid = dolfinx.fem.Function(
+                dolfinx.fem.functionspace(mesh, ("Lagrange", 1, (d, d))))
+            self._D_project = LumpedProjection(self._D_solid.function_space)
+            self._D_ep = dolfinx.fem.Function(dolfinx.fem.functionspace(ep_mesh, ("Lagrange", 1, (d, d))))
+            self._ep_vertices = self._D_ep.function_space.dofmap.list
             self._solid_p1 = dolfinx.fem.Function(V1)
             self.ep_displacement = dolfinx.fem.Function(
                 dolfinx.fem.functionspace(ep_mesh, ("Lagrange", 1, (ep_mesh.geometry.dim,))),
@@ -185,13 +195,14 @@ class MechanicalFeedback:
 
     # -- between the solid's mesh and the EP's -----------------------------------------
     def _diffusion_cells(self) -> np.ndarray:
-        """D of the solid's state on the EP's cells (local incl. ghosts, 2, 2)."""
-        cells = self.fields.diffusion_cells(self.setup.sad)
+        """D of the solid's state on the EP's cells (local incl. ghosts, d, d)."""
+        sad = self.setup.sad
         if self.matching:
-            return cells
-        self._D_solid.x.array.reshape(-1, 4)[self._solid_dg_dofs] = cells.reshape(-1, 4)
-        self.transfer(self._D_ep, self._D_solid)
-        return self._D_ep.x.array.reshape(-1, 4)[self._dg_dofs].reshape(-1, 2, 2).copy()
+            return self.fields.diffusion_cells(sad)
+        d = self.gdim
+        self._D_project(f"D-{sad}", sad.reference(self.mech.F, self.mech.S), self._D_solid)
+        nodal = self.transfer(self._D_ep, self._D_solid).x.array.reshape(-1, d * d)
+        return nodal[self._ep_vertices].mean(axis=1).reshape(-1, d, d)
 
     def _stretch(self, out: dolfinx.fem.Function) -> dolfinx.fem.Function:
         """λ of the solid's state at the EP's nodes."""
@@ -227,8 +238,8 @@ class MechanicalFeedback:
         else:
             self._solid_p1.interpolate(self.mech.state.sub(1))
             self.transfer(f["p"], self._solid_p1)
-        eig = symmetric_eigenvalues(self.D.x.array.reshape(-1, 2, 2))
-        for k, name in enumerate(("D_min_eigenvalue", "D_max_eigenvalue")):
+        eig = symmetric_eigenvalues(self.D.x.array.reshape(-1, self.gdim, self.gdim))
+        for k, name in zip((0, -1), ("D_min_eigenvalue", "D_max_eigenvalue")):
             self._eig.x.array[:] = eig[:, k]
             self._ep_project(name, self._eig, f[name])
         self.displacement()
@@ -259,7 +270,7 @@ class MechanicalFeedback:
         self.definiteness = self._check(cells)
         if not self.definiteness.ok:
             raise IndefiniteDiffusion(self.definiteness, t)
-        self.D.x.array.reshape(-1, 4)[self._dg_dofs] = cells.reshape(-1, 4)
+        self.D.x.array.reshape(-1, self.gdim ** 2)[self._dg_dofs] = cells.reshape(-1, self.gdim ** 2)
 
     def prepare_output(self) -> None:
         """Make ``mech.state`` the state of the current step (it already is)."""
@@ -291,7 +302,7 @@ class _Node:
 class LoadPathFeedback(MechanicalFeedback):
     scheme = "load-path"
 
-    def __init__(self, setup: MechanicsSetup, slab: Slab, V, timings: Timings):
+    def __init__(self, setup: MechanicsSetup, slab: Slab | Block, V, timings: Timings):
         super().__init__(setup, slab, V, timings)
         self.settings = setup.load_path
         self._nodes: list[_Node] = []
@@ -319,7 +330,7 @@ class LoadPathFeedback(MechanicalFeedback):
         self.newton_iterations += report.iterations
         cells = self._diffusion_cells()
         pd = self._check(cells)
-        self.D.x.array.reshape(-1, 4)[self._dg_dofs] = cells.reshape(-1, 4)
+        self.D.x.array.reshape(-1, self.gdim ** 2)[self._dg_dofs] = cells.reshape(-1, self.gdim ** 2)
         monodomain.rebuild()
         lam = self._stretch(self.lam).x.array.copy()
         return _Node(s, mech.state.x.array.copy(), lam, cells, monodomain.operator_values(), pd.ok)
@@ -452,7 +463,7 @@ class LoadPathFeedback(MechanicalFeedback):
         mech.state.x.array[self._p_dofs] += self._p_extra.x.array
         mech.state.x.scatter_forward()
         D = a.D + theta * (b.D - a.D)
-        self.D.x.array.reshape(-1, 4)[self._dg_dofs] = D.reshape(-1, 4)
+        self.D.x.array.reshape(-1, self.gdim ** 2)[self._dg_dofs] = D.reshape(-1, self.gdim ** 2)
 
     def summary(self) -> dict:
         out = super().summary()
@@ -468,7 +479,7 @@ class _ToleranceNotMet(RuntimeError):
 
 
 
-def make_feedback(setup: MechanicsSetup, slab: Slab, V, timings: Timings) -> MechanicalFeedback:
+def make_feedback(setup: MechanicsSetup, slab: Slab | Block, V, timings: Timings) -> MechanicalFeedback:
     if setup.effective_scheme == "load-path":
         return LoadPathFeedback(setup, slab, V, timings)
     return MechanicalFeedback(setup, slab, V, timings)

@@ -24,13 +24,14 @@ OUTPUT_NAMES = ("lambda", "J", "sigma_xx", "sigma_xy", "sigma_yy", "d_min_eigenv
 
 
 def cell_geometry(mesh: dolfinx.mesh.Mesh) -> tuple[np.ndarray, np.ndarray, int]:
-    """Midpoints (local cells incl. ghosts, 2) and areas of a mesh of triangles, and the
-    number of owned cells."""
+    """Midpoints (local cells incl. ghosts, gdim) and areas (triangles) or volumes
+    (tetrahedra) of a simplex mesh, and the number of owned cells."""
     g = mesh.geometry
-    nodes = g.x[g.dofmaps[0]][:, :, :2]
-    e1, e2 = nodes[:, 1] - nodes[:, 0], nodes[:, 2] - nodes[:, 0]
-    areas = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
-    return nodes.mean(axis=1), areas, mesh.topology.index_map(mesh.topology.dim).size_local
+    d = mesh.topology.dim
+    nodes = g.x[g.dofmaps[0]][:, :, :d]
+    edges = nodes[:, 1:] - nodes[:, :1]
+    sizes = np.abs(np.linalg.det(edges)) / (2.0 if d == 2 else 6.0)
+    return nodes.mean(axis=1), sizes, mesh.topology.index_map(d).size_local
 
 
 class MechanicalFields:
@@ -41,7 +42,7 @@ class MechanicalFields:
         self.cell_average = CellAverage(mesh)
         self.project = LumpedProjection(self.V1)
         self.midpoints, self.areas, self.n_owned_cells = cell_geometry(mesh)
-        lx, ly = mech.size
+        lx, ly = mech.size[:2]
         m = self.midpoints
         self.interior = ((m[:, 0] > 0.1 * lx) & (m[:, 0] < 0.9 * lx)
                          & (m[:, 1] > 0.1 * ly) & (m[:, 1] < 0.9 * ly))
@@ -91,7 +92,7 @@ class MechanicalFields:
             local = op(a) if len(a) else (np.inf if op is np.min else -np.inf)
             return comm.allreduce(float(local), op=MPI_OPS[op])
 
-        disp = self.mech.state.sub(0).collapse().x.array.reshape(-1, 2)
+        disp = self.mech.state.sub(0).collapse().x.array.reshape(-1, self.mech.mesh.geometry.dim)
         return {"J_min": reduce(values[:, 0], np.min), "J_max": reduce(values[:, 0], np.max),
                 "lambda_max": reduce(values[:, 1], np.max),
                 "lambda_min": reduce(values[:, 1], np.min),

@@ -1,6 +1,7 @@
-"""Quasi-static incompressible Mooney–Rivlin solid on Taylor–Hood elements (SPEC §4).
+"""Quasi-static incompressible Mooney–Rivlin solid on Taylor–Hood elements (SPEC §4), on
+the slab (2D, plane strain) or a 3D slab (0, lx) × (0, ly) × (0, lz).
 
-Reference configuration, displacement φ ∈ P2², pressure p ∈ P1:
+Reference configuration, displacement φ ∈ P2^d, pressure p ∈ P1:
 
     ∫ F S : ∇ψ dX = ∫_{Γ_N} t0 · ψ dS   ∀ψ,      ∫ q (J − 1) dX = 0   ∀q
 
@@ -36,11 +37,12 @@ class MooneyRivlin:
 
     .. math:: S = 2 (c_1 + c_2 I_1) I - 2 c_2 C - p J C^{-1} + S_a
 
-    I1 = tr C + 1 for ``plane-strain`` (the 3×3 C with C33 = 1; default, the only reading
-    that agrees with the paper's σ = 2c1 B − 2c2 B⁻¹ − pI), I1 = tr C for ``2d`` (then the
-    c2 term is hydrostatic). The active part S_a is T_a J C⁻¹ (``J-Cinv``, default: a Cauchy
-    T_a I exactly), T_a C⁻¹ (``Cinv``, the paper's literal Step 2) or T_a a0 ⊗ a0
-    (``fibre``, a0 = (1, 0)).
+    In 2D, I1 = tr C + 1 for ``plane-strain`` (the 3×3 C with C33 = 1; default, the only
+    reading that agrees with the paper's σ = 2c1 B − 2c2 B⁻¹ − pI), I1 = tr C for ``2d``
+    (then the c2 term is hydrostatic). In 3D, I1 = tr C of the full C (``trace`` does not
+    apply: with u_z = 0 on the z faces it is the plane-strain reading). The active part S_a
+    is T_a J C⁻¹ (``J-Cinv``, default: a Cauchy T_a I exactly), T_a C⁻¹ (``Cinv``, the
+    paper's literal Step 2) or T_a a0 ⊗ a0 (``fibre``, a0 = e1, the slab's fibre axis).
     """
 
     c1: float = 6.0
@@ -55,7 +57,8 @@ class MooneyRivlin:
             raise ValueError(f"active term must be one of {ACTIVE_TERMS}, got {self.active!r}")
 
     def first_invariant(self, C):
-        return ufl.tr(C) + (1.0 if self.trace == "plane-strain" else 0.0)
+        plane = self.trace == "plane-strain" and ufl.shape(C)[0] == 2
+        return ufl.tr(C) + (1.0 if plane else 0.0)
 
     def pk2(self, F, p, Ta):
         d = F.ufl_shape[0]
@@ -79,11 +82,14 @@ class MechanicsDiverged(RuntimeError):
 
 
 EDGE_MARKERS = {"left": 1, "right": 2, "bottom": 3, "top": 4}
+Z_FACE_MARKERS = {"back": 5, "front": 6}            # z = 0 and z = lz of a 3D slab
+Z_FACES = ("plane", "free")
 
 
 def _edge_predicate(edge: str, size):
     axis, value = {"left": (0, 0.0), "right": (0, size[0]),
-                   "bottom": (1, 0.0), "top": (1, size[1])}[edge]
+                   "bottom": (1, 0.0), "top": (1, size[1]),
+                   "back": (2, 0.0), "front": (2, size[-1])}[edge]
     return lambda x: np.isclose(x[axis], value)
 
 
@@ -130,14 +136,22 @@ class Mechanics:
     """Owns the Taylor–Hood state (φ, p), the active tension T_a (P1), the loading's
     boundary data (held in Constants, so a time law changes them without rebuilding
     anything) and the Newton solver with its Jacobian and factorisation.
+
+    ``size``: (lx, ly) of the slab, or (lx, ly, lz) of a 3D slab, whose x and y faces carry
+    the loading's edges (left, right, bottom, top) and whose z faces (back, front) are
+    ``z_faces`` = ``plane`` (u_z = 0 on both: the plane-strain slab extruded) or ``free``.
     """
 
-    def __init__(self, mesh: dolfinx.mesh.Mesh, size: tuple[float, float],
+    def __init__(self, mesh: dolfinx.mesh.Mesh, size: tuple[float, ...],
                  material: MooneyRivlin = MooneyRivlin(), loading: Loading = PRESETS["cv-static"],
                  newton: NewtonSettings = NewtonSettings(),
-                 V1: dolfinx.fem.FunctionSpace | None = None):
+                 V1: dolfinx.fem.FunctionSpace | None = None, z_faces: str = "plane"):
         self.mesh, self.material, self.loading, self.newton = mesh, material, loading, newton
         self.size = tuple(size)
+        if len(self.size) != mesh.geometry.dim:
+            raise ValueError(f"size {self.size} does not match a {mesh.geometry.dim}D mesh")
+        if z_faces not in Z_FACES:
+            raise ValueError(f"z_faces must be one of {Z_FACES}, got {z_faces!r}")
         self.timings = Timings()
         gdim, tdim = mesh.geometry.dim, mesh.topology.dim
         P2 = basix.ufl.element("Lagrange", mesh.basix_cell(), 2, shape=(gdim,))
@@ -156,11 +170,12 @@ class Mechanics:
         fdim = tdim - 1
         mesh.topology.create_connectivity(fdim, tdim)
         facets, markers = [], []
-        for edge, marker in EDGE_MARKERS.items():
+        markers_of = EDGE_MARKERS | (Z_FACE_MARKERS if gdim == 3 else {})
+        for edge, marker in markers_of.items():
             f = dolfinx.mesh.locate_entities_boundary(mesh, fdim, _edge_predicate(edge, self.size))
             facets.append(f)
             markers.append(np.full(len(f), marker, dtype=np.int32))
-        self._edge_facets = dict(zip(EDGE_MARKERS, facets))
+        self._edge_facets = dict(zip(markers_of, facets))
         order = np.argsort(np.concatenate(facets), kind="stable")
         tags = dolfinx.mesh.meshtags(mesh, fdim, np.concatenate(facets)[order],
                                      np.concatenate(markers)[order])
@@ -181,6 +196,12 @@ class Mechanics:
             value = self._displacement[(edge, comp)] = dolfinx.fem.Constant(
                 mesh, PETSc.ScalarType(0.0))
             bcs.append(dolfinx.fem.dirichletbc(value, dofs, sub))
+        if gdim == 3 and z_faces == "plane":
+            sub = self.W.sub(0).sub(2)
+            for face in Z_FACE_MARKERS:
+                dofs = dolfinx.fem.locate_dofs_topological(sub, fdim, self._edge_facets[face])
+                zero = dolfinx.fem.Constant(mesh, PETSc.ScalarType(0.0))
+                bcs.append(dolfinx.fem.dirichletbc(zero, dofs, sub))
         self.bcs = bcs
 
         options = {"snes_type": "newtonls", "snes_linesearch_type": "basic",
@@ -378,6 +399,7 @@ class Mechanics:
 
     @property
     def fibre_stretch(self):
+        """λ = |F f0| with the slab's fibre axis f0 = e1, i.e. √C11."""
         return ufl.sqrt(self.C[0, 0])
 
     def cauchy_at(self, point) -> np.ndarray:

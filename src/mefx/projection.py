@@ -22,7 +22,7 @@ import dolfinx.fem.petsc
 class CellAverage:
     def __init__(self, mesh: dolfinx.mesh.Mesh, degree: int = 2):
         self.mesh = mesh
-        points, weights = basix.make_quadrature(basix.CellType.triangle, degree)
+        points, weights = basix.make_quadrature(mesh.basix_cell(), degree)
         self.points, self.weights = points, weights / weights.sum()
         tdim = mesh.topology.dim
         imap = mesh.topology.index_map(tdim)
@@ -40,21 +40,25 @@ class CellAverage:
 
 
 class LumpedProjection:
+    """Onto a P1 space, scalar or with components (each component projected alike)."""
+
     def __init__(self, V: dolfinx.fem.FunctionSpace, quadrature_degree: int = 2):
         self.V = V
         self._dx = ufl.dx(metadata={"quadrature_degree": quadrature_degree})
         phi = ufl.TestFunction(V)
-        lumped = dolfinx.fem.petsc.assemble_vector(dolfinx.fem.form(phi * ufl.dx))
+        shape = V.value_shape
+        ones = ufl.as_tensor(np.ones(shape).tolist()) if shape else 1.0
+        lumped = dolfinx.fem.petsc.assemble_vector(dolfinx.fem.form(ufl.inner(ones, phi) * ufl.dx))
         lumped.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         self._inv_mass = 1.0 / lumped.array_r.copy()
         lumped.destroy()
         self._forms: dict[str, tuple] = {}
 
     def __call__(self, name: str, expr, out: dolfinx.fem.Function) -> dolfinx.fem.Function:
-        """Project the scalar ``expr`` into ``out`` (a function on V), ghosts updated."""
+        """Project ``expr`` (of V's value shape) into ``out`` (a function on V), ghosts updated."""
         entry = self._forms.get(name)
         if entry is None:
-            form = dolfinx.fem.form(expr * ufl.TestFunction(self.V) * self._dx)
+            form = dolfinx.fem.form(ufl.inner(expr, ufl.TestFunction(self.V)) * self._dx)
             entry = self._forms[name] = (form, dolfinx.fem.petsc.create_vector(self.V))
         form, b = entry
         with b.localForm() as local:

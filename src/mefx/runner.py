@@ -18,7 +18,7 @@ from mefx.analysis.filaments import ScrollFilaments
 from mefx.analysis.wavelength import WavelengthAt
 from mefx.coupling import ElectroSetup, MechanicsSetup, Simulation
 from mefx.feedback import LoadPathSettings
-from mefx.geometry import Slab
+from mefx.geometry import Block, Slab
 from mefx.io import checkpoint, figures
 from mefx.io.fields import FieldWriter
 from mefx.progress import progress_bar
@@ -32,7 +32,8 @@ def mechanics_setup(sc: Scenario) -> MechanicsSetup | None:
         return None
     return MechanicsSetup(m.build_loading(), m.material(), m.newton(), sc.mef.sad(sc.diffusion.d0),
                           sc.mef.sac(), sc.mef.active_tension(), sc.mef.on_indefinite, m.scheme,
-                          LoadPathSettings(**m.load_path.model_dump()), m.solid_coarsening)
+                          LoadPathSettings(**m.load_path.model_dump()), m.solid_coarsening,
+                          m.z_faces)
 
 
 def electro_setup(sc: Scenario) -> ElectroSetup:
@@ -47,11 +48,12 @@ def has_planar_s1(sc: Scenario) -> bool:
 
 
 def local_displacement(sim) -> np.ndarray:
-    """The displacement φ at this rank's P1 nodes, (n_local, 2); zero without a solid."""
+    """The displacement φ at this rank's P1 nodes, (n_local, gdim); zero without a solid."""
     fb = sim.feedback
+    d = sim.mesh.geometry.dim
     if fb is None:
-        return np.zeros((len(sim.u.x.array), 2))
-    return fb.displacement().x.array.reshape(-1, 2)
+        return np.zeros((len(sim.u.x.array), d))
+    return fb.displacement().x.array.reshape(-1, d)
 
 
 def analysis_observers(sc: Scenario) -> list:
@@ -122,7 +124,7 @@ def _run(sim: Simulation, sc: Scenario, out: Path | None, setup_s: float, show_p
             raise checkpoint.CannotResume(f"{start_from}: no complete checkpoint to start from")
         checkpoint.restore(sim, start_from, meta["fingerprint"])
     geometry = sim.setup.geometry
-    slab = geometry if isinstance(geometry, Slab) else None
+    slab = geometry if isinstance(geometry, (Slab, Block)) else None     # CV on (3D) slabs
     lo, hi = sim.domain.bounds()
     # one activation map per wave: crossings from a stimulus' start to the next one's
     starts = sorted({s.start for s in sim.setup.stimuli}) or [0.0]

@@ -12,6 +12,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
+import numpy as np
 from pydantic import (BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError,
                       field_validator, model_validator)
 
@@ -200,18 +201,21 @@ class DiffusionConfig(_Section):
 
     d0: PositiveFloat = 1e-3
     """Isotropic diffusivity D0, cm²/ms (paper: 1e-3)."""
-    tensor: tuple[tuple[float, float], tuple[float, float]] | None = None
-    """A constant symmetric positive-definite 2×2 diffusion tensor, cm²/ms (replaces d0)."""
+    tensor: (tuple[tuple[float, float], tuple[float, float]]
+             | tuple[tuple[float, float, float], tuple[float, float, float],
+                     tuple[float, float, float]] | None) = None
+    """A constant symmetric positive-definite diffusion tensor, 2×2 (the slab) or 3×3 (a 3D
+    mesh), cm²/ms (replaces d0)."""
 
     @field_validator("tensor")
     @classmethod
     def _spd(cls, t):
         if t is None:
             return t
-        (a, b), (c, d) = t
-        if abs(b - c) > 1e-14 * max(abs(b), abs(c), 1e-300):
+        T = np.asarray(t, dtype=float)
+        if np.abs(T - T.T).max() > 1e-14 * max(np.abs(T).max(), 1e-300):
             raise ValueError("must be symmetric")
-        if not (a > 0 and a * d - b * c > 0):
+        if not np.linalg.eigvalsh(T).min() > 0:
             raise ValueError("must be positive definite")
         return t
 
@@ -644,6 +648,9 @@ class MechanicsConfig(_Section):
     solid_coarsening: int = Field(1, ge=1)
     """The solid on the slab with k times fewer squares per side than the EP's (k divides
     them; D, λ and T_a cross by non-matching interpolation). 1: the EP's mesh."""
+    z_faces: Literal["plane", "free"] = "plane"
+    """A box mesh (3D slab): ``plane`` holds u_z = 0 on both z faces (the 2D plane-strain
+    slab extruded), ``free`` leaves them traction-free."""
 
     @field_validator("loading")
     @classmethod
@@ -789,23 +796,37 @@ class Scenario(_Section):
 
     @model_validator(mode="after")
     def _slab_stimuli(self):
+        """Strips and quadrants are drawn on the slab, or on a box through all of z (the
+        paper's protocol on a 3D slab); the solid runs on either, of simplices."""
         if self.mesh.kind == "slab":
             return self
         for k, s in enumerate(self.stimulus):
-            if isinstance(s, (StripStimulus, QuadrantStimulus)) or (
+            if (self.mesh.kind != "box" and isinstance(s, (StripStimulus, QuadrantStimulus))) or (
                     isinstance(s, DiscStimulus) and s.centre is None):
                 raise ValueError(f"stimulus[{k}]: a {s.region} is drawn on the slab; on a "
                                  f"{self.mesh.kind} mesh use box, ball or tagged")
-        if self.mechanics is not None:
-            raise ValueError(f"[mechanics] runs on the slab only (so far), not on a "
-                             f"{self.mesh.kind} mesh")
+        if self.mechanics is not None and not (self.mesh.kind == "box"
+                                               and self.mesh.cell == "tetrahedron"):
+            raise ValueError(f"[mechanics] runs on the slab or a box of tetrahedra (so far), "
+                             f"not on a {self.mesh.kind} mesh"
+                             + (f" of {self.mesh.cell}" if self.mesh.kind == "box" else ""))
+        return self
+
+    @model_validator(mode="after")
+    def _tensor_fits_the_mesh(self):
+        t = self.diffusion.tensor
+        dim = {"slab": 2, "box": 3}.get(self.mesh.kind)
+        if t is not None and dim is not None and len(t) != dim:
+            raise ValueError(f"diffusion.tensor: a {len(t)}×{len(t)} tensor on a {dim}D "
+                             f"{self.mesh.kind} mesh; give {dim}×{dim}")
         return self
 
     @model_validator(mode="after")
     def _coarsening_divides(self):
         k = self.mechanics.solid_coarsening if self.mechanics is not None else 1
-        if k > 1 and self.mesh.kind == "slab":
-            nx, ny = self.mesh.n, self.mesh.ny or self.mesh.n
+        if k > 1 and self.mesh.kind in ("slab", "box"):
+            g = self.mesh.geometry()
+            nx, ny = g.nx, g.ny
             if nx % k or ny % k:
                 raise ValueError(f"mechanics.solid_coarsening: {k} must divide the slab's "
                                  f"{nx} × {ny} squares")
@@ -821,7 +842,7 @@ class Scenario(_Section):
         return self
 
     def stimuli(self) -> tuple[stim.Stimulus, ...]:
-        slab = self.mesh.slab() if self.mesh.kind == "slab" else None
+        slab = self.mesh.geometry() if self.mesh.kind in ("slab", "box") else None
         t = self.tissue.build() if self.tissue is not None else None
         return tuple(s.build(slab, t) for s in self.stimulus)
 

@@ -1,0 +1,189 @@
+"""The paper's MEF model on a 3D slab: the 3 × 3 stress in SAD, λ = |F e1| in the SAC, the
+loadings on the x and y faces, u_z = 0 on the z faces.
+
+With u_z = 0 on both z faces and a z-uniform stimulus the 3D slab is the 2D plane-strain
+slab extruded: under the ``uniaxial`` loading its state is the closed form
+F = diag(λ, 1/λ, 1) with σ11 = 2(c1 + c2)(λ² − λ⁻²) (as in 2D: I1 = λ² + λ⁻² + 1 is the
+plane-strain invariant), σ22 = 0 and now also σ33 = 2(1 − λ⁻²)(c1 + c2 λ²), which the 2D
+model never sees. With F33 = 1 both pull-backs give D33 = D0 + D1 σ33 + D2 σ33².
+"""
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from conftest import assert_final_fields_match, coupled_runs_on_one_and_two_ranks
+from mefx import runner, scenario
+from test_mef_closed_form import C1, C2, D0, LAM, SIGMA11, closed_form_D
+
+L, N = 3.1, 50
+H = L / N
+SIGMA33 = 2 * (1 - LAM ** -2) * (C1 + C2 * LAM ** 2)
+
+
+def closed_form_D3(d1: float, d2: float, pullback: str) -> np.ndarray:
+    D = np.zeros((3, 3))
+    D[:2, :2] = closed_form_D(d1, d2, pullback)
+    D[2, 2] = D0 + d1 * SIGMA33 + d2 * SIGMA33 ** 2
+    return D
+
+
+def bar(**sections) -> scenario.Scenario:
+    """A bar two cells high and one thick: a planar wave depends on x alone."""
+    return scenario.from_dict({
+        "mesh": {"kind": "box", "size": [L, 2 * H, H], "h": H},
+        "time": {"dt": 0.1, "duration": 200.0},
+        "stimulus": [{"region": "strip", "cells": 3}], "output": {"fields": False}, **sections})
+
+
+class FirstState:
+    def start(self, sim):
+        self.D = sim.feedback.D.x.array.reshape(-1, 3, 3).copy()
+        self.lam = sim.lam.x.array.copy()
+        self.u_z = sim.feedback.displacement().x.array.reshape(-1, 3)[:, 2].copy()
+
+    def after_step(self, sim):
+        pass
+
+    def finish(self, sim):
+        return {}
+
+
+@pytest.mark.parametrize("d1, d2, pullback", [(-3e-5, 1e-5, "exact"), (-3e-5, 1e-5, "paper")])
+def test_the_3d_slab_carries_the_closed_form_3x3_tensor_and_stretch(d1, d2, pullback):
+    """D cell by cell is the hand-written 3 × 3 tensor (σ33 included), λ = 1.2 and u_z = 0
+    at every node; the wave it carries is the one the unloaded bar carries with that
+    constant tensor, and the physical CV is λ times the reference one."""
+    expected = closed_form_D3(d1, d2, pullback)
+    seen = FirstState()
+    loaded = runner.run(bar(mechanics={"loading": "uniaxial"},
+                            mef={"d1": d1, "d2": d2, "pullback": pullback, "gs": 0.0}),
+                        None, show_progress=False, stop_when_cv_measured=True,
+                        extra_observers=[seen])
+    np.testing.assert_allclose(seen.D, np.broadcast_to(expected, seen.D.shape),
+                               rtol=0, atol=1e-9 * np.abs(expected).max())
+    np.testing.assert_allclose(seen.lam, LAM, rtol=0, atol=1e-9)
+    assert np.abs(seen.u_z).max() < 1e-12
+    plain = runner.run(bar(diffusion={"tensor": expected.tolist()}), None,
+                       show_progress=False, stop_when_cv_measured=True)
+    ref, phys = loaded["cv_reference_m_per_s"], loaded["cv_m_per_s"]
+    print(f"D33 = {expected[2, 2]:.6e} (σ33 = {SIGMA33:.4f}, σ11 = {SIGMA11:.4f}); reference CV "
+          f"{ref:.10f}, unloaded with D {plain['cv_m_per_s']:.10f} m/s")
+    assert ref == pytest.approx(plain["cv_m_per_s"], rel=1e-8, abs=0)
+    assert phys == pytest.approx(LAM * ref, rel=1e-9, abs=0)
+
+
+class Activation:
+    """The first activation map and the nodes it is on (rank 0)."""
+
+    def start(self, sim):
+        from mefx.analysis.activation import ActivationTimes
+
+        self.times = ActivationTimes()
+        self.times.start(sim)
+
+    def after_step(self, sim):
+        self.times.after_step(sim)
+
+    def finish(self, sim):
+        self.times.finish(sim)
+        self.coords = sim.gatherer.coords
+        return {}
+
+
+def slab_cv(case: str, n: int, dim: int, k: int = 2, z_faces: str = "plane"):
+    h = 6.2 / n
+    mesh = {"length": 6.2, "n": n} if dim == 2 else {"kind": "box", "size": [6.2, 6.2, h], "h": h}
+    mechanics = {"loading": "cv-static", "solid_coarsening": k}
+    if dim == 3:
+        mechanics["z_faces"] = z_faces
+    sc = scenario.from_dict({"mesh": mesh, "time": {"duration": 372.0},
+                             "stimulus": [{"region": "strip", "cells": 3}],
+                             "output": {"fields": False}, "mechanics": mechanics,
+                             "mef": {"case": case}})
+    act = Activation()
+    r = runner.run(sc, None, show_progress=False, stop_when_cv_measured=True, extra_observers=[act])
+    return r, act
+
+
+@pytest.fixture(scope="module")
+def finer_2d_case_b():
+    return slab_cv("B", 100, 2)
+
+
+@pytest.mark.parametrize("case", list("ABCD"))
+def test_the_3d_slab_reproduces_the_2d_plane_strain_cv(case, finer_2d_case_b):
+    """cv-static, n = 50, one layer of cubes, the solid on 25² (× 1) squares in both: the
+    3D CV within 1 % of the 2D one (measured +0.10 to +0.41 %; 0.13 % for case B at the
+    paper's n = 100 with the solid on the EP mesh, ``mefx cv --dim 3``). For case B the
+    activation maps on the nodes the two meshes share differ by less than the 2D map's own
+    mesh error (2D n = 50 against n = 100)."""
+    two, act2 = slab_cv(case, 50, 2)
+    three, act3 = slab_cv(case, 50, 3)
+    assert two["propagated"] and three["propagated"]
+    rel = three["cv_m_per_s"] / two["cv_m_per_s"] - 1
+    print(f"case {case}: 2D {two['cv_m_per_s']:.5f}, 3D {three['cv_m_per_s']:.5f} m/s ({rel:+.3%})")
+    assert abs(rel) < 0.01
+    assert three["mechanics"]["scheme"] == "load-path"
+    if case != "B":
+        return
+    dist, idx = cKDTree(act3.coords[:, :2]).query(act2.coords)
+    assert dist.max() < 1e-12
+    t2, t3 = act2.times.map, act3.times.map[idx]
+    _, fine = finer_2d_case_b
+    dist, fidx = cKDTree(fine.coords).query(act2.coords)
+    tf = fine.times.map[fidx]
+    both = ~np.isnan(t2) & ~np.isnan(t3) & ~np.isnan(tf)
+    assert both.sum() > 0.3 * len(t2)
+    gap, mesh_error = np.abs(t3 - t2)[both].max(), np.abs(tf - t2)[both].max()
+    print(f"max |t_3D − t_2D| = {gap:.3f} ms; 2D mesh error max |t_50 − t_100| = {mesh_error:.3f} ms")
+    assert gap < mesh_error
+
+
+def test_free_z_faces_are_not_plane_strain():
+    """The check above can fail: with the z faces free the slab thins in z (plane stress
+    in effect), and case B's CV moves by more than the 1 % the plane slab keeps."""
+    two, _ = slab_cv("B", 50, 2)
+    free, _ = slab_cv("B", 50, 3, z_faces="free")
+    rel = free["cv_m_per_s"] / two["cv_m_per_s"] - 1
+    print(f"free z faces: {rel:+.2%}")
+    assert abs(rel) > 0.01
+
+
+COUPLED_3D = """
+name = "coupled-3d"
+[mesh]
+kind = "box"
+size = [1.24, 1.24, 0.248]
+h = 0.124
+[time]
+dt = 0.1
+duration = 20.0
+[mechanics]
+loading = "dynamic-traction"
+law = {{ kind = "sin2", t2 = 2.0, period = 40.0 }}
+scheme = "{scheme}"
+solid_coarsening = {k}
+[mef]
+case = "D"
+[[stimulus]]
+region = "strip"
+cells = 3
+[output]
+field_interval = 5.0
+checkpoint_interval = 5.0
+"""
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("scheme, k", [("load-path", 1), ("literal", 2)])
+def test_two_ranks_match_one_on_a_3d_coupled_run(tmp_path, scheme, k):
+    """SAD (D1 ≠ 0) + SAC + active tension under dynamic traction on a 3D slab, 20 ms:
+    fields after the run within 1e-8 on one and two ranks, with the load-path scheme on
+    one mesh and the literal scheme with the solid on a coarser mesh."""
+    runs = coupled_runs_on_one_and_two_ranks(tmp_path, COUPLED_3D.format(scheme=scheme, k=k))
+    assert_final_fields_match(runs[1][0], runs[2][0])
+    summary = runs[1][1]
+    assert summary["mechanics"]["scheme"] == scheme
+    assert runs[1][0]["coords"].shape[1] == 3
+    assert np.abs(runs[1][0]["deformed_coords"] - runs[1][0]["coords"]).max() > 1e-3
