@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from conftest import assert_final_fields_match, coupled_runs_on_one_and_two_ranks
+from conftest import (assert_final_fields_match, assert_scenario_rejected,
+                      coupled_runs_on_one_and_two_ranks, mefx_cmd)
 from mefx import runner, scenario
 from test_mef_closed_form import C1, C2, D0, LAM, SIGMA11, closed_form_D
 
@@ -187,3 +188,51 @@ def test_two_ranks_match_one_on_a_3d_coupled_run(tmp_path, scheme, k):
     assert summary["mechanics"]["scheme"] == scheme
     assert runs[1][0]["coords"].shape[1] == 3
     assert np.abs(runs[1][0]["deformed_coords"] - runs[1][0]["coords"]).max() > 1e-3
+    for name in ("activation.png", "activation_deformed.png"):        # the faces, drawn
+        assert (tmp_path / "n1" / name).stat().st_size > 10_000, name
+
+
+def test_cv_in_3d_prints_what_the_2d_command_prints():
+    """``mefx cv --dim 3`` speaks the 2D command's JSON (the same keys), on a box of
+    tetrahedra with the z faces held."""
+    import json
+
+    lines = {}
+    for dim in (2, 3):
+        r = mefx_cmd("cv", "--json", "--n", "12", "--dim", str(dim), "--nz", "1",
+                     "--loading", "cv-static", "--case", "B")
+        assert r.returncode == 0, r.stderr
+        lines[dim] = json.loads(r.stdout)
+    assert set(lines[2]) == set(lines[3])
+    assert lines[3]["dim"] == 3 and lines[3]["nz"] == 1 and lines[2]["nz"] is None
+    assert lines[3]["mechanics"]["scheme"] == "load-path"
+    r = mefx_cmd("cv", "--json", "--dim", "4")
+    assert r.returncode == 2 and "--dim must be 2 or 3" in r.stderr
+
+
+BOX = """
+[mesh]
+kind = "box"
+size = [1.0, 1.0, 0.2]
+h = 0.1
+{cell}
+[time]
+duration = 5
+[output]
+fields = false
+[[stimulus]]
+region = "strip"
+{extra}
+"""
+
+
+def test_what_a_3d_slab_cannot_take_is_refused_naming_the_field(tmp_path):
+    assert_scenario_rejected(tmp_path, BOX.format(cell='cell = "hexahedron"',
+                                                  extra="[mechanics]\nloading = \"cv-static\""),
+                             "[mechanics] runs on the slab or a box of tetrahedra (so far), not on a "
+                             "box mesh of hexahedron")
+    assert_scenario_rejected(tmp_path, BOX.format(cell="", extra="[diffusion]\ntensor = [[1e-3, 0], [0, 1e-3]]"),
+                             "diffusion.tensor: a 2×2 tensor on a 3D box mesh; give 3×3")
+    assert_scenario_rejected(tmp_path, BOX.format(
+        cell="", extra="[mechanics]\nloading = \"cv-static\"\nz_faces = \"glued\""),
+        "mechanics.z_faces")

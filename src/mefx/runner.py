@@ -197,9 +197,17 @@ def _run(sim: Simulation, sc: Scenario, out: Path | None, setup_s: float, show_p
         if sim.feedback is not None and flat:
             figures.isochrones(out / "activation_deformed.png", deformed, g.cells, activation.map,
                                sc.output.isochrone_step, "Activation on the deformed slab")
+        if g.is_root and g.coords.shape[1] == 3 and not np.all(np.isnan(activation.map)):
+            figures.surfaces(out / "activation.png", g.coords, activation.map,
+                             "Activation on the faces of the box", step_ms=sc.output.isochrone_step)
+            if sim.feedback is not None:
+                figures.surfaces(out / "activation_deformed.png", g.coords, activation.map,
+                                 "Activation on the deformed faces", positions=deformed,
+                                 step_ms=sc.output.isochrone_step)
         for obs in extra:
             if isinstance(obs, ScrollFilaments):
                 obs.write_csv(out / "filaments.csv")
+                figures.filaments(out / "filaments.png", obs.series, obs.frames, lo, hi)
             if isinstance(obs, SpiralTips):
                 write_tips_csv(out / "tips.csv", obs.trajectories)
                 figures.tip_trajectories(obs.trajectories, out / "tips.png",

@@ -169,3 +169,83 @@ def tip_trajectories(tracks, path: Path, size, frame: str = "reference",
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def _face_panels(coords: np.ndarray) -> list[tuple[str, np.ndarray, tuple[int, int]]]:
+    """The outer faces of a 3D mesh's bounding box that hold nodes: the top (z max), the
+    front (y min) and the side (x max), as (label, node mask, the two axes drawn)."""
+    lo, hi = coords.min(axis=0), coords.max(axis=0)
+    tol = 1e-6 * max(float((hi - lo).max()), 1e-300)
+    shown = np.round(lo, 9) + 0.0, np.round(hi, 9) + 0.0
+    panels = [(f"top, z = {shown[1][2]:.3g} cm", np.abs(coords[:, 2] - hi[2]) < tol, (0, 1)),
+              (f"front, y = {shown[0][1]:.3g} cm", np.abs(coords[:, 1] - lo[1]) < tol, (0, 2)),
+              (f"side, x = {shown[1][0]:.3g} cm", np.abs(coords[:, 0] - hi[0]) < tol, (1, 2))]
+    return [p for p in panels if p[1].sum() >= 3]
+
+
+def surfaces(path: Path, coords: np.ndarray, values: np.ndarray, title: str,
+             label: str = "activation time (ms)", positions: np.ndarray | None = None,
+             step_ms: float | None = 10.0, cmap: str = "viridis") -> None:
+    """A field of a 3D run on the outer faces of its box, each face flattened (the nodes'
+    reference positions pick the faces; ``positions``, e.g. the deformed ones, place them).
+    Faces of a thin slab are drawn to scale, so the thin ones are strips under the top."""
+    panels = _face_panels(coords)
+    where = coords if positions is None else positions
+    ok = ~np.isnan(values)
+    finite = values[ok]
+    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    levels = (np.arange(np.floor(lo / step_ms) * step_ms, hi + step_ms, step_ms)
+              if step_ms and hi > lo else np.linspace(lo, hi + 1e-12, 11))
+    spans = [np.ptp(where[mask][:, list(ax)], axis=0) for _, mask, ax in panels]
+    heights = [max(float(s[1]), 1e-3 * float(s[0])) for s in spans]
+    fig = plt.figure(figsize=(6.0, 2.0 + 5.0 * sum(heights) / max(float(spans[0][0]), 1e-300)),
+                     dpi=120)
+    grid = fig.add_gridspec(len(panels), 2, width_ratios=[40, 1], height_ratios=heights,
+                            hspace=0.9)
+    artist = None
+    for k, (name, mask, (i, j)) in enumerate(panels):
+        ax = fig.add_subplot(grid[k, 0])
+        xy = where[mask][:, [i, j]]
+        v = values[mask]
+        keep = ~np.isnan(v)
+        ax.set_aspect("equal")
+        ax.set_title(name, fontsize=8, loc="left")
+        ax.set_xlabel(f"{'XYZ'[i] if positions is None else 'xyz'[i]} (cm)", fontsize=8)
+        ax.set_ylabel(f"{'XYZ'[j] if positions is None else 'xyz'[j]} (cm)", fontsize=8)
+        ax.tick_params(labelsize=7)
+        if keep.sum() >= 3:
+            tri = mtri.Triangulation(xy[keep, 0], xy[keep, 1])
+            artist = ax.tricontourf(tri, v[keep], levels=levels, cmap=cmap)
+    if artist is not None:
+        fig.colorbar(artist, cax=fig.add_subplot(grid[:, 1]), label=label)
+    fig.suptitle(title, fontsize=10)
+    fig.savefig(path, bbox_inches="tight")
+    plt.close(fig)
+
+
+def filaments(path: Path, series: dict, frames: list[dict], lo, hi) -> None:
+    """Scroll filaments over a run: their number and total length against time, and the
+    centroid of each one sampled, projected on the x–y plane and coloured by time."""
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10.0, 4.0), dpi=120)
+    t = np.asarray(series["t"])
+    a1.step(t, series["length_cm"], where="post", color="C0", label="total length (cm)")
+    a1.set_xlabel("t (ms)")
+    a1.set_ylabel("total filament length (cm)")
+    twin = a1.twinx()
+    twin.step(t, series["filaments"], where="post", color="C1", label="filaments")
+    twin.set_ylabel("filaments")
+    a1.set_title("Filaments over time")
+    pts = [(fr["t"], *c[:2]) for fr in frames for c in fr["centroid_cm"]]
+    a2.set_aspect("equal")
+    a2.set_xlim(lo[0], hi[0])
+    a2.set_ylim(lo[1], hi[1])
+    a2.set_xlabel("X (cm)")
+    a2.set_ylabel("Y (cm)")
+    a2.set_title("Filament centroids (x–y)")
+    if pts:
+        p = np.asarray(pts)
+        sc = a2.scatter(p[:, 1], p[:, 2], c=p[:, 0], s=6, cmap="viridis")
+        fig.colorbar(sc, ax=a2, label="t (ms)")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
