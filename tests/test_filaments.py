@@ -490,6 +490,8 @@ checkpoint_interval = 100.0
     assert rows and {float(r["t"]) for r in rows} <= set(fil["series"]["t"])
     first = [float(r["length_cm"]) for r in rows if r["filament_id"] == "0"]
     assert 0.25 <= np.median(first) < 0.25 * 1.1       # through the thickness, nearly straight
+    for name in ("filaments.png", "activation.png"):    # plotted: filaments, faces of the box
+        assert (tmp_path / "out" / name).stat().st_size > 10_000, name
     (tmp_path / "rejected").mkdir()
     assert_scenario_rejected(tmp_path / "rejected", "[analysis]\nscroll_filaments = true\n",
                              "analysis.scroll_filaments: filaments need a 3D mesh of tetrahedra")
