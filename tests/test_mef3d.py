@@ -39,9 +39,10 @@ def bar(**sections) -> scenario.Scenario:
 
 class FirstState:
     def start(self, sim):
-        self.D = sim.feedback.D.x.array.reshape(-1, 3, 3).copy()
+        d = sim.mesh.geometry.dim
+        self.D = sim.feedback.D.x.array.reshape(-1, d, d).copy()
         self.lam = sim.lam.x.array.copy()
-        self.u_z = sim.feedback.displacement().x.array.reshape(-1, 3)[:, 2].copy()
+        self.u_z = sim.feedback.displacement().x.array.reshape(-1, d)[:, -1].copy()
 
     def after_step(self, sim):
         pass
@@ -236,3 +237,43 @@ def test_what_a_3d_slab_cannot_take_is_refused_naming_the_field(tmp_path):
     assert_scenario_rejected(tmp_path, BOX.format(
         cell="", extra="[mechanics]\nloading = \"cv-static\"\nz_faces = \"glued\""),
         "mechanics.z_faces")
+
+
+THETA = np.radians(30.0)
+D_FIBRE = 3e-3
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_fibre_axis_sets_the_stretch_and_the_tissue_tensor(dim):
+    """f0 at 30° to the stretch, an anisotropic tissue (D_f = 3 D0 along the deformed
+    fibre): under ``uniaxial`` λ = abs(F f0) = √(λ² cos²θ + λ⁻² sin²θ) at every node and D is
+    the closed form plus J (D_f − D0) f0 ⊗ f0 / λ_f² (F⁻¹ f ⊗ f F⁻ᵀ = f0 ⊗ f0 / λ_f²),
+    on the slab and on the 3D slab; the wave it carries is the one of that constant tensor."""
+    f0 = np.zeros(dim)
+    f0[:2] = np.cos(THETA), np.sin(THETA)
+    lam_f = np.sqrt(LAM ** 2 * np.cos(THETA) ** 2 + LAM ** -2 * np.sin(THETA) ** 2)
+    d1, d2 = -3e-5, 1e-5
+    expected = (closed_form_D3(d1, d2, "exact")[:dim, :dim]
+                + (D_FIBRE - D0) * np.outer(f0, f0) / lam_f ** 2)
+    mesh = ({"kind": "box", "size": [L, 2 * H, H], "h": H} if dim == 3 else
+            {"length": L, "height": 2 * H, "n": N, "ny": 2})
+
+    def run(**sections):
+        seen = FirstState() if "mechanics" in sections else None
+        sc = scenario.from_dict({"mesh": mesh, "time": {"dt": 0.1, "duration": 200.0},
+                                 "stimulus": [{"region": "strip", "cells": 3}],
+                                 "output": {"fields": False}, **sections})
+        r = runner.run(sc, None, show_progress=False, stop_when_cv_measured=True,
+                       extra_observers=[seen] if seen else [])
+        return r, seen
+
+    # a fibre given unnormalised is normalised
+    loaded, seen = run(mechanics={"loading": "uniaxial", "fibre": (2 * f0).tolist()},
+                       mef={"d1": d1, "d2": d2, "gs": 0.0, "d_fibre": D_FIBRE})
+    np.testing.assert_allclose(seen.D, np.broadcast_to(expected, seen.D.shape), rtol=0,
+                               atol=1e-9 * np.abs(expected).max())
+    np.testing.assert_allclose(seen.lam, lam_f, rtol=0, atol=1e-9)
+    plain, _ = run(diffusion={"tensor": expected.tolist()})
+    print(f"{dim}D: λ_f = {lam_f:.6f}, D12 = {expected[0, 1]:.4e}; reference CV "
+          f"{loaded['cv_reference_m_per_s']:.10f}, with the constant tensor {plain['cv_m_per_s']:.10f}")
+    assert loaded["cv_reference_m_per_s"] == pytest.approx(plain["cv_m_per_s"], rel=1e-8, abs=0)

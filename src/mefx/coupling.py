@@ -28,7 +28,7 @@ from mefx.geometry import Block, Slab
 from mefx.io.gather import P1Gatherer
 from mefx.ionic import FentonKarma
 from mefx.ionic_current import CURRENTS, QuadratureCurrent
-from mefx.mechanics import Mechanics, MechanicsDiverged
+from mefx.mechanics import Mechanics, MechanicsDiverged, unit_fibre
 from mefx.mef import FeedbackStep
 from mefx.monodomain import LinearSolver, Monodomain
 from mefx.stimulus import Stimulus, StimulusField
@@ -105,7 +105,9 @@ class Simulation:
             self.feedback = make_feedback(ms, geometry, self.V, self.timings)
             diffusion = self.feedback.D
         else:
-            diffusion = ms.sad.d0 if ms is not None else setup.diffusion
+            dim = self.mesh.geometry.dim
+            diffusion = (ms.sad.unloaded(unit_fibre(ms.fibre, dim), dim) if ms is not None
+                         else setup.diffusion)
         self.fibres = {}
         if hasattr(diffusion, "on_mesh"):
             diffusion, self.fibres = diffusion.on_mesh(self.V)

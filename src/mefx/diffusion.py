@@ -2,13 +2,17 @@
 
 Spatial tensor, σ the Cauchy stress:
 
-    d = D0 I + D1 σ + D2 σ²                                   [cm²/ms]
+    d = D_tissue + D1 σ + D2 σ²                               [cm²/ms]
+    D_tissue = D0 I (the paper), or D0 I + (D_f − D0) f ⊗ f along the deformed fibre
+               f = F f0 / λ, λ = |F f0| (``d_fibre`` = D_f)
 
-pulled back to the reference configuration, S the total second Piola–Kirchhoff stress:
+pulled back to the reference configuration, S the total second Piola–Kirchhoff stress
+(F⁻¹ f ⊗ f F⁻ᵀ = f0 ⊗ f0 / λ²):
 
-    exact:  D = J F⁻¹ d F⁻ᵀ = J D0 C⁻¹ + D1 S + (D2/J) S C S   (default)
-    paper:  D = D0 C⁻¹ + (D1/J) S + (D2/J²) S²                (the paper's eq., its typo
-                                                              D1 → D2 in the last term fixed)
+    exact:  D = J F⁻¹ d F⁻ᵀ = J D0 C⁻¹ + J (D_f − D0) f0⊗f0/λ² + D1 S + (D2/J) S C S
+            (default)
+    paper:  D = D0 C⁻¹ + (D_f − D0) f0⊗f0/λ² + (D1/J) S + (D2/J²) S²
+            (the paper's eq., its typo D1 → D2 in the last term fixed)
 
 D1 in cm²/ms per stress unit, D2 per stress unit². d must stay symmetric positive definite;
 :func:`check_positive_definite` finds where it does not.
@@ -31,22 +35,33 @@ class StressAssistedDiffusion:
     d1: float = 0.0
     d2: float = 1e-5
     pullback: str = "exact"
+    d_fibre: float | None = None
 
     def __post_init__(self):
         if self.pullback not in PULLBACKS:
             raise ValueError(f"pull-back must be one of {PULLBACKS}, got {self.pullback!r}")
         if not self.d0 > 0:
             raise ValueError(f"D0 must be > 0, got {self.d0}")
+        if self.d_fibre is not None and not self.d_fibre > 0:
+            raise ValueError(f"D along the fibre must be > 0, got {self.d_fibre}")
 
     @classmethod
     def with_d2_rule(cls, d0: float, d1: float, rule: str = "table", d2: float = 1e-5,
-                     pullback: str = "exact") -> "StressAssistedDiffusion":
+                     pullback: str = "exact", d_fibre: float | None = None
+                     ) -> "StressAssistedDiffusion":
         """D2 by the [choice] of SPEC §3: ``table`` (D2 as given, default +1e-5), ``tenth``
         (D2 = D1/10, the text's "one order of magnitude smaller") or ``zero``."""
         if rule not in D2_RULES:
             raise ValueError(f"D2 rule must be one of {D2_RULES}, got {rule!r}")
         value = {"table": d2, "tenth": d1 / 10, "zero": 0.0}[rule]
-        return cls(d0, d1, value, pullback)
+        return cls(d0, d1, value, pullback, d_fibre)
+
+    def unloaded(self, f0: tuple[float, ...], dim: int):
+        """D of the reference state with no stress: D0, or the fibre tensor as a matrix."""
+        if self.d_fibre is None:
+            return self.d0
+        f = np.asarray(f0, dtype=float)
+        return (self.d0 * np.eye(dim) + (self.d_fibre - self.d0) * np.outer(f, f)).tolist()
 
     @property
     def is_stress_free(self) -> bool:
@@ -56,13 +71,16 @@ class StressAssistedDiffusion:
         I = ufl.Identity(ufl.shape(sigma)[0])
         return self.d0 * I + self.d1 * sigma + self.d2 * sigma * sigma
 
-    def reference(self, F, S):
+    def reference(self, F, S, f0=None):
         C = F.T * F
         J = ufl.det(F)
         Cinv = ufl.inv(C)
+        tissue = self.d0 * Cinv
+        if self.d_fibre is not None:
+            tissue += (self.d_fibre - self.d0) * ufl.outer(f0, f0) / ufl.inner(f0, C * f0)
         if self.pullback == "exact":
-            return J * self.d0 * Cinv + self.d1 * S + (self.d2 / J) * S * C * S
-        return self.d0 * Cinv + (self.d1 / J) * S + (self.d2 / J ** 2) * S * S
+            return J * tissue + self.d1 * S + (self.d2 / J) * S * C * S
+        return tissue + (self.d1 / J) * S + (self.d2 / J ** 2) * S * S
 
     def spatial_array(self, sigma: np.ndarray) -> np.ndarray:
         """d for an array of stresses (..., d, d)."""

@@ -82,7 +82,8 @@ class MechanicsSetup:
     ``literal`` and says so). ``solid_coarsening`` k: the solid on the slab with k times
     fewer squares per side than the EP's (k divides both counts; 1: the same mesh).
     ``z_faces`` (a 3D slab): ``plane``, u_z = 0 on both z faces (the 2D plane-strain slab
-    extruded), or ``free``."""
+    extruded), or ``free``. ``fibre``: the constant fibre axis f0 (e1 when None) of
+    λ = |F f0|, of a fibre active stress and of an anisotropic tissue D (``sad.d_fibre``)."""
 
     loading: Loading
     material: MooneyRivlin = MooneyRivlin()
@@ -95,6 +96,7 @@ class MechanicsSetup:
     load_path: LoadPathSettings = LoadPathSettings()
     solid_coarsening: int = 1
     z_faces: str = "plane"
+    fibre: tuple[float, ...] | None = None
 
     def __post_init__(self):
         if not (isinstance(self.solid_coarsening, int) and self.solid_coarsening >= 1):
@@ -154,7 +156,7 @@ class MechanicalFeedback:
             V1 = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
         size = (slab.lx, slab.ly) if d == 2 else (slab.lx, slab.ly, slab.lz)
         self.mech = Mechanics(mesh, size, setup.material, setup.loading, setup.newton, V1=V1,
-                              z_faces=setup.z_faces)
+                              z_faces=setup.z_faces, fibre=setup.fibre)
         self.fields = MechanicalFields(self.mech, V1)
         self.transfer = MeshTransfer()
         T = dolfinx.fem.functionspace(ep_mesh, ("DG", 0, (d, d)))
@@ -200,7 +202,7 @@ class MechanicalFeedback:
         if self.matching:
             return self.fields.diffusion_cells(sad)
         d = self.gdim
-        self._D_project(f"D-{sad}", sad.reference(self.mech.F, self.mech.S), self._D_solid)
+        self._D_project(f"D-{sad}", sad.reference(self.mech.F, self.mech.S, self.mech.f0), self._D_solid)
         nodal = self.transfer(self._D_ep, self._D_solid).x.array.reshape(-1, d * d)
         return nodal[self._ep_vertices].mean(axis=1).reshape(-1, d, d)
 

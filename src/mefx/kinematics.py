@@ -54,7 +54,7 @@ class MechanicalFields:
     # -- for the electrophysiology -------------------------------------------------
     def diffusion_cells(self, sad: StressAssistedDiffusion) -> np.ndarray:
         """Cell averages of the reference D, (local cells incl. ghosts, 2, 2)."""
-        return self.cell_average(f"D-{sad}", sad.reference(self.mech.F, self.mech.S))
+        return self.cell_average(f"D-{sad}", sad.reference(self.mech.F, self.mech.S, self.mech.f0))
 
     def stretch(self, out: dolfinx.fem.Function) -> dolfinx.fem.Function:
         return self.project("lambda", self.mech.fibre_stretch, out)

@@ -42,7 +42,8 @@ class MooneyRivlin:
     (then the c2 term is hydrostatic). In 3D, I1 = tr C of the full C (``trace`` does not
     apply: with u_z = 0 on the z faces it is the plane-strain reading). The active part S_a
     is T_a J C⁻¹ (``J-Cinv``, default: a Cauchy T_a I exactly), T_a C⁻¹ (``Cinv``, the
-    paper's literal Step 2) or T_a a0 ⊗ a0 (``fibre``, a0 = e1, the slab's fibre axis).
+    paper's literal Step 2) or T_a f0 ⊗ f0 (``fibre``, f0 the solid's fibre axis, e1 by
+    default).
     """
 
     c1: float = 6.0
@@ -60,7 +61,7 @@ class MooneyRivlin:
         plane = self.trace == "plane-strain" and ufl.shape(C)[0] == 2
         return ufl.tr(C) + (1.0 if plane else 0.0)
 
-    def pk2(self, F, p, Ta):
+    def pk2(self, F, p, Ta, f0=None):
         d = F.ufl_shape[0]
         I = ufl.Identity(d)
         C = F.T * F
@@ -72,9 +73,19 @@ class MooneyRivlin:
         elif self.active == "Cinv":
             S += Ta * Cinv
         else:
-            a0 = ufl.as_vector([1.0] + [0.0] * (d - 1))
+            a0 = f0 if f0 is not None else ufl.as_vector([1.0] + [0.0] * (d - 1))
             S += Ta * ufl.outer(a0, a0)
         return S
+
+
+def unit_fibre(fibre, dim: int) -> tuple[float, ...]:
+    """The fibre axis as a unit vector of the mesh's dimension (e1 when None)."""
+    if fibre is None:
+        return (1.0,) + (0.0,) * (dim - 1)
+    f = np.asarray(fibre, dtype=float)
+    if f.shape != (dim,) or not np.linalg.norm(f) > 0:
+        raise ValueError(f"the fibre axis must be a nonzero vector of {dim} components, got {fibre}")
+    return tuple(float(v) for v in f / np.linalg.norm(f))
 
 
 class MechanicsDiverged(RuntimeError):
@@ -140,12 +151,14 @@ class Mechanics:
     ``size``: (lx, ly) of the slab, or (lx, ly, lz) of a 3D slab, whose x and y faces carry
     the loading's edges (left, right, bottom, top) and whose z faces (back, front) are
     ``z_faces`` = ``plane`` (u_z = 0 on both: the plane-strain slab extruded) or ``free``.
+    ``fibre``: the constant fibre axis f0 of λ and of a fibre active stress (e1 when None).
     """
 
     def __init__(self, mesh: dolfinx.mesh.Mesh, size: tuple[float, ...],
                  material: MooneyRivlin = MooneyRivlin(), loading: Loading = PRESETS["cv-static"],
                  newton: NewtonSettings = NewtonSettings(),
-                 V1: dolfinx.fem.FunctionSpace | None = None, z_faces: str = "plane"):
+                 V1: dolfinx.fem.FunctionSpace | None = None, z_faces: str = "plane",
+                 fibre: tuple[float, ...] | None = None):
         self.mesh, self.material, self.loading, self.newton = mesh, material, loading, newton
         self.size = tuple(size)
         if len(self.size) != mesh.geometry.dim:
@@ -162,8 +175,10 @@ class Mechanics:
         self.Ta = dolfinx.fem.Function(self.V1, name="T_a")
         phi, p = ufl.split(self.state)
         psi, q = ufl.TestFunctions(self.W)
+        self.fibre = unit_fibre(fibre, gdim)
+        self.f0 = ufl.as_vector(list(self.fibre))
         self.F = ufl.Identity(gdim) + ufl.grad(phi)
-        self.S = material.pk2(self.F, p, self.Ta)
+        self.S = material.pk2(self.F, p, self.Ta, self.f0)
         self.J = ufl.det(self.F)
         self.sigma = self.F * self.S * self.F.T / self.J
 
@@ -377,7 +392,7 @@ class Mechanics:
                 self.converged_load = reached
                 self._freeze_jacobian = False
                 raise MechanicsDiverged(
-                    f"Newton did not converge"
+                    "Newton did not converge"
                     + (f" at t = {t} ms" if t is not None else "")
                     + f": load factor {start:.6g} -> {target:.6g} with max T_a "
                     f"{np.abs(ta_target).max():.4g}: the step failed at fraction {alpha:.4g} "
@@ -399,8 +414,8 @@ class Mechanics:
 
     @property
     def fibre_stretch(self):
-        """λ = |F f0| with the slab's fibre axis f0 = e1, i.e. √C11."""
-        return ufl.sqrt(self.C[0, 0])
+        """λ = |F f0| = √(f0 · C f0) (√C11 for the default f0 = e1)."""
+        return ufl.sqrt(ufl.inner(self.f0, self.C * self.f0))
 
     def cauchy_at(self, point) -> np.ndarray:
         """σ = J⁻¹ F S Fᵀ at a reference point (2 × 2), on every rank."""

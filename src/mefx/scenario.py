@@ -648,6 +648,9 @@ class MechanicsConfig(_Section):
     solid_coarsening: int = Field(1, ge=1)
     """The solid on the slab with k times fewer squares per side than the EP's (k divides
     them; D, λ and T_a cross by non-matching interpolation). 1: the EP's mesh."""
+    fibre: tuple[float, float] | tuple[float, float, float] | None = None
+    """The solid's fibre axis f0 (normalised; e1 when not given): λ = abs(F f0) in the SAC,
+    the direction of ``active = "fibre"`` and of the tissue's ``mef.d_fibre``."""
     z_faces: Literal["plane", "free"] = "plane"
     """A box mesh (3D slab): ``plane`` holds u_z = 0 on both z faces (the 2D plane-strain
     slab extruded), ``free`` leaves them traction-free."""
@@ -715,6 +718,9 @@ class MefConfig(_Section):
     """How D2 is chosen: ``table``, ``tenth`` (D1/10) or ``zero``."""
     pullback: Literal[PULLBACKS] = "exact"
     """How the stress enters D: ``exact`` or ``paper``."""
+    d_fibre: PositiveFloat | None = None
+    """Tissue diffusivity along the deformed fibre F f0 / abs(F f0), cm²/ms: the stress-free
+    part of D becomes D0 I + (d_fibre − D0) f ⊗ f (not given: D0 I, the paper's)."""
     gs: NonNegFloat | None = None
     """SAC conductance G_s (replaces the case's)."""
     u_sac: float = 0.4
@@ -735,7 +741,7 @@ class MefConfig(_Section):
 
     def sad(self, d0: float) -> StressAssistedDiffusion:
         return StressAssistedDiffusion.with_d2_rule(d0, self.values()["d1"], self.d2_rule,
-                                                    self.d2, self.pullback)
+                                                    self.d2, self.pullback, self.d_fibre)
 
     def sac(self) -> StretchActivatedCurrent:
         return StretchActivatedCurrent(self.values()["gs"], self.u_sac)
@@ -810,6 +816,17 @@ class Scenario(_Section):
             raise ValueError(f"[mechanics] runs on the slab or a box of tetrahedra (so far), "
                              f"not on a {self.mesh.kind} mesh"
                              + (f" of {self.mesh.cell}" if self.mesh.kind == "box" else ""))
+        return self
+
+    @model_validator(mode="after")
+    def _fibre_fits_the_mesh(self):
+        f = self.mechanics.fibre if self.mechanics is not None else None
+        dim = {"slab": 2, "box": 3}.get(self.mesh.kind)
+        if f is not None and dim is not None and len(f) != dim:
+            raise ValueError(f"mechanics.fibre: {len(f)} components on a {dim}D "
+                             f"{self.mesh.kind} mesh")
+        if f is not None and not any(f):
+            raise ValueError("mechanics.fibre: the zero vector has no direction")
         return self
 
     @model_validator(mode="after")
