@@ -277,3 +277,61 @@ def test_a_fibre_axis_sets_the_stretch_and_the_tissue_tensor(dim):
     print(f"{dim}D: λ_f = {lam_f:.6f}, D12 = {expected[0, 1]:.4e}; reference CV "
           f"{loaded['cv_reference_m_per_s']:.10f}, with the constant tensor {plain['cv_m_per_s']:.10f}")
     assert loaded["cv_reference_m_per_s"] == pytest.approx(plain["cv_m_per_s"], rel=1e-8, abs=0)
+
+
+FK_IN_MV = """
+# Fenton-Karma with its potential in mV: V = V_rest + A u (V_rest = -85 mV, A = 100 mV)
+parameters("FK mV",
+    tau_d = 0.25, tau_r = 50.0, tau_si = 45.0, tau_o = 8.3, tau_v_plus = 3.33,
+    tau_v1_minus = 1000.0, tau_v2_minus = 19.6, tau_w_plus = 667.0, tau_w_minus = 11.0,
+    u_c = 0.13, u_v = 0.055, u_c_si = 0.85, k = 10.0, V_rest = -85.0, A = 100.0,
+)
+states("FK mV", V = -85.0, v = 1.0, w = 1.0)
+expressions("FK mV")
+u = (V - V_rest) / A
+p = Conditional(Ge(u, u_c), 1, 0)
+q = Conditional(Ge(u, u_v), 1, 0)
+I_fi = -v / tau_d * p * (1 - u) * (u - u_c)
+I_so = u / tau_o * (1 - p) + p / tau_r
+I_si = -w / (tau_si * (1 + exp(-2 * k * (u - u_c_si))))
+tau_v_minus = q * tau_v1_minus + (1 - q) * tau_v2_minus
+dV_dt = -A * (I_fi + I_so + I_si)
+dv_dt = (1 - p) * (1 - v) / tau_v_minus - p * v / tau_v_plus
+dw_dt = (1 - p) * (1 - w) / tau_w_minus - p * w / tau_w_plus
+"""
+
+
+def test_the_sac_and_active_tension_follow_a_model_in_other_potential_units(tmp_path):
+    """Fenton–Karma written in mV (V = −85 + 100 u) with ``potential_range = [-85, 15]``
+    runs the coupled model (SAD, SAC, T_a, dynamic traction) as the nondimensional one does:
+    V = −85 + 100 u, T_a and λ equal, to round-off. Without the scaling of I_sac by
+    V_peak − V_rest the SAC would be a hundred times too weak: the SAC-only difference
+    between the two runs with and without it shows the check can fail. A model in other
+    units without a range is refused, naming the field."""
+    (tmp_path / "fk_mv.ode").write_text(FK_IN_MV)
+
+    def run(ionic, amplitude, mef_extra, name):
+        sc = scenario.from_dict({
+            "mesh": {"length": 1.24, "n": 20}, "time": {"dt": 0.1, "duration": 22.0},
+            "monodomain": {"rtol": 1e-13},       # CG's relative test sees the −85 mV offset
+            "ionic": ionic, "mechanics": {"loading": "dynamic-traction",
+                                          "law": {"kind": "sin2", "t2": 2.0, "period": 40.0}},
+            "mef": {"case": "D", **mef_extra},
+            "stimulus": [{"region": "strip", "cells": 3, "amplitude": amplitude}],
+            "output": {"fields": False}}, name)
+        runner.run(sc, tmp_path / name, show_progress=False)
+        return np.load(tmp_path / name / "final.npz")
+
+    fk = run({"model": "fenton-karma", "potential": "u"}, 2.0, {"potential_range": [0.0, 1.0]}, "fk")
+    mv = run({"model": str(tmp_path / "fk_mv.ode"), "potential": "V"}, 200.0,
+             {"potential_range": [-85.0, 15.0]}, "mv")
+    assert fk["u"].max() > 0.5 and fk["lambda"].max() > 1.01       # excited and stretched
+    np.testing.assert_allclose(mv["u"], -85.0 + 100.0 * fk["u"], rtol=0, atol=1e-8)   # mV
+    np.testing.assert_allclose(mv["T_a"], fk["T_a"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(mv["lambda"], fk["lambda"], rtol=0, atol=1e-12)
+    no_sac = run({"model": str(tmp_path / "fk_mv.ode"), "potential": "V"}, 200.0,
+                 {"potential_range": [-85.0, 15.0], "gs": 0.0}, "mv0")
+    assert np.abs(no_sac["u"] - mv["u"]).max() > 1e-2                # the SAC matters here
+    with pytest.raises(scenario.ScenarioError, match="mef.potential_range"):
+        scenario.from_dict({"ionic": {"model": str(tmp_path / "fk_mv.ode")},
+                            "mechanics": {"loading": "cv-static"}}, "no range")

@@ -117,7 +117,7 @@ class Simulation:
                 self.feedback.update(self.t, self.monodomain)   # D^0, λ^0: equilibrium at t = 0
             except IndefiniteDiffusion as e:
                 self.stopped = RunStopped("indefinite-diffusion", str(e), e.t, e.result.location)
-        self.mef = (FeedbackStep(ms.sac, ms.active) if ms is not None else None)
+        self.mef = (FeedbackStep(ms.sac, ms.active, ms.potential_range) if ms is not None else None)
         self.lam = self.feedback.lam if self.feedback else self._function("lambda", 1.0)
         self.Ta = self.feedback.Ta if self.feedback else self._function(
             "T_a", ms.active.initial if ms else 0.0)

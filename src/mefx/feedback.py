@@ -83,7 +83,9 @@ class MechanicsSetup:
     fewer squares per side than the EP's (k divides both counts; 1: the same mesh).
     ``z_faces`` (a 3D slab): ``plane``, u_z = 0 on both z faces (the 2D plane-strain slab
     extruded), or ``free``. ``fibre``: the constant fibre axis f0 (e1 when None) of
-    λ = |F f0|, of a fibre active stress and of an anisotropic tissue D (``sad.d_fibre``)."""
+    λ = |F f0|, of a fibre active stress and of an anisotropic tissue D (``sad.d_fibre``).
+    ``potential_range``: (V_rest, V_peak) of the cell model's potential, which the SAC and
+    T_a see as 0 and 1 (mefx.mef)."""
 
     loading: Loading
     material: MooneyRivlin = MooneyRivlin()
@@ -97,6 +99,7 @@ class MechanicsSetup:
     solid_coarsening: int = 1
     z_faces: str = "plane"
     fibre: tuple[float, ...] | None = None
+    potential_range: tuple[float, float] = (0.0, 1.0)
 
     def __post_init__(self):
         if not (isinstance(self.solid_coarsening, int) and self.solid_coarsening >= 1):

@@ -1,5 +1,16 @@
 """Mechano-electric feedback at the nodes: the stretch-activated current and the active
 tension (SPEC §3, §4), advanced with the ionic model in Step 1 of SPEC §5.
+
+Both are written, as in the paper, for a potential u from 0 (rest) to 1 (peak). For a
+cell model in other units (a gotranx or CellML model in mV) a ``potential_range``
+(V_rest, V_peak) maps its potential V onto that scale, ũ = (V − V_rest)/(V_peak − V_rest):
+T_a follows ũ, and the SAC enters the model's own potential equation as
+
+    dV/dt = … + (V_peak − V_rest) G_s H(λ − 1)(λ − 1)(u_sac − ũ)      [V units / ms]
+
+i.e. the paper's nondimensional current in the model's potential per ms, the same
+units as the stimulus and the ionic currents of dV/dt (with [tissue], currents per area
+over C_m). The default range (0, 1) is the identity (Fenton–Karma).
 """
 
 from __future__ import annotations
@@ -14,7 +25,8 @@ import numpy as np
 class StretchActivatedCurrent:
     r"""I_sac = G_s H(λ − 1) (λ − 1) (u_sac − u)   [1/ms, nondimensional u]
 
-    λ = √C11 the fibre stretch, G_s ∈ [0, 0.25] (paper), u_sac = 0.4.
+    λ = abs(F f0) the fibre stretch (√C11 for f0 = e1), G_s ∈ [0, 0.25] (paper), u_sac = 0.4;
+    for a model in other potential units see the module's docstring.
     """
 
     gs: float = 0.0
@@ -43,12 +55,12 @@ class ActiveTension:
 
 
 @numba.njit(cache=True, nogil=True)
-def _mef_step(u, lam, ta, i_ext, dt, gs, u_sac, k_ta, eps0, u_switch, i_extra):
+def _mef_step(u, lam, ta, i_ext, dt, gs, u_sac, k_ta, eps0, u_switch, v_rest, v_span, i_extra):
     """i_extra = I_ext + I_sac(λ^n, u^n); T_a advanced in place."""
     for i in range(u.shape[0]):
-        ui = u[i]
+        ui = (u[i] - v_rest) / v_span
         stretch = lam[i] - 1.0
-        i_extra[i] = i_ext[i] + (gs * stretch * (u_sac - ui) if stretch > 0.0 else 0.0)
+        i_extra[i] = i_ext[i] + (v_span * gs * stretch * (u_sac - ui) if stretch > 0.0 else 0.0)
         eps = eps0 if ui < u_switch else 10.0 * eps0
         ta[i] += dt * eps * (k_ta * ui - ta[i])
 
@@ -57,10 +69,14 @@ class FeedbackStep:
     """The MEF part of Step 1 (compiled once): adds I_sac to the applied current and
     advances T_a, both from u^n and λ^n."""
 
-    def __init__(self, sac: StretchActivatedCurrent, active: ActiveTension):
+    def __init__(self, sac: StretchActivatedCurrent, active: ActiveTension,
+                 potential_range: tuple[float, float] = (0.0, 1.0)):
         self.sac, self.active = sac, active
+        v_rest, v_peak = map(float, potential_range)
+        if not v_peak > v_rest:
+            raise ValueError(f"potential range needs rest < peak, got {potential_range}")
         self._args = (float(sac.gs), float(sac.u_sac), float(active.k_ta), float(active.eps0),
-                      float(active.u_switch))
+                      float(active.u_switch), v_rest, v_peak - v_rest)
         one = np.ones(1)
         _mef_step(one, one.copy(), one.copy(), one.copy(), 0.1, *self._args, one.copy())
 

@@ -33,7 +33,7 @@ def mechanics_setup(sc: Scenario) -> MechanicsSetup | None:
     return MechanicsSetup(m.build_loading(), m.material(), m.newton(), sc.mef.sad(sc.diffusion.d0),
                           sc.mef.sac(), sc.mef.active_tension(), sc.mef.on_indefinite, m.scheme,
                           LoadPathSettings(**m.load_path.model_dump()), m.solid_coarsening,
-                          m.z_faces, m.fibre)
+                          m.z_faces, m.fibre, sc.potential_range())
 
 
 def electro_setup(sc: Scenario) -> ElectroSetup:

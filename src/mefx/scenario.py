@@ -733,6 +733,17 @@ class MefConfig(_Section):
     """Initial active tension T_a(0)."""
     on_indefinite: Literal["error", "record"] = "error"
     """What an indefinite D does: ``error`` stops the run, ``record`` notes it (sweeps)."""
+    potential_range: tuple[float, float] | None = None
+    """(V_rest, V_peak) of the cell model's potential, which the SAC and T_a see as 0 and 1
+    (the paper's scale); the SAC enters dV/dt scaled by V_peak − V_rest. Fenton–Karma: (0, 1)
+    when not given; another ``ionic.model`` with [mechanics] needs it."""
+
+    @field_validator("potential_range")
+    @classmethod
+    def _rest_below_peak(cls, v):
+        if v is not None and not v[1] > v[0]:
+            raise ValueError("must be [rest, peak] with rest < peak")
+        return v
 
     def values(self) -> dict:
         base = CASES[self.case] if self.case else {"d1": 0.0, "gs": 0.0}
@@ -817,6 +828,18 @@ class Scenario(_Section):
                              f"not on a {self.mesh.kind} mesh"
                              + (f" of {self.mesh.cell}" if self.mesh.kind == "box" else ""))
         return self
+
+    @model_validator(mode="after")
+    def _potential_scale_known(self):
+        if (self.mechanics is not None and self.ionic.model is not None
+                and self.mef.potential_range is None):
+            raise ValueError("mef.potential_range: the SAC and T_a are written for a potential "
+                             "from 0 (rest) to 1 (peak); give [rest, peak] of "
+                             f"{self.ionic.model!r}'s {self.ionic.potential!r}")
+        return self
+
+    def potential_range(self) -> tuple[float, float]:
+        return self.mef.potential_range or (0.0, 1.0)
 
     @model_validator(mode="after")
     def _fibre_fits_the_mesh(self):
