@@ -122,3 +122,29 @@ def json_from_ranks(tmp_path, script_text: str, name: str) -> dict:
         assert r.returncode == 0, r.stderr
         out[ranks] = [json.loads(Path(f"{stem}.{k}.json").read_text()) for k in range(ranks)]
     return out
+
+
+def run_whole_and_killed_then_resumed(tmp_path, scenario: Path, kill_after_ms: float):
+    """``mefx run`` of the scenario once whole, once killed (SIGKILL) as soon as a checkpoint
+    at t ≥ ``kill_after_ms`` exists and then ``--resume``d: the two run folders."""
+    import json
+    import signal
+    import time
+
+    whole = tmp_path / "whole"
+    assert mefx_cmd("run", scenario, "--out", whole, "--json").returncode == 0
+    cut = tmp_path / "cut"
+    proc = subprocess.Popen([sys.executable, "-m", "mefx", "run", str(scenario), "--out", str(cut),
+                             "--json"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    meta = cut / "checkpoint" / "meta.json"
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        if meta.exists() and json.loads(meta.read_text())["t_ms"] >= kill_after_ms:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (cut / "summary.json").exists(), "the run finished before it could be killed"
+    r = mefx_cmd("run", scenario, "--out", cut, "--resume", "--json")
+    assert r.returncode == 0, r.stderr
+    return whole, cut

@@ -2,17 +2,13 @@
 
 import gc
 import json
-import signal
-import subprocess
-import sys
-import time
 import weakref
 
 import numpy as np
 import pytest
 
-from conftest import (COUPLED, ROOT, assert_final_fields_match, coupled_runs_on_one_and_two_ranks,
-                      mefx_cmd)
+from conftest import (COUPLED, assert_final_fields_match, coupled_runs_on_one_and_two_ranks,
+                      mefx_cmd, run_whole_and_killed_then_resumed)
 from mefx.analysis.activation import ActivationTimes
 from mefx.coupling import ElectroSetup, MechanicsSetup, Simulation
 from mefx.diffusion import StressAssistedDiffusion
@@ -198,23 +194,7 @@ def test_resume_after_a_kill_ends_with_the_same_fields(tmp_path):
     scenario = tmp_path / "s.toml"
     analysis = "[analysis]\nspiral_tips = true\ntips_every = 5\nwavelength_at_ms = 5.0\n"
     scenario.write_text(COUPLED.format(duration=30.0, mechanics="") + analysis)
-    whole = tmp_path / "whole"
-    assert mefx_cmd("run", scenario, "--out", whole, "--json").returncode == 0
-
-    cut = tmp_path / "cut"
-    proc = subprocess.Popen([sys.executable, "-m", "mefx", "run", str(scenario), "--out", str(cut),
-                             "--json"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    meta = cut / "checkpoint" / "meta.json"
-    deadline = time.time() + 120
-    while time.time() < deadline:
-        if meta.exists() and json.loads(meta.read_text())["t_ms"] >= 10.0:
-            break
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    assert not (cut / "summary.json").exists(), "the run finished before it could be killed"
-    r = mefx_cmd("run", scenario, "--out", cut, "--resume", "--json")
-    assert r.returncode == 0, r.stderr
+    whole, cut = run_whole_and_killed_then_resumed(tmp_path, scenario, 10.0)
     summary = json.loads((cut / "summary.json").read_text())
     assert summary["resumed_from_ms"] >= 10.0
     a, b = np.load(whole / "final.npz"), np.load(cut / "final.npz")

@@ -13,7 +13,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from conftest import (assert_final_fields_match, assert_scenario_rejected,
-                      coupled_runs_on_one_and_two_ranks, mefx_cmd)
+                      coupled_runs_on_one_and_two_ranks, mefx_cmd, run_whole_and_killed_then_resumed)
 from mefx import runner, scenario
 from test_mef_closed_form import C1, C2, D0, LAM, SIGMA11, closed_form_D
 
@@ -335,3 +335,14 @@ def test_the_sac_and_active_tension_follow_a_model_in_other_potential_units(tmp_
     with pytest.raises(scenario.ScenarioError, match="mef.potential_range"):
         scenario.from_dict({"ionic": {"model": str(tmp_path / "fk_mv.ode")},
                             "mechanics": {"loading": "cv-static"}}, "no range")
+
+
+def test_a_killed_3d_coupled_run_resumes_to_the_same_fields(tmp_path):
+    """The literal scheme with the solid on a coarser 3D mesh, killed after its 10 ms
+    checkpoint and resumed: the fields at 20 ms are those of the run that was not killed."""
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(COUPLED_3D.format(scheme="literal", k=2))
+    whole, cut = run_whole_and_killed_then_resumed(tmp_path, scenario, 10.0)
+    a, b = np.load(whole / "final.npz"), np.load(cut / "final.npz")
+    for name in ("u", "v", "w", "T_a", "lambda", "deformed_coords"):
+        np.testing.assert_allclose(b[name], a[name], atol=1e-12, rtol=0, err_msg=name)
