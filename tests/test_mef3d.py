@@ -191,6 +191,12 @@ def test_two_ranks_match_one_on_a_3d_coupled_run(tmp_path, scheme, k):
     assert np.abs(runs[1][0]["deformed_coords"] - runs[1][0]["coords"]).max() > 1e-3
     for name in ("activation.png", "activation_deformed.png"):        # the faces, drawn
         assert (tmp_path / "n1" / name).stat().st_size > 10_000, name
+    from mefx.io.fields import read_fields                          # ParaView: the deformed slab
+
+    frames = read_fields(tmp_path / "n1" / "fields.bp", ("displacement", "u"))
+    moved = frames[-1]["coords"] - frames[-1]["displacement"]
+    np.testing.assert_allclose(moved, frames[0]["coords"], atol=1e-12)
+    assert np.abs(frames[-1]["displacement"]).max() > 1e-3
 
 
 def test_cv_in_3d_prints_what_the_2d_command_prints():

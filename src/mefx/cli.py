@@ -304,7 +304,8 @@ def reproduce(name: Annotated[str, typer.Argument(help="baseline-cv | cv-sweep |
             continue
         bad = sum(r["verdict"] == "mismatch" for r in res["rows"])
         ok = sum(r["verdict"] == "match" for r in res["rows"])
-        typer.echo(f"{exp}: {ok} match, {bad} mismatch, {res['wall_s']:.0f} s -> {out / exp}/results.json"
+        typer.echo(f"{exp}: {ok} match, {bad} mismatch, {res['wall_s']:.0f} s -> "
+                   f"{out / res.get('folder', exp)}/results.json"
                    + (f"  FAILED: {res['error']}" if res.get("error") else ""))
     typer.echo(f"report: {out / 'report.md'}")
     failed = [exp for exp, res in done.items() if res.get("error")]
