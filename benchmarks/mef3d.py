@@ -3,10 +3,12 @@
 the electrophysiology alone, all included.
 
 The slab (0, L)² × (0, lz) in cubes of side h (six tetrahedra each); S1 (left strip, 3h)
-and S2 (the lower-left quadrant through all of z, timed for a tip at the centre as
-``mefx reproduce spiral-drift --length L`` times it) make a scroll wave with a filament
-through the thickness. The load (dynamic traction, case ``--case``) starts at
-t2 = t_S2 + 50 ms. Both runs go to t2 untimed, then ``--duration`` ms are timed: the EP
+and S2 (the lower-left quadrant through all of z at ``--t-s2``) make a scroll wave with a
+filament through the thickness. At the default h = 0.155 cm S2 at 320 ms makes one that
+lives through the run (S2 at 295 ms, the paper-h timing of ``mefx reproduce spiral-drift
+--length 12.4``, makes one that leaves by 550 ms: at this h the front is faster). The load
+(dynamic traction) starts at t2 = t_S2 + 50 ms; case B by default (SAD, no SAC: with
+G_s > 0 the scroll is driven out within ~200 ms, as the 2D spiral is). Both runs go to t2 untimed, then ``--duration`` ms are timed: the EP
 alone (u, v, w written every ``--field-interval`` ms) and the coupled run (SAD + SAC +
 active tension, the load-path scheme, the solid on ``--solid-coarsening`` k times fewer
 cubes per side in x and y, fields on the deformed slab). Scroll filaments are tracked
@@ -33,8 +35,6 @@ from mpi4py import MPI
 from mefx.analysis.filaments import ScrollFilaments
 from mefx.coupling import ElectroSetup, Simulation
 from mefx.diffusion import StressAssistedDiffusion
-from mefx.experiments import sized
-from mefx.experiments.modes import FULL
 from mefx.feedback import MechanicsSetup
 from mefx.geometry import Block
 from mefx.io.fields import FieldWriter
@@ -79,14 +79,15 @@ def main():
     ap.add_argument("--h", type=float, default=0.155, help="cube side, cm")
     ap.add_argument("--lz", type=float, default=0.62, help="thickness, cm")
     ap.add_argument("--duration", type=float, default=1000.0, help="timed ms after t2")
-    ap.add_argument("--case", default="C", choices=list(CASES))
+    ap.add_argument("--case", default="B", choices=list(CASES))
+    ap.add_argument("--t-s2", type=float, default=320.0, help="S2 time, ms")
     ap.add_argument("--solid-coarsening", type=int, default=4)
     ap.add_argument("--field-interval", type=float, default=10.0)
     args = ap.parse_args()
     comm = MPI.COMM_WORLD
     block = Block.with_spacing(args.length, args.length, args.lz, args.h)
-    timing = sized("spiral-drift", FULL.with_(n=int(round(6.2 / args.h))), length=args.length)
-    t_s2, t2 = timing.spiral_s2_ms, timing.spiral_t2_ms
+    t_s2 = args.t_s2
+    t2 = t_s2 + 50.0
     root = Path(tempfile.mkdtemp(prefix="mefx-mef3d-")) if comm.rank == 0 else None
     root = Path(comm.bcast(str(root) if root else None, root=0))
 
@@ -97,9 +98,11 @@ def main():
         root / "coupled.bp", ("u", "v", "w", "T_a", "lambda", "J", "p", "D_min_eigenvalue",
                               "D_max_eigenvalue"), args.field_interval, comm)
 
+    steps = int(round(args.duration / 0.1))
+
     def brief(s, setup_s):
         f = s["scroll_filaments"]
-        return {"wall_s": s["wall_s"], "steps": s["steps"], "ms_per_step": s["ms_per_step"],
+        return {"wall_s": s["wall_s"], "steps": steps, "ms_per_step": s["ms_per_step"],
                 "split_ms_per_step": s["split_ms_per_step"], "setup_s": setup_s,
                 "filaments_last": f["filaments_last"], "length_last_cm": f["length_last_cm"],
                 "fraction_with_filaments": f["fraction_with_filaments"]}

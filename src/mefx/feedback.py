@@ -80,7 +80,8 @@ class MechanicsSetup:
     (default) takes ``load-path`` where it is valid, else ``literal``. ``load_path``: how
     finely the load-path table is refined (when it cannot be, the run falls back to
     ``literal`` and says so). ``solid_coarsening`` k: the solid on the slab with k times
-    fewer squares per side than the EP's (k divides both counts; 1: the same mesh).
+    fewer squares per side than the EP's (k divides both counts; 1: the same mesh; a 3D
+    slab also has max(1, nz // k) cubes through its thickness).
     ``z_faces`` (a 3D slab): ``plane``, u_z = 0 on both z faces (the 2D plane-strain slab
     extruded), or ``free``. ``fibre``: the constant fibre axis f0 (e1 when None) of
     λ = |F f0|, of a fibre active stress and of an anisotropic tissue D (``sad.d_fibre``).
@@ -155,7 +156,10 @@ class MechanicalFeedback:
             if slab.nx % k or slab.ny % k:
                 raise ValueError(f"solid_coarsening {k} must divide the slab's {slab.nx} × "
                                  f"{slab.ny} squares")
-            mesh = replace(slab, nx=slab.nx // k, ny=slab.ny // k).create_mesh(ep_mesh.comm)
+            coarse = replace(slab, nx=slab.nx // k, ny=slab.ny // k)
+            if d == 3:                  # through the thickness as far as it has cubes
+                coarse = replace(coarse, nz=max(1, slab.nz // k))
+            mesh = coarse.create_mesh(ep_mesh.comm)
             V1 = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
         size = (slab.lx, slab.ly) if d == 2 else (slab.lx, slab.ly, slab.lz)
         self.mech = Mechanics(mesh, size, setup.material, setup.loading, setup.newton, V1=V1,

@@ -647,7 +647,8 @@ class MechanicsConfig(_Section):
     """Refinement of the load-path table."""
     solid_coarsening: int = Field(1, ge=1)
     """The solid on the slab with k times fewer squares per side than the EP's (k divides
-    them; D, λ and T_a cross by non-matching interpolation). 1: the EP's mesh."""
+    them; D, λ and T_a cross by non-matching interpolation; a box also gets max(1, nz // k)
+    cubes through its thickness). 1: the EP's mesh."""
     fibre: tuple[float, float] | tuple[float, float, float] | None = None
     """The solid's fibre axis f0 (normalised; e1 when not given): λ = abs(F f0) in the SAC,
     the direction of ``active = "fibre"`` and of the tissue's ``mef.d_fibre``."""
