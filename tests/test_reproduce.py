@@ -360,3 +360,14 @@ def test_the_spiral_study_on_a_larger_slab_keeps_h_and_reports_meander(tmp_path)
     assert "spiral-drift-L12.4" in (tmp_path / "report.md").read_text()
     r = mefx_cmd("reproduce", "s1s2", "--length", "12.4", "--out", tmp_path / "x")
     assert r.returncode == 2 and "only spiral-drift and chirality" in r.stderr
+
+
+def test_chirality_under_a_stress_scale_scales_its_d2():
+    """The chirality case is a dict (D1 = 0, G_s = 0.125), not a paper letter: under
+    --stress-scale s its D2 must still become s² D2 (it once stayed 1e-5: the calibrated
+    chirality runs were the literal ones)."""
+    from mefx.experiments import chirality, sized
+
+    assert chirality.mef_case(TINY) == {"d1": 0.0, "gs": 0.125}
+    scaled = chirality.mef_case(sized("chirality", TINY, stress_scale=0.5))
+    assert scaled == {"d1": 0.0, "gs": 0.125, "d2": pytest.approx(0.25e-5, rel=1e-12)}

@@ -60,11 +60,12 @@ def case_values(case: str | dict) -> dict:
     return out
 
 
-def stress_scaled(case: str, s: float) -> dict:
-    """The paper case with every stress in D scaled by s: d = D0 I + D1 (sσ) + D2 (sσ)², i.e.
-    D1 → s D1, D2 → s² D2 (table rule); the SAC, a function of λ, is unchanged."""
+def stress_scaled(case: str | dict, s: float) -> dict:
+    """A case (a paper case or a dict of its values) with every stress in D scaled by s:
+    d = D0 I + D1 (sσ) + D2 (sσ)², i.e. D1 → s D1, D2 → s² D2 (table rule; the default D2
+    where the case gives none); the SAC, a function of λ, is unchanged."""
     v = case_values(case)
-    return {**v, "d1": s * v["d1"], "d2": s * s * StressAssistedDiffusion.d2}
+    return {**v, "d1": s * v["d1"], "d2": s * s * v.get("d2", StressAssistedDiffusion.d2)}
 
 
 def scaled(mode: Mode, case):

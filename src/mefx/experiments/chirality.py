@@ -67,13 +67,21 @@ def field_asymmetry(dir_a, dir_b, mapping, t: float) -> float | None:
     return float(np.max(np.abs(a["u"] - b["u"][idx])))
 
 
+def mef_case(mode) -> dict:
+    """(D1, G_s) of the chirality study, every stress in D scaled by the mode's s."""
+    if mode.stress_scale == 1.0:
+        return dict(paper.CHIRALITY_CASE)
+    return build.stress_scaled(paper.CHIRALITY_CASE, mode.stress_scale)
+
+
 def run(ctx: Context) -> dict:
     folder = ctx.folder(NAME)
     m = ctx.mode
+    case = mef_case(m)
     cases = {}
     for key, (edge, quadrant) in PROTOCOLS.items():
         stim = [{**build.S1, "edge": edge}, build.s2(m.spiral_s2_ms, quadrant)]
-        sc = spiral_scenario(ctx, LOADING, paper.CHIRALITY_CASE, m.chirality_ms, stim, name=key)
+        sc = spiral_scenario(ctx, LOADING, case, m.chirality_ms, stim, name=key)
         cases[key] = Case(key, {"scenario": sc, "quiescent_ms": QUIESCENT_MS,
                                 "save_u": list(field_times(ctx))})
     res = ctx.sweep(list(cases.values()), folder / "cases", NAME)
