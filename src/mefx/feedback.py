@@ -16,8 +16,9 @@ Two schemes, the same answers:
   ``literal`` and says so.
 
 The solid runs on the electrophysiology's mesh, or (``solid_coarsening`` k > 1) on the
-same slab with k times fewer squares per side: D and λ then move to the EP mesh, T_a and
-the EP's points to the solid, by non-matching interpolation (:mod:`mefx.transfer`).
+same slab (2D or 3D) with k times fewer squares per side: λ, the displacement and D (a
+continuous P1 field, averaged per EP cell) then move to the EP mesh and T_a to the solid
+by a transfer matrix built once (:mod:`mefx.transfer`).
 """
 
 from __future__ import annotations
