@@ -103,10 +103,13 @@ def test_niederer_block_activates_alike_on_one_and_two_ranks():
         assert abs(a[name] - b[name]) < 1e-8, name
 
 
-def test_a_block_refuses_the_2d_solid():
+def test_a_block_of_hexahedra_refuses_the_solid():
+    """The MEF solid runs on triangles and tetrahedra (tests/test_mef3d.py); a block of
+    hexahedra is refused with a message naming what it is."""
     from mefx.feedback import MechanicsSetup
     from mefx.loading import preset
 
-    setup = ElectroSetup(geometry=Block(1.0, 1.0, 1.0, 2, 2, 2), mechanics=MechanicsSetup(preset("cv-static")))
-    with pytest.raises(ValueError, match="the solid runs on the 2D slab of triangles only"):
+    setup = ElectroSetup(geometry=Block(1.0, 1.0, 1.0, 2, 2, 2, cell="hexahedron"),
+                         mechanics=MechanicsSetup(preset("cv-static")))
+    with pytest.raises(ValueError, match="a Block of hexahedron takes no"):
         Simulation(setup)
