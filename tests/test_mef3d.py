@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from conftest import (assert_final_fields_match, assert_scenario_rejected,
+from conftest import (COUPLED, assert_final_fields_match, assert_scenario_rejected,
                       coupled_runs_on_one_and_two_ranks, mefx_cmd, run_whole_and_killed_then_resumed)
 from mefx import runner, scenario
-from test_mef_closed_form import C1, C2, D0, LAM, SIGMA11, closed_form_D
+from test_mef_closed_form import C1, C2, D0, LAM, SIGMA11, FirstState, closed_form_D
 
 L, N = 3.1, 50
 H = L / N
@@ -37,20 +37,6 @@ def bar(**sections) -> scenario.Scenario:
         "stimulus": [{"region": "strip", "cells": 3}], "output": {"fields": False}, **sections})
 
 
-class FirstState:
-    def start(self, sim):
-        d = sim.mesh.geometry.dim
-        self.D = sim.feedback.D.x.array.reshape(-1, d, d).copy()
-        self.lam = sim.lam.x.array.copy()
-        self.u_z = sim.feedback.displacement().x.array.reshape(-1, d)[:, -1].copy()
-
-    def after_step(self, sim):
-        pass
-
-    def finish(self, sim):
-        return {}
-
-
 @pytest.mark.parametrize("d1, d2, pullback", [(-3e-5, 1e-5, "exact"), (-3e-5, 1e-5, "paper")])
 def test_the_3d_slab_carries_the_closed_form_3x3_tensor_and_stretch(d1, d2, pullback):
     """D cell by cell is the hand-written 3 × 3 tensor (σ33 included), λ = 1.2 and u_z = 0
@@ -65,7 +51,7 @@ def test_the_3d_slab_carries_the_closed_form_3x3_tensor_and_stretch(d1, d2, pull
     np.testing.assert_allclose(seen.D, np.broadcast_to(expected, seen.D.shape),
                                rtol=0, atol=1e-9 * np.abs(expected).max())
     np.testing.assert_allclose(seen.lam, LAM, rtol=0, atol=1e-9)
-    assert np.abs(seen.u_z).max() < 1e-12
+    assert np.abs(seen.u_last).max() < 1e-12            # u_z
     plain = runner.run(bar(diffusion={"tensor": expected.tolist()}), None,
                        show_progress=False, stop_when_cv_measured=True)
     ref, phys = loaded["cv_reference_m_per_s"], loaded["cv_m_per_s"]
@@ -152,29 +138,13 @@ def test_free_z_faces_are_not_plane_strain():
     assert abs(rel) > 0.01
 
 
-COUPLED_3D = """
-name = "coupled-3d"
-[mesh]
-kind = "box"
-size = [1.24, 1.24, 0.248]
-h = 0.124
-[time]
-dt = 0.1
-duration = 20.0
-[mechanics]
-loading = "dynamic-traction"
-law = {{ kind = "sin2", t2 = 2.0, period = 40.0 }}
-scheme = "{scheme}"
-solid_coarsening = {k}
-[mef]
-case = "D"
-[[stimulus]]
-region = "strip"
-cells = 3
-[output]
-field_interval = 5.0
-checkpoint_interval = 5.0
-"""
+COUPLED_3D = COUPLED.replace("[mesh]\nlength = 2.0\nn = 12",
+                             '[mesh]\nkind = "box"\nsize = [1.24, 1.24, 0.248]\nh = 0.124')
+
+
+def coupled_3d(scheme: str, k: int) -> str:
+    """The coupled loop's short run (conftest.COUPLED) on a 3D slab, 20 ms."""
+    return COUPLED_3D.format(duration=20.0, mechanics=f'scheme = "{scheme}"\nsolid_coarsening = {k}')
 
 
 @pytest.mark.mpi
@@ -183,7 +153,7 @@ def test_two_ranks_match_one_on_a_3d_coupled_run(tmp_path, scheme, k):
     """SAD (D1 ≠ 0) + SAC + active tension under dynamic traction on a 3D slab, 20 ms:
     fields after the run within 1e-8 on one and two ranks, with the load-path scheme on
     one mesh and the literal scheme with the solid on a coarser mesh."""
-    runs = coupled_runs_on_one_and_two_ranks(tmp_path, COUPLED_3D.format(scheme=scheme, k=k))
+    runs = coupled_runs_on_one_and_two_ranks(tmp_path, coupled_3d(scheme, k))
     assert_final_fields_match(runs[1][0], runs[2][0])
     summary = runs[1][1]
     assert summary["mechanics"]["scheme"] == scheme
@@ -347,7 +317,7 @@ def test_a_killed_3d_coupled_run_resumes_to_the_same_fields(tmp_path):
     """The literal scheme with the solid on a coarser 3D mesh, killed after its 10 ms
     checkpoint and resumed: the fields at 20 ms are those of the run that was not killed."""
     scenario = tmp_path / "s.toml"
-    scenario.write_text(COUPLED_3D.format(scheme="literal", k=2))
+    scenario.write_text(coupled_3d("literal", 2))
     whole, cut = run_whole_and_killed_then_resumed(tmp_path, scenario, 10.0)
     a, b = np.load(whole / "final.npz"), np.load(cut / "final.npz")
     for name in ("u", "v", "w", "T_a", "lambda", "deformed_coords"):

@@ -57,11 +57,14 @@ def strip(**sections) -> scenario.Scenario:
 
 
 class FirstState:
-    """Observer: what the EP receives from the solid at t = 0 (D per cell, λ per node)."""
+    """Observer: what the EP receives from the solid at t = 0 (D per cell, λ per node) and
+    the last displacement component (u_z on a 3D slab)."""
 
     def start(self, sim):
-        self.D = sim.feedback.D.x.array.reshape(-1, 2, 2).copy()
+        d = sim.mesh.geometry.dim
+        self.D = sim.feedback.D.x.array.reshape(-1, d, d).copy()
         self.lam = sim.lam.x.array.copy()
+        self.u_last = sim.feedback.displacement().x.array.reshape(-1, d)[:, -1].copy()
 
     def after_step(self, sim):
         pass
