@@ -129,6 +129,7 @@ class Simulation:
         process; see :meth:`Mechanics.close`)."""
         if self.feedback is not None:
             self.feedback.mech.close()
+            self.feedback.transfer.close()
         self.monodomain.close()
 
     def __enter__(self) -> "Simulation":
