@@ -1,0 +1,229 @@
+"""The circulation (mefx.circulation) against independent truth: the Windkessel against
+its closed forms, and one beat of a time-varying-elastance ventricle against the same
+circuit's ODEs integrated by scipy (LSODA, its own event location), written here from the
+equations, not from mefx's step."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from mefx.circulation import (EJECTION, FILLING, ISOVOLUMIC_CONTRACTION,
+                              ISOVOLUMIC_RELAXATION, MMHG, Circulation, CirculationError,
+                              Windkessel)
+
+WK = Windkessel()
+
+
+def test_windkessel_diastolic_decay_matches_its_closed_form():
+    """Valve closed: p_a(t) = p_v + (p_a0 − p_v) e^{−t/(R_p C)}, stepped with uneven steps."""
+    wk = Windkessel(R_c=5.0, R_p=120.0, C=12.0, p_venous=0.4)
+    rng = np.random.default_rng(0)
+    p, t = 11.0, 0.0
+    for dt in rng.uniform(0.01, 5.0, 1500):
+        p, t = wk.advance(p, 0.0, dt), t + dt
+        exact = 0.4 + (11.0 - 0.4) * math.exp(-t / (120.0 * 12.0))
+        assert p == pytest.approx(exact, rel=1e-8, abs=0)
+    assert t > 3000 and p < 0.4 + 10.6 * math.exp(-2)          # it did decay
+
+
+def test_windkessel_constant_flow_matches_its_closed_form():
+    """Constant Q: p_a → p_v + R_p Q with the same time constant."""
+    Q, p0 = 0.05, 9.0
+    p = p0
+    for k in range(1, 401):
+        p = WK.advance(p, Q, 2.5)
+        steady = WK.p_venous + WK.R_p * Q
+        assert p == pytest.approx(steady + (p0 - steady) * math.exp(-2.5 * k / WK.tau),
+                                  rel=1e-8)
+
+
+def test_aortic_pressure_is_affine_in_the_steps_flow():
+    a, b = WK.aortic_affine(10.0, 0.7)
+    for Q in (0.0, 0.1, 0.4):
+        assert a + b * Q == pytest.approx(WK.advance(10.0, Q, 0.7) + WK.R_c * Q, rel=1e-13)
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    (dict(R_c=-1.0), "windkessel.R_c"), (dict(R_p=0.0), "windkessel.R_p"),
+    (dict(C=math.nan), "windkessel.C"), (dict(p_venous=math.inf), "windkessel.p_venous")])
+def test_impossible_windkessel_is_refused_naming_the_field(kwargs, field):
+    with pytest.raises(CirculationError, match=field.replace(".", r"\.")):
+        Windkessel(**kwargs)
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    (dict(p_ed=-1.0), "circulation.p_ed"), (dict(filling_ms=0.0), "circulation.filling_ms"),
+    (dict(p_ed=0.5, p_atrial=1.0), "circulation.p_ed"),
+    (dict(volume_rtol=-1e-9), "circulation.volume_rtol"),
+    (dict(max_iterations=1), "circulation.max_iterations")])
+def test_impossible_circulation_is_refused_naming_the_field(kwargs, field):
+    with pytest.raises(CirculationError, match=field.replace(".", r"\.")):
+        Circulation(**kwargs)
+
+
+# -- one beat of a time-varying elastance ventricle ----------------------------------------
+V0, E_MIN, E_MAX = 10.0, 0.06 * MMHG, 2.5 * MMHG            # mL, kPa/mL
+T_ON, T_TWITCH = 300.0, 400.0                                # ms
+P_A0 = 80.0 * MMHG
+
+
+def elastance(t):
+    s = (t - T_ON) / T_TWITCH
+    return E_MIN + (E_MAX - E_MIN) * (math.sin(math.pi * s) ** 2 if 0 <= s <= 1 else 0.0)
+
+
+def beat(dt, t_end=900.0):
+    circ = Circulation()
+    state = circ.initial_state(lambda p: V0 + p / elastance(0.0), P_A0)
+    states = [state]
+    while state.t < t_end - 1e-9:
+        t1 = state.t + dt
+        state = circ.step(state, dt, lambda p, E=elastance(t1): V0 + p / E)
+        states.append(state)
+    return circ, states
+
+
+def reference_beat(circ):
+    """The same ventricle and Windkessel as ODEs, from the mitral valve's closing (the
+    onset of contraction, the ventricle at p_ed) to the mitral valve's opening."""
+    wk = circ.windkessel
+    V_ed = V0 + circ.p_ed / E_MIN
+    p_a_on = wk.p_venous + (P_A0 - wk.p_venous) * math.exp(-T_ON / wk.tau)
+
+    def closed(t, y):
+        return [0.0, -(y[1] - wk.p_venous) / (wk.R_p * wk.C)]
+
+    def ejecting(t, y):
+        Q = (elastance(t) * (y[0] - V0) - y[1]) / wk.R_c
+        return [-Q, (Q - (y[1] - wk.p_venous) / wk.R_p) / wk.C]
+
+    def opens(t, y):
+        return elastance(t) * (y[0] - V0) - y[1]
+    opens.terminal, opens.direction = True, 1
+
+    def reverses(t, y):
+        return elastance(t) * (y[0] - V0) - y[1]
+    reverses.terminal, reverses.direction = True, -1
+
+    def mitral(t, y):
+        return elastance(t) * (y[0] - V0) - circ.p_atrial
+    mitral.terminal, mitral.direction = True, -1
+
+    kw = dict(method="LSODA", rtol=1e-10, atol=1e-10, max_step=0.5)
+    ivc = solve_ivp(closed, (T_ON + 1e-9, 900), [V_ed, p_a_on], events=opens, **kw)
+    ej = solve_ivp(ejecting, (ivc.t[-1], 900), ivc.y[:, -1], events=reverses, dense_output=True,
+                   **kw)
+    ivr = solve_ivp(closed, (ej.t[-1], 900), ej.y[:, -1], events=mitral, **kw)
+    t = np.linspace(ej.t[0], ej.t[-1], 4001)
+    p = np.array([elastance(s) for s in t]) * (ej.sol(t)[0] - V0)
+    return dict(V_ed=V_ed, t_open=ivc.t[-1], t_close=ej.t[-1], V_es=ej.y[0, -1],
+                p_max=p.max(), p_a_close=ej.y[1, -1], t_mitral=ivr.t[-1])
+
+
+def summary(states):
+    phases = [s.phase for s in states]
+    first = {ph: next(i for i, x in enumerate(phases) if x == ph)
+             for ph in (ISOVOLUMIC_CONTRACTION, EJECTION, ISOVOLUMIC_RELAXATION)}
+    i_close = first[ISOVOLUMIC_RELAXATION] - 1                # the last ejection step
+    refill = next(i for i in range(first[ISOVOLUMIC_RELAXATION], len(phases))
+                  if phases[i] == FILLING)
+    return dict(V_ed=states[first[ISOVOLUMIC_CONTRACTION]].volume,
+                t_open=states[first[EJECTION]].t, t_close=states[i_close].t,
+                V_es=states[i_close].volume, p_max=max(s.pressure for s in states),
+                p_a_close=states[i_close].p_arterial, t_mitral=states[refill].t)
+
+
+@pytest.fixture(scope="module")
+def beats():
+    return {dt: beat(dt) for dt in (0.1, 0.05)}
+
+
+def test_a_beat_goes_through_the_four_phases_in_order(beats):
+    _, states = beats[0.05]
+    order = [states[0].phase]
+    for s in states[1:]:
+        if s.phase != order[-1]:
+            order.append(s.phase)
+    assert order == [FILLING, ISOVOLUMIC_CONTRACTION, EJECTION, ISOVOLUMIC_RELAXATION, FILLING]
+
+
+def test_isovolumic_phases_hold_the_volume_while_the_pressure_moves(beats):
+    _, states = beats[0.05]
+    for phase in (ISOVOLUMIC_CONTRACTION, ISOVOLUMIC_RELAXATION):
+        held = [s for s in states if s.phase == phase]
+        V = np.array([s.volume for s in held])
+        p = np.array([s.pressure for s in held])
+        assert np.abs(V / held[0].held_volume - 1).max() <= 1e-6
+        # the held volume is the one the phase began with
+        k = states.index(held[0])
+        assert held[0].held_volume == states[k - 1].volume
+        assert p.max() - p.min() > 5.0                     # kPa: not a constant
+        # and the ventricle's own law holds there: p = E(t) (V − V0)
+        for s in held[::50]:
+            assert s.pressure == pytest.approx(elastance(s.t) * (s.volume - V0), rel=1e-8)
+
+
+def test_the_pv_loop_matches_the_circuits_odes_to_first_order(beats):
+    """Volumes, pressures and valve times against LSODA on the same circuit: the discrete
+    step (backward Euler in V, exact in p_a) is first order, so the volume and pressure
+    errors halve with Δt (1e-4 relative at Δt = 0.05 ms); a valve moves at the first step
+    end past its event, so within one Δt of LSODA's event time."""
+    ref = reference_beat(beats[0.05][0])
+    errors = {}
+    for dt, (_, states) in beats.items():
+        got = summary(states)
+        assert got["V_ed"] == pytest.approx(ref["V_ed"], rel=1e-9)
+        errors[dt] = {k: abs(got[k] - ref[k]) / abs(ref[k]) for k in ("V_es", "p_max", "p_a_close")}
+        for key in ("t_open", "t_close", "t_mitral"):
+            assert abs(got[key] - ref[key]) <= dt + 1e-6, (key, got[key], ref[key])
+    for key, e in errors[0.05].items():
+        assert e < 1e-4, (key, e, ref)
+    for key in ("V_es", "p_max"):
+        ratio = errors[0.1][key] / errors[0.05][key]
+        assert 1.7 < ratio < 2.3, (key, errors)
+    # a sensible loop: ejection fraction and pressures of a human left ventricle
+    ef = 1 - ref["V_es"] / ref["V_ed"]
+    assert 0.5 < ef < 0.75
+    assert 90 * MMHG < ref["p_max"] < 160 * MMHG
+
+
+def test_stroke_work_is_the_loops_area(beats):
+    """∮ p dV over the beat (trapezoid in the steps) equals the ejection's work minus the
+    filling's: both isovolumic legs contribute nothing (dV = 0 there)."""
+    _, states = beats[0.05]
+    p = np.array([s.pressure for s in states])
+    V = np.array([s.volume for s in states])
+    work = -np.sum(0.5 * (p[1:] + p[:-1]) * np.diff(V))
+    ph = [s.phase for s in states]
+    legs = [i for i in range(1, len(states)) if ph[i] in (EJECTION, FILLING)]
+    assert work == pytest.approx(-sum(0.5 * (p[i] + p[i - 1]) * (V[i] - V[i - 1]) for i in legs),
+                                 rel=1e-6)
+    assert work > 0
+
+
+def test_residual_interface_agrees_with_step():
+    """A coupled solver with p as its own unknown: target() gives the step's equation and
+    accept() the state; the same as step() with the volume callable."""
+    circ = Circulation()
+    _, states = beat(0.1, t_end=420.0)
+    state = next(s for s in states if s.phase == EJECTION)
+    dt, E = 0.1, elastance(state.t + 0.1)
+    target = circ.target(state, dt)
+    # Newton on r(p, V(p)) with dV/dp = 1/E
+    p = state.pressure
+    for _ in range(5):
+        V = V0 + p / E
+        p -= target.residual(p, V) / (target.dr_dp + target.dr_dV / E)
+    mine = circ.accept(state, target, p, V0 + p / E)
+    theirs = circ.step(state, dt, lambda q: V0 + q / E)
+    assert mine.phase == theirs.phase == EJECTION
+    assert mine.pressure == pytest.approx(theirs.pressure, rel=1e-9)
+
+
+def test_a_volume_that_is_not_a_number_stops_with_the_phase_and_time():
+    circ = Circulation()
+    state = circ.initial_state(lambda p: 100.0 + p, P_A0)
+    with pytest.raises(CirculationError, match=r"filling at t = 1 ms"):
+        circ.step(state, 1.0, lambda p: math.nan)
