@@ -43,7 +43,7 @@ class QuadratureCurrent:
         cell = _BASIX_CELL[name]
         points, weights = basix.make_quadrature(cell, degree)
         element = basix.create_element(basix.ElementFamily.P, cell, 1)
-        self._phi = element.tabulate(0, points)[0, :, :, 0]             # (points, dofs)
+        self._phi = np.ascontiguousarray(element.tabulate(0, points)[0, :, :, 0])  # (points, dofs)
         self._dofs = V.dofmap.list[:n_cells]
         x = mesh.geometry.x[mesh.geometry.dofmaps[0][:n_cells]][:, :, : mesh.geometry.dim]
         edges = x[:, 1:, :] - x[:, :1, :]
@@ -52,7 +52,8 @@ class QuadratureCurrent:
         self._w = np.abs(np.linalg.det(edges))[:, None] * weights[None, :]
         self.reaction = reaction
         n_points = n_cells * len(weights)
-        self._at_points = [np.empty(n_points) for _ in range(n_states + 1)]
+        fused = hasattr(reaction, "quadrature_load")      # generated models: mefx.cells.fast
+        self._at_points = [np.empty(n_points) for _ in range(0 if fused else n_states + 1)]
         self._rhs = np.empty(n_points)
         self._no_current = np.zeros(n_points)
         self._n_local = len(V.dofmap.index_map.ghosts) + V.dofmap.index_map.size_local
@@ -73,6 +74,13 @@ class QuadratureCurrent:
 
     def __call__(self, u: np.ndarray, states, t: float, dt: float) -> dolfinx.fem.Function:
         """Δt ∫ f(Πu, Πs) φ_i over this rank's cells, summed onto the owners."""
+        fused = getattr(self.reaction, "quadrature_load", None)
+        if fused is not None:
+            out = self.load.x.array
+            out[:] = 0.0
+            fused(self._dofs, self._phi, self._w, u, states, t, dt, out)
+            self.load.x.scatter_reverse(dolfinx.la.InsertMode.add)
+            return self.load
         u_q, *states_q = (self.interpolate(a, out) for a, out in zip((u, *states), self._at_points))
         self.reaction(u_q, states_q, self._no_current, t, dt, self._rhs)
         self._rhs -= u_q

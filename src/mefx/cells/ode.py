@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 MODELS = Path(__file__).parent / "models"
-GENERATOR_VERSION = "3"
+GENERATOR_VERSION = "4"
 
 
 class CellModelError(ValueError):
@@ -80,22 +80,42 @@ class OdeModel:
     ``potential``: the state that is the membrane potential (it diffuses);
     ``parameters``: values replacing the file's (by name); ``rush_larsen``: ``"auto"``
     (the states whose derivative is linear in themselves), or the names of the states to
-    advance by Rush–Larsen (``()``: forward Euler for all).
+    advance by Rush–Larsen (``()``: forward Euler for all); ``v_table``: ``None`` (exact
+    evaluation, the default) or ``(V_low, V_high, ΔV)`` in the potential's unit: lookup
+    tables over V for the voltage-dependent rates, gate updates and current factors,
+    interpolated linearly, exact outside [V_low, V_high] (:mod:`mefx.cells.fast`).
     """
 
     source: str
     potential: str = "V"
     parameters: tuple[tuple[str, float], ...] = ()
     rush_larsen: str | tuple[str, ...] = "auto"
+    v_table: tuple[float, float, float] | None = None
+
+    def __post_init__(self):
+        if self.v_table is not None:
+            lo, hi, dv = (float(x) for x in self.v_table)
+            if not (hi > lo and dv > 0 and (hi - lo) / dv <= 1e7):
+                raise CellModelError(f"v_table must be (V_low, V_high, ΔV) with V_high > V_low, "
+                                     f"ΔV > 0 and at most 1e7 intervals; got {self.v_table}")
+            object.__setattr__(self, "v_table", (lo, hi, dv))
 
     @classmethod
     def load(cls, model: str | Path, potential: str = "V", parameters: dict | None = None,
-             rush_larsen: str | tuple[str, ...] = "auto") -> "OdeModel":
+             rush_larsen: str | tuple[str, ...] = "auto",
+             v_table: tuple[float, float, float] | None = None) -> "OdeModel":
         path = resolve(model)
         m = cls(str(path), potential, tuple(sorted((parameters or {}).items())),
-                rush_larsen if isinstance(rush_larsen, str) else tuple(rush_larsen))
+                rush_larsen if isinstance(rush_larsen, str) else tuple(rush_larsen),
+                None if v_table is None else tuple(v_table))
         m.kernel  # noqa: B018  (parse, check and compile now: errors before any run)
         return m
+
+    def with_tables(self, v_table: tuple[float, float, float] | None) -> "OdeModel":
+        """The same model with tables over V (or, given ``None``, exact)."""
+        from dataclasses import replace
+
+        return replace(self, v_table=None if v_table is None else tuple(v_table))
 
     # -- the model as the simulation sees it --------------------------------------
     @property
@@ -112,7 +132,7 @@ class OdeModel:
         return self.kernel.initial[self.potential]
 
     def reaction_step(self) -> "OdeReactionStep":
-        return OdeReactionStep(self.kernel, self.parameter_values)
+        return OdeReactionStep(self.kernel, self.parameter_values, self.v_table)
 
     @property
     def parameter_values(self) -> np.ndarray:
@@ -137,17 +157,59 @@ class CompiledKernel:
     initial: dict[str, float]
     rush_larsen: tuple[str, ...]
     module_path: str
+    quadrature_load: object = None        # mefx.cells.fast: dV/dt at the quadrature points
+    quadrature_states: tuple[str, ...] = ()
+    step_tables: object = None            # mefx.cells.fast: the step with tables over V
+    tabulate: object = None
+    quadrature_load_tables: object = None
+    table_columns: tuple[str, ...] = ()
+    tabulated_gates: tuple[str, ...] = ()
 
 
 class OdeReactionStep:
-    """rhs = V + Δt (dV/dt + i_extra); the other states advanced in place."""
+    """rhs = V + Δt (dV/dt + i_extra); the other states advanced in place. With
+    ``v_table``, through tables over V (built at the first step of each Δt)."""
 
-    def __init__(self, kernel: CompiledKernel, parameters: np.ndarray):
-        self.kernel, self.parameters = kernel, parameters
+    def __init__(self, kernel: CompiledKernel, parameters: np.ndarray,
+                 v_table: tuple[float, float, float] | None = None):
+        self.kernel, self.parameters, self.v_table = kernel, parameters, v_table
+        self._table, self._table_dt = None, None
+
+    def table(self, dt: float) -> np.ndarray:
+        """The table for this Δt: rows V_low + k ΔV, one column per tabulated quantity."""
+        if self._table_dt != dt:
+            lo, hi, dv = self.v_table
+            v = lo + dv * np.arange(int(round((hi - lo) / dv)) + 1)
+            table = np.empty((len(v), len(self.kernel.table_columns)))
+            self.kernel.tabulate(v, dt, self.parameters, table)
+            if not np.isfinite(table).all():
+                bad = np.flatnonzero(~np.isfinite(table).all(axis=1))
+                raise CellModelError(f"the lookup table is not finite at V = {v[bad[0]]:g} "
+                                     f"({len(bad)} rows): narrow v_table or use exact evaluation")
+            self._table, self._table_dt = table, dt
+        return self._table
 
     def __call__(self, u: np.ndarray, states: list[np.ndarray], i_extra: np.ndarray,
                  t: float, dt: float, rhs: np.ndarray) -> None:
-        self.kernel.step(u, *states, i_extra, t, dt, self.parameters, rhs)
+        if self.v_table is None:
+            self.kernel.step(u, *states, i_extra, t, dt, self.parameters, rhs)
+        else:
+            table = self.table(dt)
+            self.kernel.step_tables(u, *states, i_extra, t, dt, self.parameters, rhs, table,
+                                    self.v_table[0], 1.0 / self.v_table[2])
+
+    def quadrature_load(self, dofs: np.ndarray, phi: np.ndarray, w: np.ndarray, u: np.ndarray,
+                        states: list[np.ndarray], t: float, dt: float, out: np.ndarray) -> None:
+        """out[dofs[c, k]] += Σ_q w[c, q] Δt dV/dt(Πu, Πs)(x_q) phi[q, k] (exact evaluation;
+        only the states dV/dt reads are interpolated)."""
+        k = self.kernel
+        by_name = dict(zip(k.others, states), **{k.potential: u})
+        at_points = (by_name[s] for s in k.quadrature_states)
+        if self.v_table is None:
+            k.quadrature_load(dofs, phi, w, t, dt, self.parameters, out, *at_points)
+        else:
+            k.quadrature_load_tables(dofs, phi, w, t, dt, self.parameters, out, self.table(dt),
+                                     self.v_table[0], 1.0 / self.v_table[2], *at_points)
 
 
 # -- generation -------------------------------------------------------------------------
@@ -262,12 +324,15 @@ def _generate(ode, potential: str, rush_larsen: tuple[str, ...]) -> tuple[str, t
     lines += [f"        {_arg(s)}[_i] = _new_{s}" for s in others]
     signature = ", ".join([_arg(potential), *map(_arg, others), "i_extra", "t", "dt", "parameters",
                            "rhs"])
+    from mefx.cells import fast
+
+    extra, extra_meta = fast.generate(ode, potential, rush_larsen, printer, _arg)
     source = "\n".join([
         '"""Generated by mefx.cells.ode from a gotranx model; do not edit."""',
         "import math", "import numba", "", "",
         '@numba.njit(cache=True, nogil=True, error_model="numpy")',
-        f"def step({signature}):", *lines, ""])
-    return source, others, params
+        f"def step({signature}):", *lines, "", extra])
+    return source, others, params, extra_meta
 
 
 def _arg(state: str) -> str:
@@ -302,8 +367,9 @@ def compile_model(path: Path, potential: str, rush_larsen, overridden: tuple[str
         if unknown:
             raise CellModelError(f"cell model {path}: rush_larsen names unknown state(s) "
                                  f"{unknown}; its states: {', '.join(states)}")
-        source, others, params = _generate(ode, potential, tuple(s for s in rl if s != potential))
-        meta = {"others": others, "parameters": params,
+        source, others, params, extra = _generate(ode, potential,
+                                                  tuple(s for s in rl if s != potential))
+        meta = {"others": others, "parameters": params, **extra,
                 "defaults": tuple((p.name, float(p.value)) for p in ode.parameters),
                 "initial": tuple((s.name, float(s.value)) for s in ode.states),
                 "rush_larsen": tuple(s for s in rl if s != potential)}
@@ -322,7 +388,11 @@ def compile_model(path: Path, potential: str, rush_larsen, overridden: tuple[str
     kernel = _LOADED[key] = CompiledKernel(
         module.step, potential, tuple(meta["others"]), tuple(meta["parameters"]),
         tuple(map(tuple, meta["defaults"])), dict(meta["initial"]),
-        tuple(meta["rush_larsen"]), str(module_path))
+        tuple(meta["rush_larsen"]), str(module_path), quadrature_load=module.quadrature_load,
+        quadrature_states=tuple(meta["quadrature_states"]), step_tables=module.step_tables,
+        tabulate=module.tabulate, quadrature_load_tables=module.quadrature_load_tables,
+        table_columns=tuple(meta["table_columns"]),
+        tabulated_gates=tuple(meta["tabulated_gates"]))
     return kernel
 
 

@@ -51,7 +51,8 @@ def tissue():
                   (1.0, 0.0, 0.0))
 
 
-def setup(dx_mm: float, dt: float, mass: str = "consistent", current: str = "nodal"):
+def setup(dx_mm: float, dt: float, mass: str = "consistent", current: str = "nodal",
+          v_table: tuple[float, float, float] | None = None):
     from mefx.cells import OdeModel
     from mefx.coupling import ElectroSetup
     from mefx.geometry import Block
@@ -62,7 +63,8 @@ def setup(dx_mm: float, dt: float, mass: str = "consistent", current: str = "nod
     t = tissue()
     edge = 1.5 * MM
     stim = Stimulus(Box(0, edge, 0, edge, 0, edge), 0.0, 2.0, t.stimulus_rate(50000.0))
-    return ElectroSetup(geometry=block, ionic=OdeModel.load("tentusscher-panfilov-2006-epi"),
+    cell = OdeModel.load("tentusscher-panfilov-2006-epi", v_table=v_table)
+    return ElectroSetup(geometry=block, ionic=cell,
                         diffusion=t.tensor().tolist(), dt=dt, stimuli=(stim,), mass=mass,
                         solver=LinearSolver("cg", 1e-10), ionic_current=current)
 
@@ -73,14 +75,16 @@ def diagonal_mm(n: int = DIAGONAL_POINTS) -> np.ndarray:
 
 def run_one(dx_mm: float, dt: float, mass: str = "consistent", current: str = "nodal",
             t_end: float = T_END_MS, comm=None, faces_to: Path | None = None,
-            observers=(), until_activated: bool = False) -> dict:
+            observers=(), until_activated: bool = False,
+            v_table: tuple[float, float, float] | None = None) -> dict:
     """One run of the benchmark: activation at P1–P9 and along P1–P8, the wall time, its
     split and the memory peak. ``faces_to``: also write the activation times of the nodes of
     the faces z = 0 and z = 3 mm there (npz, rank 0). ``observers``: more observers of the
     run (progress). ``until_activated``: stop (checked every 20 steps) once every node has
     activated, before ``t_end`` if it comes first: an activation time is the first upward
     crossing, so nothing after changes one, and every output is that of the run to
-    ``t_end`` (``t_end_ms`` says where it stopped; the wall time is to there). Collective."""
+    ``t_end`` (``t_end_ms`` says where it stopped; the wall time is to there). ``v_table``:
+    the cell model's lookup tables over V (``OdeModel.v_table``; None: exact). Collective."""
     import resource
 
     from mpi4py import MPI
@@ -90,7 +94,7 @@ def run_one(dx_mm: float, dt: float, mass: str = "consistent", current: str = "n
 
     comm = comm or MPI.COMM_WORLD
     t0 = time.perf_counter()
-    with Simulation(setup(dx_mm, dt, mass, current), comm) as sim:
+    with Simulation(setup(dx_mm, dt, mass, current, v_table), comm) as sim:
         act = ActivationTimes(threshold=0.0)
         setup_s = time.perf_counter() - t0
         owned = np.arange(sim.V.dofmap.index_map.size_local)
@@ -110,6 +114,7 @@ def run_one(dx_mm: float, dt: float, mass: str = "consistent", current: str = "n
         return float(v) if np.isfinite(v) else None
 
     return {"dx_mm": dx_mm, "dt_ms": dt, "mass": mass, "ionic_current": current,
+            "v_table": None if v_table is None else list(v_table),
             "activation_ms": {k: ms(v) for k, v in zip(names, at)},
             "diagonal_ms": [ms(v) for v in line], "vertices": vertices, "ranks": comm.size,
             "setup_s": setup_s, "wall_s": summary["wall_s"], "ms_per_step": summary["ms_per_step"],

@@ -1,0 +1,149 @@
+"""The generated fast paths of a cell model (mefx.cells.fast) against the exact kernel:
+lookup tables over V (their error on a TP06 action potential and on the Niederer
+benchmark's P8, second order in ΔV, exact outside the table) and the ionic current at the
+quadrature points evaluated by one fused loop (equal to the generic path, which steps
+the whole model at every point)."""
+
+import numpy as np
+import pytest
+
+from mefx.cells import CellModelError, OdeModel, integrate
+from mefx.experiments import niederer
+
+TP06 = "tentusscher-panfilov-2006-epi"
+TABLE = (-100.0, 80.0, 0.05)                     # mV: what the benchmark uses
+
+
+def stim(t):
+    return 52.0 if 1.0 <= t < 2.0 else 0.0       # µA/µF for 1 ms
+
+
+def ap_measures(t, v):
+    """Rest (end), peak, max dV/dt and APD90 (from the −40 mV upstroke crossing)."""
+    up = np.flatnonzero((v[:-1] < -40) & (v[1:] >= -40))[0]
+    peak = v.max()
+    thr = peak - 0.9 * (peak - v[0])
+    down = up + np.flatnonzero((v[up:-1] >= thr) & (v[up + 1:] < thr))[0]
+
+    def cross(k, level):
+        return t[k] + (level - v[k]) / (v[k + 1] - v[k]) * (t[k + 1] - t[k])
+
+    return {"rest": v[-1], "peak": peak, "dvdt": np.diff(v).max() / (t[1] - t[0]),
+            "apd90": cross(down, thr) - cross(up, -40.0)}
+
+
+@pytest.fixture(scope="module")
+def tp06():
+    return OdeModel.load(TP06)
+
+
+@pytest.fixture(scope="module")
+def exact_ap(tp06):
+    return integrate(tp06, 0.05, 450.0, stim)
+
+
+def test_tables_follow_the_exact_action_potential_at_second_order_in_dv(tp06, exact_ap):
+    """TP06, one paced beat at Δt 0.05 ms: with ΔV 0.05 mV the trace stays within 2e-3 mV of
+    the exact evaluation's (measured 4.9e-4), rest, peak and APD90 within 1e-3 mV / ms and
+    max dV/dt within 1e-3 mV/ms; halving ΔV divides the error by about 4 (linear
+    interpolation; measured 4.3 from 0.1 to 0.05 mV)."""
+    t, exact = exact_ap
+    ref = ap_measures(t, exact["V"])
+    assert ref["peak"] > 30 and 250 < ref["apd90"] < 330          # a whole AP
+    errors = {}
+    for dv in (0.1, 0.05):
+        _, y = integrate(tp06.with_tables((-100.0, 80.0, dv)), 0.05, 450.0, stim)
+        errors[dv] = np.abs(y["V"] - exact["V"]).max()
+        if dv == 0.05:
+            got = ap_measures(t, y["V"])
+            print({k: got[k] - ref[k] for k in ref})
+            assert all(abs(got[k] - ref[k]) < 1e-3 for k in ref)
+    print(errors)
+    assert 0 < errors[0.05] < 2e-3
+    assert 3.0 < errors[0.1] / errors[0.05] < 6.0
+
+
+def test_a_potential_outside_the_table_takes_the_exact_expressions(tp06, exact_ap):
+    """A table that V never enters: every step takes the fallback branch, the exact
+    expressions (Rush–Larsen written as y e^{gΔt} + f0 (e^{gΔt} − 1)/g): the exact trace to
+    round-off."""
+    t, exact = exact_ap
+    _, y = integrate(tp06.with_tables((500.0, 600.0, 1.0)), 0.05, 450.0, stim)
+    assert np.abs(y["V"] - exact["V"]).max() < 1e-8
+    assert np.abs(y["Ca_i"] - exact["Ca_i"]).max() < 1e-12
+
+
+def test_a_table_that_cannot_be_evaluated_is_refused_and_bad_ranges_too(tp06):
+    step = tp06.with_tables((-5000.0, 80.0, 1.0)).reaction_step()   # τ_m underflows to 0
+    one = np.array([-85.0])
+    states = [np.array([tp06.initial_values[s]]) for s in tp06.state_names]
+    with pytest.raises(CellModelError, match="not finite"):
+        step(one, states, np.zeros(1), 0.0, 0.05, np.empty(1))
+    for bad in ((0.0, -1.0, 0.1), (-100.0, 80.0, 0.0)):
+        with pytest.raises(CellModelError, match="v_table"):
+            tp06.with_tables(bad)
+
+
+def test_the_tables_cover_the_gates_of_v_alone():
+    """Which Rush–Larsen gates have a rate and steady state of V alone: all of TP06's but
+    fCass and R′ (they depend on Ca_ss), which stay exact."""
+    k = OdeModel.load(TP06).kernel
+    assert set(k.rush_larsen) - set(k.tabulated_gates) == {"fCass", "R_prime"}
+    assert {f"_E_{g}" for g in k.tabulated_gates} <= set(k.table_columns)
+
+
+class _Generic:
+    """The cell model's step without its fused quadrature kernel: QuadratureCurrent then
+    steps the whole model at every point (the path every hand-written model takes)."""
+
+    def __init__(self, step):
+        self.step = step
+
+    def __call__(self, *args):
+        return self.step(*args)
+
+
+@pytest.mark.parametrize("v_table", [None, TABLE], ids=["exact", "tables"])
+def test_the_fused_quadrature_current_is_the_generic_one(v_table):
+    """The Niederer block at Δx 1 mm, states from a run 12 ms in (a front inside): the load
+    vector of the fused loop (17 interpolated states, dV/dt only) equals that of the
+    generic path (19 states, the whole step at every point) to round-off, exact or with
+    tables (the generic path then steps with tables too)."""
+    from mefx.coupling import Simulation
+    from mefx.ionic_current import QuadratureCurrent
+
+    setup = niederer.setup(1.0, 0.05, current="quadrature", v_table=v_table)
+    with Simulation(setup) as sim:
+        sim.run(12.0, [])
+        u, states = sim.u.x.array, sim._state_arrays
+        assert u.max() > 0 > u.min()
+        fused = sim.quadrature_current(u, states, sim.t, sim.dt).x.array.copy()
+        generic = QuadratureCurrent(sim.V, _Generic(sim.reaction), len(states))
+        plain = generic(u, states, sim.t, sim.dt).x.array
+        scale = np.abs(plain).max()
+        assert scale > 0
+        assert np.abs(fused - plain).max() < 1e-12 * scale
+
+
+def test_p8_at_05_mm_with_tables_is_the_exact_evaluations():
+    """The benchmark at Δx 0.5 mm, Δt 0.05 ms with TABLE: P1–P9 within 0.05 ms of the
+    exact evaluation's, the run test_niederer pins (measured 2026-12-17: P8 differs by
+    2e-5 ms, every point by < 5e-5)."""
+    from test_niederer import RECORDED_05 as exact
+
+    tables = niederer.run_one(0.5, 0.05, until_activated=True, v_table=TABLE)["activation_ms"]
+    print({k: tables[k] - exact[k] for k in exact})
+    assert exact["P8"] > 50                                         # the run activated
+    assert all(abs(tables[k] - exact[k]) < 0.05 for k in exact)
+
+
+@pytest.mark.slow
+@pytest.mark.long
+def test_p8_at_02_mm_with_tables_is_the_exact_evaluations():
+    """The same at Δx 0.2 mm, Δt 0.05 ms (58 176 vertices; ~2 min on this machine)."""
+    exact = niederer.run_one(0.2, 0.05, until_activated=True)["activation_ms"]
+    tables = niederer.run_one(0.2, 0.05, until_activated=True, v_table=TABLE)["activation_ms"]
+    print({k: tables[k] - exact[k] for k in exact})
+    assert 37 < exact["P8"] < 49
+    assert all(abs(tables[k] - exact[k]) < 0.05 for k in exact)
+
