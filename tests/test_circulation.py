@@ -227,3 +227,47 @@ def test_a_volume_that_is_not_a_number_stops_with_the_phase_and_time():
     state = circ.initial_state(lambda p: 100.0 + p, P_A0)
     with pytest.raises(CirculationError, match=r"filling at t = 1 ms"):
         circ.step(state, 1.0, lambda p: math.nan)
+
+
+# -- the closed loop of the circulation package (optional) --------------------------------
+def test_regazzoni_loop_through_mefx_is_the_packages_own_run(tmp_path):
+    """The package's own elastance ventricle, given to the loop as volume(p) (its inverse),
+    one beat at Δt = 1 ms: V_LV and p_LV equal the package's own forward-Euler run (which
+    calls p_LV(V) directly) to 1e-8, and the root logger is left as it was."""
+    pytest.importorskip("circulation")
+    import logging
+
+    from circulation.regazzoni2020 import Regazzoni2020
+
+    from mefx.circulation.regazzoni import RegazzoniLoop
+
+    root = logging.getLogger()
+    saved = (list(root.handlers), root.level)
+    for h in saved[0]:
+        root.removeHandler(h)                        # an unconfigured root, as in a script
+    try:
+        loop = RegazzoniLoop(tmp_path / "mefx")
+        assert root.handlers == [] and root.level == saved[1]
+        own = Regazzoni2020(outdir=tmp_path / "own")
+        assert root.handlers != []                   # the package alone configures it
+    finally:
+        for h in list(root.handlers):
+            root.removeHandler(h)
+        for h in saved[0]:
+            root.addHandler(h)
+        root.setLevel(saved[1])
+    assert (tmp_path / "mefx" / "parameters.json").is_file()
+    history = own.solve(num_beats=1, dt=1e-3, method="forward_euler")
+    V0 = own.parameters["chambers"]["LV"]["V0"]
+    steps = len(history["time"]) - 1
+    V, p, phases = [loop.volume], [], []
+    for n in range(steps):
+        E = own._E_LV(n * 1e-3)                                  # mmHg/mL
+        pressure, phase = loop.step(1.0, lambda q: V0 + (q / MMHG) / E)
+        V.append(loop.volume)
+        p.append(pressure / MMHG)
+        phases.append(phase)
+    assert np.allclose(V, history["V_LV"], rtol=1e-8, atol=0)
+    assert np.allclose(p, history["p_LV"][1:], rtol=1e-8, atol=1e-8)   # [0]: before any step
+    assert {EJECTION, FILLING} <= set(phases)
+    assert max(V) - min(V) > 40.0                                 # mL: it beats

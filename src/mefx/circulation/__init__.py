@@ -5,6 +5,8 @@
 A coupled solver calls, each mechanics step, ``state = circulation.step(state, dt,
 volume)`` with ``volume(p)`` the cavity volume of the solid at the end of the step under
 cavity pressure p; ``state.pressure`` and ``state.phase`` are the step's answer.
+:class:`mefx.circulation.regazzoni.RegazzoniLoop` puts the closed loop of the optional
+``circulation`` package (Regazzoni et al. 2020) behind the same ``volume(p)``.
 """
 
 from mefx.circulation.phases import (EJECTION, FILLING, ISOVOLUMIC_CONTRACTION,

@@ -32,7 +32,7 @@ phase; at most a few per step):
 - isovolumic relaxation → filling when p < p_atrial (the mitral valve opens).
 
 The scalar equations are solved by the secant method, safeguarded by bisection once a
-sign change is bracketed, to |V(p) − V_target| ≤ ``volume_rtol`` |V^n|: each evaluation
+sign change is bracketed, to abs(V(p) − V_target) ≤ ``volume_rtol`` abs(V^n): each evaluation
 of ``volume`` is one solve of the solid. A coupled solver that treats p as an unknown of
 its own Newton system uses :meth:`Circulation.target` (the residual and its derivatives)
 and :meth:`Circulation.accept` instead.
@@ -218,47 +218,57 @@ class Circulation:
     # -- the scalar solve -------------------------------------------------------------
     def _solve(self, target: StepTarget, state: CirculationState,
                volume: Callable[[float], float]) -> tuple[float, float, int]:
-        where = f"{target.phase} at t = {state.t + target.dt:g} ms"
+        return solve_pressure(target, volume, state.pressure, state.volume,
+                              f"{target.phase} at t = {state.t + target.dt:g} ms",
+                              self.volume_rtol, self.max_iterations)
 
-        def V_of(p):
-            V = float(volume(p))
-            if not math.isfinite(V):
-                raise CirculationError(f"{where}: the cavity volume at {p:g} kPa is {V!r}")
-            return V
 
-        if target.kind == "pressure":
-            return target.pressure, V_of(target.pressure), 1
-        tol = self.volume_rtol * max(abs(state.volume), 1e-300)
+def solve_pressure(target: StepTarget, volume: Callable[[float], float], p_guess: float,
+                   V_scale: float, where: str, volume_rtol: float = 1e-10,
+                   max_iterations: int = 50) -> tuple[float, float, int]:
+    """(p, V(p), solves): the root of ``target.residual(p, volume(p))`` from ``p_guess``
+    (kPa) to abs(r) ≤ ``volume_rtol`` abs(``V_scale``); the secant method, safeguarded by
+    bisection once a sign change is bracketed (the residual increases with p).
+    CirculationError naming ``where`` if none is found."""
+    def V_of(p):
+        V = float(volume(p))
+        if not math.isfinite(V):
+            raise CirculationError(f"{where}: the cavity volume at {p:g} kPa is {V!r}")
+        return V
 
-        def r(p):
-            V = V_of(p)
-            return target.residual(p, V), V
+    if target.kind == "pressure":
+        return target.pressure, V_of(target.pressure), 1
+    tol = volume_rtol * max(abs(V_scale), 1e-300)
 
-        p0 = state.pressure
-        r0, V0 = r(p0)
-        if abs(r0) <= tol:
-            return p0, V0, 1
-        dp = max(1e-3, 1e-2 * abs(p0))
-        p1 = p0 - math.copysign(dp, r0)             # the residual increases with p
+    def r(p):
+        V = V_of(p)
+        return target.residual(p, V), V
+
+    p0 = p_guess
+    r0, V0 = r(p0)
+    if abs(r0) <= tol:
+        return p0, V0, 1
+    dp = max(1e-3, 1e-2 * abs(p0))
+    p1 = p0 - math.copysign(dp, r0)
+    r1, V1 = r(p1)
+    n, lo, hi = 2, None, None                        # a bracket: r(lo) < 0 < r(hi)
+    for _ in range(max_iterations):
+        for p_, r_ in ((p0, r0), (p1, r1)):
+            if r_ < 0 and (lo is None or p_ > lo[0]):
+                lo = (p_, r_)
+            if r_ > 0 and (hi is None or p_ < hi[0]):
+                hi = (p_, r_)
+        if abs(r1) <= tol:
+            return p1, V1, n
+        p2 = p1 - r1 * (p1 - p0) / (r1 - r0) if r1 != r0 else math.nan
+        if lo is not None and hi is not None:
+            if not (min(lo[0], hi[0]) < p2 < max(lo[0], hi[0])):
+                p2 = 0.5 * (lo[0] + hi[0])           # bisection where the secant leaves it
+        elif not math.isfinite(p2) or abs(p2 - p1) > 100 * max(abs(p1 - p0), dp):
+            p2 = p1 + 10 * (p1 - p0) if math.isfinite(p2) else p1 - math.copysign(dp, r1)
+        p0, r0 = p1, r1
+        p1 = p2
         r1, V1 = r(p1)
-        n, lo, hi = 2, None, None                    # a bracket: r(lo) < 0 < r(hi)
-        for _ in range(self.max_iterations):
-            for p_, r_ in ((p0, r0), (p1, r1)):
-                if r_ < 0 and (lo is None or p_ > lo[0]):
-                    lo = (p_, r_)
-                if r_ > 0 and (hi is None or p_ < hi[0]):
-                    hi = (p_, r_)
-            if abs(r1) <= tol:
-                return p1, V1, n
-            p2 = p1 - r1 * (p1 - p0) / (r1 - r0) if r1 != r0 else math.nan
-            if lo is not None and hi is not None:
-                if not (min(lo[0], hi[0]) < p2 < max(lo[0], hi[0])):
-                    p2 = 0.5 * (lo[0] + hi[0])       # bisection where the secant leaves it
-            elif not math.isfinite(p2) or abs(p2 - p1) > 100 * max(abs(p1 - p0), dp):
-                p2 = p1 + 10 * (p1 - p0) if math.isfinite(p2) else p1 - math.copysign(dp, r1)
-            p0, r0 = p1, r1
-            p1 = p2
-            r1, V1 = r(p1)
-            n += 1
-        raise CirculationError(f"{where}: no pressure found within {self.max_iterations} "
-                               f"solves (last {p1:g} kPa, volume residual {r1:g} mL)")
+        n += 1
+    raise CirculationError(f"{where}: no pressure found within {max_iterations} "
+                           f"solves (last {p1:g} kPa, volume residual {r1:g} mL)")
