@@ -110,6 +110,31 @@ def test_volume_under_a_nonuniform_stretch_matches_its_closed_form(domain):
     assert ratio == pytest.approx(exact, rel=1e-3)
 
 
+def test_deformed_volume_equals_the_deformed_cavity_meshs(domain):
+    """A smooth non-linear displacement (shear, twist-like and bulging terms; the base
+    stays the plane it was, u_z ∝ z − z_b there), given as a UFL expression so neither
+    side interpolates it: the surface integral on the wall's mesh against ∫ det F dx over
+    a mesh of the cavity itself — within 1e-5 (the two meshes' endocardia are meshed
+    apart), while the volume changes by 10 %."""
+    import ufl
+
+    zb = LV.base_z
+
+    def u_of(mesh):
+        x = ufl.SpatialCoordinate(mesh)
+        return ufl.as_vector([0.1 * x[0] * x[2] ** 2 + 0.05 * x[1],
+                              0.08 * x[1] * ufl.sin(x[2]) - 0.05 * x[0],
+                              (x[2] - zb) * (0.15 * (x[0] ** 2 + x[1] ** 2) + 0.05)])
+
+    cavity = LV.cavity_domain(MPI.COMM_WORLD)
+    F = ufl.Identity(3) + ufl.grad(u_of(cavity.mesh))
+    meshed = MPI.COMM_WORLD.allreduce(dolfinx.fem.assemble_scalar(dolfinx.fem.form(
+        ufl.det(F) * ufl.dx(domain=cavity.mesh))), op=MPI.SUM)
+    V = cavity_volume(domain, u_of(domain.mesh))
+    assert V == pytest.approx(meshed, rel=1e-5)
+    assert V / cavity_volume(domain) > 1.09
+
+
 def test_fibres_follow_the_rule_and_the_meshs_own_normals(domain):
     fib = LV.fibres()
     # on the endocardium the sheet direction s0 is the surface normal: against the normals

@@ -138,6 +138,47 @@ class LeftVentricle:
     def fibres(self) -> HelixFibres:
         return HelixFibres(self.endo, self.epi, self.helix_deg)
 
+    def cavity_domain(self, comm: MPI.Comm = MPI.COMM_WORLD) -> Domain:
+        """A mesh of the cavity itself (the endocardial ellipsoid below the base; cells of
+        size ``h``, the same order), regions ``endocardium`` and ``base``: a second,
+        independent way to the cavity's volume, ∫ J dx over it."""
+        import gmsh
+        from dolfinx.io.gmsh import model_to_mesh
+
+        if comm.rank == 0:
+            gmsh.initialize(interruptible=False)
+            gmsh.option.setNumber("General.Terminal", 0)
+            gmsh.model.add("cavity")
+            occ = gmsh.model.occ
+            rs, rl = self.endo
+            s = occ.addSphere(0, 0, 0, 1.0)
+            occ.dilate([(3, s)], 0, 0, 0, rs, rs, rl)
+            big = 2 * max(self.epi)
+            box = occ.addBox(-big, -big, self.base_z, 2 * big, 2 * big, big)
+            cavity, _ = occ.cut([(3, s)], [(3, box)])
+            occ.synchronize()
+            base, endo = [], []
+            for _, tag in gmsh.model.getBoundary(cavity, oriented=False):
+                z0, z1 = gmsh.model.getBoundingBox(2, tag)[2::3]
+                (base if abs(z1 - z0) < 1e-3 * rl else endo).append(tag)
+            gmsh.model.addPhysicalGroup(3, [t for _, t in cavity], 1, name="cavity")
+            gmsh.model.addPhysicalGroup(2, endo, 1, name="endocardium")
+            gmsh.model.addPhysicalGroup(2, base, 2, name="base")
+            gmsh.option.setNumber("Mesh.MeshSizeMax", self.h)
+            gmsh.option.setNumber("Mesh.MeshSizeMin", 0.5 * self.h)
+            gmsh.option.setNumber("Mesh.Optimize", 1)
+            gmsh.model.mesh.generate(3)
+            if self.order > 1:
+                gmsh.model.mesh.setOrder(self.order)
+        try:
+            data = model_to_mesh(gmsh.model, comm, 0, gdim=3)
+        finally:
+            if comm.rank == 0:
+                gmsh.finalize()
+        regions = {name: (g.dim, (int(g.tag),)) for name, g in data.physical_groups.items()}
+        return Domain(data.mesh, f"left-ventricular cavity, h = {self.h:g} cm",
+                      {3: data.cell_tags, 2: data.facet_tags}, regions)
+
     def cavity_volume(self) -> float:
         """The closed-form volume (mL = cm³) of the smooth cavity: the endocardial
         ellipsoid below the base, π r_s² [(z_b + r_l) − (z_b³ + r_l³)/(3 r_l²)]."""
@@ -162,13 +203,14 @@ class CavityVolume:
         V = −(1/3) ∫_Γendo (x − c) · n da,   x = X + u,   n da = J F^{−T} N dA,
 
     N the reference outward normal of the wall (into the cavity on the endocardium), c
-    the centroid of the deformed base, (1/|Γ_b|) ∫_Γb (X + u) dA. Where the base stays
+    the centroid of the deformed base, ∫_Γb (X + u) dA / area(Γ_b). Where the base stays
     planar (a fixed base, or one moved rigidly) the endocardium's base ring lies in the
     plane through c, so the closing disc contributes nothing and V is the volume exactly
     (the divergence theorem), up to quadrature. Forms are compiled once; ``u`` (a vector
-    Function on the mesh, or None for the reference) is read at each call."""
+    Function on the mesh, any UFL vector expression on it, or None for the reference) is
+    read at each call."""
 
-    def __init__(self, domain: Domain, u: dolfinx.fem.Function | None = None,
+    def __init__(self, domain: Domain, u=None,
                  endocardium: str = "endocardium", base: str = "base",
                  quadrature_degree: int | None = None):
         import ufl
@@ -203,13 +245,13 @@ class CavityVolume:
         return np.array([self._sum(f) for f in self._centroid]) / area
 
     def __call__(self) -> float:
-        if self.u is not None:
+        if hasattr(self.u, "x"):
             self.u.x.scatter_forward()
         self.c.value[:] = self.centroid()
         return float(self._sum(self._volume))
 
 
-def cavity_volume(domain: Domain, u: dolfinx.fem.Function | None = None, **kwargs) -> float:
+def cavity_volume(domain: Domain, u=None, **kwargs) -> float:
     """The cavity volume (mL) of ``domain`` deformed by ``u`` (see :class:`CavityVolume`;
     compile that once where the volume is needed every step)."""
     return CavityVolume(domain, u, **kwargs)()
