@@ -41,7 +41,7 @@ and :meth:`Circulation.accept` instead.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Callable
 
 from mefx.circulation.windkessel import MMHG, CirculationError, Windkessel, _finite, _positive
@@ -74,7 +74,8 @@ class CirculationState:
 
     def __post_init__(self):
         if self.phase not in PHASES:
-            raise CirculationError(f"state.phase must be one of {', '.join(PHASES)}, got {self.phase!r}")
+            raise CirculationError(f"state.phase must be one of {', '.join(PHASES)}, "
+                                   f"got {self.phase!r}")
 
 
 @dataclass(frozen=True)

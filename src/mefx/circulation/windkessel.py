@@ -44,7 +44,8 @@ class CirculationError(ValueError):
 def _positive(owner: str, **fields: float) -> None:
     for name, value in fields.items():
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise CirculationError(f"{owner}.{name} must be a positive finite number, got {value!r}")
+            raise CirculationError(f"{owner}.{name} must be a positive finite number, "
+                                   f"got {value!r}")
 
 
 def _finite(owner: str, **fields: float) -> None:
