@@ -164,10 +164,18 @@ class IonicConfig(_Section):
     """States advanced by Rush–Larsen: ``auto`` or a list of names ([] for forward Euler)."""
     current: Literal[CURRENTS] = "nodal"
     """Where the ionic current enters the diffusion solve: ``nodal`` or ``quadrature``."""
+    v_table: tuple[float, float, float] | None = None
+    """``model`` through lookup tables over the potential, ``[V_low, V_high, ΔV]`` in its unit
+    (the rates, gate updates and current factors of V alone, interpolated linearly; exact
+    outside the range); none: exact evaluation. TP06 at [-100, 80, 0.05] mV: an AP within
+    5e-4 mV of the exact one (:mod:`mefx.cells.fast`)."""
 
     @model_validator(mode="after")
     def _one_kind(self):
         if self.model is None:
+            if self.v_table is not None:
+                raise ValueError("v_table needs a model (a .ode file); the Fenton-Karma kernel "
+                                 "is exact")
             return self
         if self.overrides or "preset" in self.model_fields_set:
             raise ValueError("give either model (a .ode file) or preset/overrides (Fenton-Karma), "
@@ -175,7 +183,8 @@ class IonicConfig(_Section):
         from mefx.cells.ode import CellModelError, OdeModel
 
         try:
-            OdeModel.load(self.model, self.potential, self.parameters, self.rush_larsen)
+            OdeModel.load(self.model, self.potential, self.parameters, self.rush_larsen,
+                          self.v_table)
         except CellModelError as e:
             raise ValueError(str(e)) from None
         return self
@@ -193,7 +202,8 @@ class IonicConfig(_Section):
         if self.model is not None:
             from mefx.cells.ode import OdeModel
 
-            return OdeModel.load(self.model, self.potential, self.parameters, self.rush_larsen)
+            return OdeModel.load(self.model, self.potential, self.parameters, self.rush_larsen,
+                                 self.v_table)
         return ionic.preset(self.preset).with_(**self.overrides)
 
 
