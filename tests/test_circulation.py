@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from mefx.circulation import (EJECTION, FILLING, ISOVOLUMIC_CONTRACTION,
+from mefx.circulation import (EJECTION, FILLING, ISOVOLUMIC_CONTRACTION, CirculationState,
                               ISOVOLUMIC_RELAXATION, MMHG, Circulation, CirculationError,
                               Windkessel)
 
@@ -271,3 +271,47 @@ def test_regazzoni_loop_through_mefx_is_the_packages_own_run(tmp_path):
     assert np.allclose(p, history["p_LV"][1:], rtol=1e-8, atol=1e-8)   # [0]: before any step
     assert {EJECTION, FILLING} <= set(phases)
     assert max(V) - min(V) > 40.0                                 # mL: it beats
+
+
+def test_a_scaled_windkessel_gives_the_same_pressures_for_a_scaled_ventricle():
+    """Volumes × k with the load scaled by k: the same pressures and phases, volumes × k
+    (to round-off) — how the human defaults serve a small ventricle."""
+    k = 1 / 48
+    wk = Windkessel().scaled(k)
+    assert wk.tau == pytest.approx(WK.tau, rel=1e-14)
+    runs = []
+    for circ, scale in ((Circulation(), 1.0), (Circulation(windkessel=wk), k)):
+        state = circ.initial_state(lambda p: scale * (V0 + p / elastance(0.0)), P_A0)
+        out = [state]
+        for n in range(1, 6001):
+            state = circ.step(state, 0.1, lambda p, E=elastance(0.1 * n): scale * (V0 + p / E))
+            out.append(state)
+        runs.append(out)
+    for a, b in zip(*runs):
+        assert a.phase == b.phase
+        assert b.pressure == pytest.approx(a.pressure, rel=1e-7, abs=1e-9)
+        assert b.volume == pytest.approx(k * a.volume, rel=1e-9)
+    with pytest.raises(CirculationError, match=r"windkessel\.scaled\.volume_ratio"):
+        WK.scaled(0.0)
+
+
+def test_a_beat_resumed_from_a_saved_state_is_the_same_beat():
+    """The state is a frozen dataclass of numbers: through JSON and back, the rest of the
+    beat is the uninterrupted one, bit for bit."""
+    import dataclasses
+    import json
+
+    circ = Circulation()
+    _, states = beat(0.1, t_end=450.0)                       # mid-ejection
+    mid = next(s for s in states if s.phase == EJECTION and s.t > 400)
+    back = CirculationState(**json.loads(json.dumps(dataclasses.asdict(mid))))
+    for f in dataclasses.fields(mid):
+        x, y = getattr(mid, f.name), getattr(back, f.name)
+        assert x == y or (isinstance(x, float) and math.isnan(x) and math.isnan(y)), f.name
+    a, b = mid, back
+    for n in range(1, 3001):
+        V = lambda p, E=elastance(mid.t + 0.1 * n): V0 + p / E       # noqa: E731
+        a, b = circ.step(a, 0.1, V), circ.step(b, 0.1, V)
+        assert (a.pressure, a.volume, a.phase, a.p_arterial) == (b.pressure, b.volume, b.phase,
+                                                                  b.p_arterial)
+    assert a.phase == FILLING                                 # it went on through relaxation

@@ -74,6 +74,15 @@ class Windkessel:
         _positive("windkessel", R_c=self.R_c, R_p=self.R_p, C=self.C)
         _finite("windkessel", p_venous=self.p_venous)
 
+    def scaled(self, volume_ratio: float) -> "Windkessel":
+        """The same load for a ventricle whose volumes are ``volume_ratio`` times this
+        one's: resistances ÷ ratio, compliance × ratio — the same pressures for flows and
+        volumes scaled by the ratio, the same τ (e.g. the Land 2015 ventricle, about
+        2.5 mL, against the human defaults, about 120 mL: ratio 1/48)."""
+        _positive("windkessel.scaled", volume_ratio=volume_ratio)
+        return Windkessel(self.R_c / volume_ratio, self.R_p / volume_ratio,
+                          self.C * volume_ratio, self.p_venous)
+
     @property
     def tau(self) -> float:
         """The diastolic decay time R_p C (ms)."""
