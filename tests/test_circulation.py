@@ -315,3 +315,36 @@ def test_a_beat_resumed_from_a_saved_state_is_the_same_beat():
         assert (a.pressure, a.volume, a.phase, a.p_arterial) == (b.pressure, b.volume, b.phase,
                                                                   b.p_arterial)
     assert a.phase == FILLING                                 # it went on through relaxation
+
+
+@pytest.mark.parametrize("after", [1.0, 0.7])
+def test_a_contraction_too_weak_to_eject_never_ejects(after):
+    """E_max = 3 E_min: the pressure never reaches p_a and the volume stays held through
+    the twitch. Back at E_min the pressure is p_ed again (> p_atrial: the mitral valve
+    stays shut); a ventricle that relaxes further (E → 0.7 E_min after the twitch) falls
+    below p_atrial and refills."""
+    circ = Circulation()
+
+    def E(t):
+        s = (t - T_ON) / T_TWITCH
+        if s > 1:
+            return after * E_MIN
+        return E_MIN * (1 + 2.0 * (math.sin(math.pi * s) ** 2 if 0 <= s else 0.0))
+
+    state = circ.initial_state(lambda p: V0 + p / E(0.0), P_A0)
+    phases, held, p_max = [state.phase], [], 0.0
+    for n in range(1, 9001):
+        state = circ.step(state, 0.1, lambda p, e=E(0.1 * n): V0 + p / e)
+        if state.phase != phases[-1]:
+            phases.append(state.phase)
+        if state.phase == ISOVOLUMIC_CONTRACTION:
+            held.append(state.volume)
+        p_max = max(p_max, state.pressure)
+    assert p_max == pytest.approx(3 * circ.p_ed, rel=1e-6)
+    assert np.ptp(held) <= 1e-6 * held[0]
+    if after == 1.0:
+        assert phases == [FILLING, ISOVOLUMIC_CONTRACTION]
+        assert state.pressure == pytest.approx(circ.p_ed, rel=1e-9)
+    else:
+        assert phases == [FILLING, ISOVOLUMIC_CONTRACTION, FILLING]
+        assert state.volume == pytest.approx(V0 + circ.p_ed / (after * E_MIN), rel=1e-9)

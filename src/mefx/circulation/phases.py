@@ -26,7 +26,7 @@ phase; at most a few per step):
   valve closes (at the start of a beat, when the ramp has reached p_ed and the activation
   begins);
 - isovolumic contraction → ejection when p > p_a, the Windkessel's pressure (the aortic
-  valve opens);
+  valve opens), or back to filling when p < p_atrial (a contraction too weak to open it);
 - ejection → isovolumic relaxation when the flow reverses, Q < 0 (the aortic valve
   closes);
 - isovolumic relaxation → filling when p < p_atrial (the mitral valve opens).
@@ -182,6 +182,8 @@ class Circulation:
             return ISOVOLUMIC_CONTRACTION
         if phase == ISOVOLUMIC_CONTRACTION and p > p_a_closed:
             return EJECTION
+        if phase == ISOVOLUMIC_CONTRACTION and p < self.p_atrial:
+            return FILLING                           # too weak to open the aortic valve
         if phase == EJECTION and flow < 0.0:
             return ISOVOLUMIC_RELAXATION
         if phase == ISOVOLUMIC_RELAXATION and p < self.p_atrial:
