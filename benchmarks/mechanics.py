@@ -24,11 +24,12 @@ from mpi4py import MPI
 
 from mefx.geometry import Slab
 from mefx.loading import preset
-from mefx.mechanics import Mechanics, MooneyRivlin, NewtonSettings
+from mefx.solid import ActiveStress, CardiacModel, Solid, SolverPolicy
+from mefx.solid.slab import slab_solid
 from mefx.telemetry import machine
 
 
-def timed_solve(mech: Mechanics, s: float) -> dict:
+def timed_solve(mech: Solid, s: float) -> dict:
     mech.timings.reset()
     t0 = time.perf_counter()
     report = mech.solve(s)
@@ -42,10 +43,8 @@ def timed_solve(mech: Mechanics, s: float) -> dict:
 
 
 def solver_run(slab: Slab, jacobian: str, increments: int, ds: float) -> dict:
-    mesh = slab.create_mesh()
     t0 = time.perf_counter()
-    mech = Mechanics(mesh, (slab.lx, slab.ly), MooneyRivlin(), preset("cv-static"),
-                     NewtonSettings(jacobian=jacobian))
+    mech = slab_solid(slab, preset("cv-static"), policy=SolverPolicy(jacobian=jacobian))
     setup = time.perf_counter() - t0
     cold = timed_solve(mech, 1.0)
     warm = [timed_solve(mech, 1.0 + ds * (k + 1)) for k in range(increments)]
@@ -70,8 +69,7 @@ def active_tension_effect(slab: Slab, ta_max: float = 9.58) -> dict:
     in the cv-static state, for each active term."""
     out = {}
     for active in ("J-Cinv", "Cinv", "fibre"):
-        mesh = slab.create_mesh()
-        mech = Mechanics(mesh, (slab.lx, slab.ly), MooneyRivlin(active=active), preset("cv-static"))
+        mech = slab_solid(slab, preset("cv-static"), CardiacModel(active=ActiveStress(active)))
         mech.solve(1.0)
         before = mech.displacement().x.array.copy()
         x = mech.V1.tabulate_dof_coordinates()[:, 0]

@@ -39,7 +39,7 @@ from mefx.feedback import MechanicsSetup
 from mefx.geometry import Slab
 from mefx.io.fields import FieldWriter
 from mefx.loading import preset
-from mefx.mechanics import NewtonSettings
+from mefx.solid import SolverPolicy
 from mefx.mef import CASES, StretchActivatedCurrent
 from mefx.diffusion import StressAssistedDiffusion
 from mefx.experiments import sized
@@ -60,7 +60,7 @@ def setup(n: int, loading: str, case: str, t_s2: float, scheme: str, t2: float |
         load = load.with_(law=load.law.__class__(load.law.kind, t2, load.law.period,
                                                  load.law.tau, load.law.absolute))
     c = CASES[case]
-    ms = MechanicsSetup(load, newton=NewtonSettings(jacobian=jacobian),
+    ms = MechanicsSetup(load, newton=SolverPolicy(jacobian=jacobian),
                         sad=StressAssistedDiffusion(d1=c["d1"]),
                         sac=StretchActivatedCurrent(c["gs"]), scheme=scheme,
                         solid_coarsening=coarsening)

@@ -40,13 +40,12 @@ def test_the_mooney_rivlin_constants_the_docs_state_are_the_scenario_defaults():
     are the defaults of the solid a scenario runs (materials.py once had them swapped)."""
     import inspect
 
-    from mefx import materials, mechanics
+    from mefx.solid import materials
 
     fields = scn.MechanicsConfig.model_fields
     defaults = (fields["c1"].default, fields["c2"].default)
-    assert (mechanics.MooneyRivlin().c1, mechanics.MooneyRivlin().c2) == defaults
-    texts = {"mefx.materials.MooneyRivlin": inspect.getdoc(materials.MooneyRivlin),
-             "mefx.mechanics.MooneyRivlin": inspect.getdoc(mechanics.MooneyRivlin),
+    assert (materials.MooneyRivlin().c1, materials.MooneyRivlin().c2) == defaults
+    texts = {"mefx.solid.materials.MooneyRivlin": inspect.getdoc(materials.MooneyRivlin),
              "README.md": (ROOT / "README.md").read_text()}
     texts |= {f"docs/{p.name}": p.read_text() for p in DOCS.glob("*.rst")}
     stated = [(where, float(a), float(b)) for where, text in texts.items()

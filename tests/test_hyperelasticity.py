@@ -13,17 +13,30 @@ from scipy.optimize import brentq
 
 from conftest import BIN, ROOT
 from mefx.geometry import Block
-from mefx.hyperelasticity import ActiveStress, Fixed, Pressure, Solid, Traction
-from mefx.materials import NeoHookean
+from mefx.solid import (ActiveStress, CardiacModel, Fixed, NeoHookean, Penalty, Pressure, Solid,
+                        SolverPolicy, Traction)
 
 MU = 3.0
 SYMMETRY = [Fixed("x0", (0,)), Fixed("y0", (1,)), Fixed("z0", (2,))]
 
 
-def cube(loads=(), active=None, n=2):
+def tight(steps: int) -> SolverPolicy:
+    """Full Newton to 1e-9 (1e-10 absolute), the loads in ``steps`` equal increments."""
+    return SolverPolicy(rtol=1e-9, atol=1e-10, reference_scale=False, jacobian="full",
+                        steps=steps, max_cuts=12)
+
+
+def neo_hookean(domain, loads=(), steps=4, active=None, Ta=0.0, volumetric=None, fibres=None):
+    model = CardiacModel(NeoHookean(MU), active, *(() if volumetric is None else (volumetric,)))
+    s = Solid(domain, model, [*SYMMETRY, *loads], tight(steps), fibres=fibres)
+    s.Ta.x.array[:] = Ta
+    return s
+
+
+def cube(loads=(), active=None, n=2, steps=4, Ta=0.0):
     domain = Block(1.0, 1.0, 1.0, n, n, n).domain()
-    return Solid(domain, NeoHookean(MU), SYMMETRY, loads,
-                 fibres=(ufl.as_vector([1.0, 0.0, 0.0]),) if active else None, active=active)
+    return neo_hookean(domain, loads, steps, active, Ta,
+                       fibres=(ufl.as_vector([1.0, 0.0, 0.0]),) if active else None)
 
 
 def stretch_of(solid):
@@ -40,7 +53,7 @@ def test_a_dead_traction_stretches_as_the_first_piola_kirchhoff_stress_says():
     """P11 = μ (λ − λ⁻²) = t."""
     t = 2.0
     s = cube([Traction("x1", (t, 0.0, 0.0))])
-    s.solve(steps=4)
+    s.solve(1.0)
     assert stretch_of(s) == pytest.approx(brentq(lambda l: MU * (l - l ** -2) - t, 1, 3), abs=1e-9)
 
 
@@ -49,7 +62,7 @@ def test_a_follower_pressure_stretches_as_the_cauchy_stress_says():
     same value as a dead load (the face shrinks by 1/λ)."""
     pull = 2.0
     s = cube([Pressure("x1", -pull)])
-    s.solve(steps=4)
+    s.solve(1.0)
     lam = stretch_of(s)
     assert lam == pytest.approx(brentq(lambda l: MU * (l ** 2 - 1 / l) - pull, 1, 3), abs=1e-9)
     assert lam < brentq(lambda l: MU * (l - l ** -2) - pull, 1, 3)
@@ -60,8 +73,8 @@ def test_fibre_active_stress_contracts_a_free_cube_to_the_closed_form(transverse
     """S = μ I − p C⁻¹ + T_a (f f + η (I − f f)), lateral faces free:
     (μ + T_a) λ³ = μ + η T_a (η = 0: λ = (μ/(μ + T_a))^⅓)."""
     Ta = 1.5
-    s = cube(active=ActiveStress(Ta, transverse))
-    s.solve(steps=3)
+    s = cube(active=ActiveStress("fibre", transverse), steps=3, Ta=Ta)
+    s.solve(1.0)
     lam = stretch_of(s)
     assert lam == pytest.approx(((MU + transverse * Ta) / (MU + Ta)) ** (1 / 3), abs=1e-9)
 
@@ -82,7 +95,7 @@ def test_an_unknown_region_stops_the_solid_with_its_name():
     from mefx.geometry import GeometryError
 
     with pytest.raises(GeometryError, match="no region 'base'"):
-        Solid(Block(1, 1, 1, 1, 1, 1).domain(), NeoHookean(1.0), [Fixed("base")])
+        Solid(Block(1, 1, 1, 1, 1, 1).domain(), CardiacModel(NeoHookean(1.0)), [Fixed("base")])
 
 
 @pytest.mark.mpi
@@ -109,8 +122,8 @@ def test_the_beam_bends_alike_on_one_and_two_ranks():
 def test_hexahedra_q2q1_and_tetrahedra_p2p1_give_the_closed_form(cell):
     t = 2.0
     domain = Block(1.0, 1.0, 1.0, 2, 2, 2, cell=cell).domain()
-    s = Solid(domain, NeoHookean(MU), SYMMETRY, [Traction("x1", (t, 0.0, 0.0))])
-    s.solve(steps=4)
+    s = neo_hookean(domain, [Traction("x1", (t, 0.0, 0.0))])
+    s.solve(1.0)
     assert stretch_of(s) == pytest.approx(brentq(lambda l: MU * (l - l ** -2) - t, 1, 3), abs=1e-9)
 
 
@@ -144,8 +157,8 @@ def test_the_penalty_solid_is_the_closed_form_of_its_own_energy_and_nears_the_li
 
         lam, lateral = fsolve(balance, [1.3, 0.9], xtol=1e-11)
         domain = Block(1.0, 1.0, 1.0, 2, 2, 2).domain()
-        s = Solid(domain, NeoHookean(MU), SYMMETRY, [Traction("x1", (t, 0.0, 0.0))], kappa=kappa)
-        s.solve(steps=4)
+        s = neo_hookean(domain, [Traction("x1", (t, 0.0, 0.0))], volumetric=Penalty(kappa))
+        s.solve(1.0)
         x = s.deformed(np.array([[1.0, 1.0, 1.0]]))[0]
         assert x == pytest.approx([lam, lateral, lateral], abs=1e-7)
         gaps.append(abs(lam - limit))
@@ -156,8 +169,8 @@ def test_the_papers_hydrostatic_active_tension_leaves_an_incompressible_cube_at_
     """J C⁻¹ T_a is a Cauchy T_a I: the pressure takes it all (p = T_a), nothing moves;
     C⁻¹ T_a likewise at rest (J = 1)."""
     for kind in ("J-Cinv", "Cinv"):
-        s = cube(active=ActiveStress(1.5, kind=kind))
-        s.solve(steps=2)
+        s = cube(active=ActiveStress(kind), steps=2, Ta=1.5)
+        s.solve(1.0)
         u = s.displacement().x.array
         assert np.abs(u).max() < 1e-10
         p = s.state.sub(1).collapse().x.array
@@ -170,7 +183,36 @@ def test_a_load_history_is_a_sequence_of_solves_and_unloading_returns_to_rest():
     t = 2.0
     s = cube([Traction("x1", (t, 0.0, 0.0))])
     for factor in (0.5, 1.0, 0.25, 0.0):
-        s.solve(steps=2, to=factor)
+        s.solve(factor)
         want = brentq(lambda l: MU * (l - l ** -2) - factor * t, 0.5, 3)
         assert stretch_of(s) == pytest.approx(want, abs=1e-9)
     assert np.abs(s.displacement().x.array).max() < 1e-9
+
+
+def test_a_linear_spring_on_the_pulled_face_balances_the_traction_as_the_closed_form():
+    """A dead traction t on x1 held back by a normal spring k there (Robin: −k (u·N) N):
+    the cube stays homogeneous and μ (λ − λ⁻²) = t − k (λ − 1); without the spring the
+    free stretch is larger."""
+    from mefx.solid import Spring
+
+    t, k = 2.0, 1.5
+    s = cube([Traction("x1", (t, 0.0, 0.0)), Spring("x1", k, normal_only=True)])
+    s.solve(1.0)
+    want = brentq(lambda l: MU * (l - l ** -2) - (t - k * (l - 1)), 1, 3)
+    assert stretch_of(s) == pytest.approx(want, abs=1e-9)
+    assert want < brentq(lambda l: MU * (l - l ** -2) - t, 1, 3) - 0.05
+
+
+def test_a_prescribed_displacement_gives_the_stretch_and_its_time_law_scales_it():
+    """x1 moved by (λ − 1) in x (y, z free): the homogeneous stretch λ; at the time law's
+    factor s(t), the stretch 1 + s (λ − 1)."""
+    from mefx.loading import TimeLaw
+    from mefx.solid import Displacement
+
+    lam, law = 1.25, TimeLaw("sin2", t2=0.0, period=40.0)
+    s = cube([Displacement("x1", (lam - 1, None, None), law)])
+    s.solve(t=10.0)                          # sin²(π/4) = ½
+    assert s.load == pytest.approx(0.5, rel=1e-14)
+    assert stretch_of(s) == pytest.approx(1 + 0.5 * (lam - 1), abs=1e-12)
+    s.solve(1.0)
+    assert stretch_of(s) == pytest.approx(lam, abs=1e-12)

@@ -14,8 +14,7 @@ from mefx.experiments import land
 from mefx.geometry.domain import Domain
 from mefx.geometry.fibres import EllipsoidFibres
 from mefx.geometry.shapes import TruncatedEllipsoid
-from mefx.hyperelasticity import Fixed, Pressure, Solid
-from mefx.materials import NeoHookean
+from mefx.solid import CardiacModel, Fixed, NeoHookean, Pressure, Solid, SolverPolicy
 
 
 def test_problem_3s_fibres_are_unit_at_the_solids_quadrature_points():
@@ -107,9 +106,11 @@ def test_a_follower_pressure_inflates_a_curved_shell_to_the_closed_form():
     errors = []
     for h in (0.4, 0.15):
         domain = octant_shell(A, B, h)
-        solid = Solid(domain, NeoHookean(mu), [Fixed(f"{c}0", (k,)) for k, c in enumerate("xyz")],
-                      [Pressure("inner", P)])
-        solid.solve(steps=6)
+        solid = Solid(domain, CardiacModel(NeoHookean(mu), active=None),
+                      [*(Fixed(f"{c}0", (k,)) for k, c in enumerate("xyz")), Pressure("inner", P)],
+                      SolverPolicy(rtol=1e-9, atol=1e-10, reference_scale=False,
+                                   jacobian="full", steps=6))
+        solid.solve(1.0)
         points = np.array([[A, 0, 0], [0, A, 0], [0, 0, A], [A, A, A] / np.sqrt(3)])
         radii = np.linalg.norm(solid.deformed(points), axis=1)
         solid.close()

@@ -7,7 +7,7 @@ import ufl
 from mpi4py import MPI
 
 import dolfinx
-from mefx.materials import Guccione, HolzapfelOgden, MooneyRivlin, NeoHookean, pk2
+from mefx.solid.materials import Guccione, HolzapfelOgden, MooneyRivlin, NeoHookean, pk2
 
 MESH = dolfinx.mesh.create_unit_cube(MPI.COMM_SELF, 1, 1, 1)
 RNG = np.random.default_rng(7)
@@ -73,23 +73,25 @@ def test_holzapfel_ogden_and_its_fibres_that_bear_no_compression(stretch):
 
 
 @pytest.mark.parametrize("trace", ["plane-strain", "2d"])
-def test_the_papers_hand_written_mooney_rivlin_is_the_differentiated_energy(trace):
-    """The 2D solid's S (mechanics.MooneyRivlin.pk2, p = T_a = 0) is 2 ∂Ψ/∂C of Ψ = c1 (I1 − 3)
-    + c2 (I2 − 3): on the 3×3 C with C33 = 1 (plane strain), or on the 2×2 C (2d)."""
-    from mefx.mechanics import MooneyRivlin as PaperSolid
-
+def test_the_papers_mooney_rivlin_on_the_2d_slab_is_its_closed_form(trace):
+    """The 2D solid's S (the paper's slab, p = T_a = 0) is 2 ∂Ψ/∂C of Ψ = c1 (I1 − 3)
+    + c2 (I2 − 3) = 2 (c1 + c2 I1) I − 2 c2 C, written here in numpy: with the invariants of
+    the 3×3 C with C33 = 1 (plane strain, I1 = tr C + 1), or of the 2×2 C (2d); and the
+    plane-strain reading is the 3D energy's upper-left block at C33 = 1."""
     one = dolfinx.fem.Constant(MESH, 1.0)
     F2 = F_NP[:2, :2]
-    hand = PaperSolid(6.0, 2.0, trace).pk2(one * ufl.as_matrix(F2.tolist()), 0.0, 0.0)
+    C2 = F2.T @ F2
+    i1 = np.trace(C2) + (1.0 if trace == "plane-strain" else 0.0)
+    want = 2 * (6.0 + 2.0 * i1) * np.eye(2) - 2 * 2.0 * C2
+    got = pk2(MooneyRivlin(6.0, 2.0, trace), one * ufl.as_matrix(F2.tolist()))
+    zero = dolfinx.fem.Constant(MESH, 0.0) * ufl.Identity(2)
+    e = dolfinx.fem.Expression(got + zero, np.array([[0.25] * 3]), comm=MPI.COMM_SELF)
+    cell = np.array([0], dtype=np.int32)
+    np.testing.assert_allclose(e.eval(MESH, cell).reshape(2, 2), want, rtol=1e-13)
     if trace == "plane-strain":
         F3 = np.eye(3)
         F3[:2, :2] = F2
-        S = pk2(MooneyRivlin(6.0, 2.0), one * ufl.as_matrix(F3.tolist()))
-        derived = ufl.as_matrix([[S[i, j] for j in range(2)] for i in range(2)])
-    else:
-        derived = pk2(MooneyRivlin(6.0, 2.0), one * ufl.as_matrix(F2.tolist()))
-    zero = dolfinx.fem.Constant(MESH, 0.0) * ufl.Identity(2)
-    a = dolfinx.fem.Expression(hand + zero, np.array([[0.25] * 3]), comm=MPI.COMM_SELF)
-    b = dolfinx.fem.Expression(derived + zero, np.array([[0.25] * 3]), comm=MPI.COMM_SELF)
-    cell = np.array([0], dtype=np.int32)
-    np.testing.assert_allclose(a.eval(MESH, cell), b.eval(MESH, cell), rtol=1e-13)
+        S3 = evaluate(pk2(MooneyRivlin(6.0, 2.0), one * ufl.as_matrix(F3.tolist())))
+        np.testing.assert_allclose(S3[:2, :2], want, rtol=1e-13)
+    with pytest.raises(ValueError, match="trace must be one of"):
+        MooneyRivlin(6.0, 2.0, "3d")

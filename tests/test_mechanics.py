@@ -11,7 +11,8 @@ from scipy.spatial import cKDTree
 from conftest import mefx_cmd
 from mefx.geometry import Slab
 from mefx.loading import Displaced, Loading, Traction, preset
-from mefx.mechanics import Mechanics, MechanicsDiverged, MooneyRivlin, NewtonSettings
+from mefx.solid import ActiveStress, CardiacModel, MooneyRivlin, SolidDiverged, SolverPolicy
+from mefx.solid.slab import slab_solid
 from mefx.static import StaticProblem, solve
 
 C1, C2 = 6.0, 2.0
@@ -20,9 +21,8 @@ ALONG_Y = Loading("uniaxial-y", ("bottom.y", "left.x"), (Displaced("top", None, 
 
 
 def unit_square(loading, trace="plane-strain", n=4, material=None, **newton):
-    mesh = Slab.square(1.0, n).create_mesh()
-    mat = MooneyRivlin(C1, C2, trace, **(material or {}))
-    return Mechanics(mesh, (1.0, 1.0), mat, loading, NewtonSettings(**newton))
+    model = CardiacModel(MooneyRivlin(C1, C2, trace), ActiveStress(**(material or {})))
+    return slab_solid(Slab.square(1.0, n), loading, model, SolverPolicy(**newton))
 
 
 def uniaxial(lam, trace, axis=0, **kw):
@@ -72,7 +72,7 @@ def test_rotated_problem_gives_rotated_stress(trace):
 def test_hydrostatic_active_tension_only_shifts_pressure():
     """T_a J C⁻¹ is a Cauchy T_a I: the displacement stays, p rises by exactly T_a."""
     passive = uniaxial(1.1, "plane-strain")
-    active = uniaxial(1.1, "plane-strain", material={"active": "J-Cinv"})
+    active = uniaxial(1.1, "plane-strain", material={"kind": "J-Cinv"})
     active.Ta.x.array[:] = 0.7
     active.solve()
     np.testing.assert_allclose(active.displacement().x.array, passive.displacement().x.array,
@@ -140,7 +140,7 @@ def test_continuation_cuts_the_increment_and_reaches_the_ramped_state():
 def test_impossible_load_raises_a_clear_error():
     m = unit_square(preset("cv-static").with_(amplitude=3.0), n=4, max_it=3, continuation=False)
     before = m.state.x.array.copy()
-    with pytest.raises(MechanicsDiverged,
+    with pytest.raises(SolidDiverged,
                        match=r"at t = 12\.5 ms: load factor 0 -> 1 .*right\.x.*3\.0.*residual history"):
         m.solve(1.0, t=12.5)
     np.testing.assert_array_equal(m.state.x.array, before)  # never an unconverged state

@@ -29,7 +29,8 @@ from mefx.feedback import MechanicsSetup
 from mefx.geometry import Slab
 from mefx.ionic import FentonKarma
 from mefx.loading import Loading, Traction, preset
-from mefx.mechanics import Mechanics, MooneyRivlin, NewtonSettings
+from mefx.solid import ActiveStress, CardiacModel, MooneyRivlin, Solid, SolverPolicy
+from mefx.solid.slab import slab_solid
 from mefx.mef import StretchActivatedCurrent
 
 C1, C2, D0 = 6.0, 2.0, 1e-3
@@ -180,11 +181,10 @@ def test_stretch_activated_current_settles_the_stretched_slab_at_its_closed_form
     sim.close()
 
 
-def unit_square(loading, material: MooneyRivlin, n: int = 4) -> Mechanics:
+def unit_square(loading, model: CardiacModel, n: int = 4) -> Solid:
     """Newton to 1e-11: a traction-driven state is only as exact as the solve (at the
     default 1e-6 the displacement is off by ~5e-8 relative)."""
-    mesh = Slab.square(1.0, n).create_mesh()
-    return Mechanics(mesh, (1.0, 1.0), material, loading, NewtonSettings(rtol=1e-11))
+    return slab_solid(Slab.square(1.0, n), loading, model, SolverPolicy(rtol=1e-11))
 
 
 @pytest.mark.parametrize("trace", ["plane-strain", "2d"])
@@ -195,7 +195,7 @@ def test_fibre_active_stress_matches_the_closed_form_homogeneous_state(t0, ta, t
     P11 = 2(c1 + c2)(λ − λ⁻³) + T_a λ = t0 (plane strain; 2 c1 for the 2d trace).
     With t0 = 0 and T_a > 0 the free slab shortens along the fibre."""
     load = Loading("pull", ("left.x", "bottom.y"), (), (Traction("right"),), t0)
-    m = unit_square(load, MooneyRivlin(C1, C2, trace, "fibre"))
+    m = unit_square(load, CardiacModel(MooneyRivlin(C1, C2, trace), ActiveStress("fibre")))
     m.Ta.x.array[:] = ta
     m.solve(1.0)
     mu = C1 + C2 if trace == "plane-strain" else C1
@@ -217,11 +217,11 @@ def test_hydrostatic_active_tension_shifts_pressure_by_a_nonuniform_field_exactl
     in space, the displacement stays and p rises by T_a node by node (p and T_a are both
     P1, so p + T_a is in the pressure space). Both solved to 1e-11, so the comparison
     is of the equations, not of two Newton stops."""
-    mesh = Slab.square(1.0, 8).create_mesh()
-    tight = NewtonSettings(rtol=1e-11)
-    passive = Mechanics(mesh, (1.0, 1.0), MooneyRivlin(), preset("cv-static"), tight)
+    slab = Slab.square(1.0, 8)
+    tight = SolverPolicy(rtol=1e-11)
+    passive = slab_solid(slab, preset("cv-static"), policy=tight)
     passive.solve(1.0)
-    active = Mechanics(mesh, (1.0, 1.0), MooneyRivlin(), preset("cv-static"), tight)
+    active = slab_solid(slab, preset("cv-static"), policy=tight)
     active.Ta.interpolate(lambda x: 2.0 + 3.0 * np.sin(3 * x[0]) * x[1])
     active.solve(1.0)
     np.testing.assert_allclose(active.displacement().x.array, passive.displacement().x.array,
@@ -238,7 +238,8 @@ def test_hydrostatic_active_tension_shifts_pressure_by_a_nonuniform_field_exactl
 
 def test_load_path_with_a_moving_active_term_is_refused_naming_the_field():
     with pytest.raises(ValueError, match="load-path scheme needs the hydrostatic active term"):
-        MechanicsSetup(preset("cv-static"), material=MooneyRivlin(active="Cinv"), scheme="load-path")
+        MechanicsSetup(preset("cv-static"), model=CardiacModel(active=ActiveStress("Cinv")),
+                       scheme="load-path")
     for active in ("Cinv", "fibre"):
         with pytest.raises(scenario.ScenarioError, match=r"mechanics\.scheme.*load-path needs .*"
                            + active):
@@ -249,7 +250,7 @@ def test_load_path_with_a_moving_active_term_is_refused_naming_the_field():
                                              ("fibre", "literal")])
 def test_auto_picks_the_scheme_its_rule_names_and_the_summary_says_why(active, expected):
     slab = Slab.square(1.0, 4)
-    ms = MechanicsSetup(preset("cv-static"), material=MooneyRivlin(active=active))
+    ms = MechanicsSetup(preset("cv-static"), model=CardiacModel(active=ActiveStress(active)))
     with Simulation(ElectroSetup(geometry=slab, mechanics=ms)) as sim:
         mech = sim.run(0.3)["mechanics"]
     assert mech["scheme"] == expected and mech["requested_scheme"] == "auto"

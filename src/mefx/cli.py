@@ -272,11 +272,12 @@ def mechanics(loading: Annotated[str, typer.Option(help="loading preset (mefx me
             load = load.with_(amplitude=amplitude)
         from mefx.diffusion import StressAssistedDiffusion
         from mefx.geometry import Slab
-        from mefx.mechanics import MooneyRivlin, NewtonSettings
+        from mefx.solid import ActiveStress, CardiacModel, MooneyRivlin, SolverPolicy
         from mefx.static import StaticProblem
 
-        problem = StaticProblem(load, Slab.square(length, n), MooneyRivlin(trace=trace, active=active),
-                                NewtonSettings(linear=linear, continuation=continuation, max_it=max_it),
+        problem = StaticProblem(load, Slab.square(length, n),
+                                CardiacModel(MooneyRivlin(trace=trace), ActiveStress(active)),
+                                SolverPolicy(linear=linear, continuation=continuation, max_it=max_it),
                                 StressAssistedDiffusion(d1=d1, d2=d2, pullback=pullback), t)
     except (KeyError, ValueError) as e:
         _fail(str(e).strip("'\""))

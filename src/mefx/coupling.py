@@ -26,11 +26,11 @@ import dolfinx
 from mefx import signals
 from mefx.diffusion import IndefiniteDiffusion
 from mefx.feedback import MechanicsSetup, make_feedback
-from mefx.geometry import Block, Slab
+from mefx.geometry import Slab
 from mefx.io.gather import P1Gatherer
 from mefx.ionic import FentonKarma
 from mefx.ionic_current import CURRENTS, QuadratureCurrent
-from mefx.mechanics import Mechanics, MechanicsDiverged, unit_fibre
+from mefx.solid import Solid, SolidDiverged, unit_fibre
 from mefx.mef import FeedbackStep
 from mefx.monodomain import LinearSolver, Monodomain
 from mefx.stimulus import Stimulus, StimulusField
@@ -87,12 +87,15 @@ class Simulation:
         self.comm = comm
         self.timings = Timings()
         geometry = setup.geometry
-        if setup.mechanics is not None and not (isinstance(geometry, (Slab, Block)) and
-                                                geometry.cell in ("triangle", "tetrahedron")):
-            raise ValueError("the solid runs on a slab of triangles or a block of tetrahedra "
-                             f"only (so far): a {type(geometry).__name__} of "
-                             f"{getattr(geometry, 'cell', 'cells')} takes no [mechanics]")
+        if setup.mechanics is not None and getattr(geometry, "cell", "triangle") not in (
+                "triangle", "tetrahedron"):
+            raise ValueError("the solid runs on simplices (triangles or tetrahedra): a "
+                             f"{type(geometry).__name__} of {geometry.cell} takes no [mechanics]")
         self.domain = geometry.domain(comm)
+        if setup.mechanics is not None and self.domain.mesh.topology.cell_type not in (
+                dolfinx.mesh.CellType.triangle, dolfinx.mesh.CellType.tetrahedron):
+            raise ValueError(f"the solid runs on simplices (triangles or tetrahedra), not on "
+                             f"the {self.domain.mesh.topology.cell_type.name} of {self.domain.source}")
         self.mesh = self.domain.mesh
         self.V = dolfinx.fem.functionspace(self.mesh, ("Lagrange", 1))
         self.coords = self.V.tabulate_dof_coordinates()[:, : self.mesh.geometry.dim]
@@ -117,7 +120,7 @@ class Simulation:
         self.feedback = None
         self.stopped: RunStopped | None = None
         if ms is not None and ms.solves_mechanics:
-            self.feedback = make_feedback(ms, geometry, self.V, self.timings)
+            self.feedback = make_feedback(ms, geometry, self.domain, self.V, self.timings)
             diffusion = self.feedback.D
         else:
             dim = self.mesh.geometry.dim
@@ -141,7 +144,7 @@ class Simulation:
 
     def close(self) -> None:
         """Free the PETSc objects of the solvers (a sweep runs many simulations in one
-        process; see :meth:`Mechanics.close`)."""
+        process; see :meth:`mefx.solid.Solid.close`)."""
         if self.feedback is not None:
             self.feedback.mech.close()
             self.feedback.transfer.close()
@@ -163,7 +166,7 @@ class Simulation:
         return self.setup.dt
 
     @property
-    def mechanics(self) -> Mechanics | None:
+    def mechanics(self) -> Solid | None:
         """The solid. Under the load-path scheme its ``state`` is that of the current step
         only after ``feedback.prepare_output()`` (output and ``deformed_coords`` call it)."""
         return self.feedback.mech if self.feedback else None
@@ -330,7 +333,7 @@ class Simulation:
                     break
         except IndefiniteDiffusion as e:
             self.stopped = RunStopped("indefinite-diffusion", str(e), e.t, e.result.location)
-        except MechanicsDiverged as e:
+        except SolidDiverged as e:
             self.stopped = RunStopped("mechanics-diverged", str(e), self.t)
         except RunStopped as e:
             self.stopped = e

@@ -15,9 +15,10 @@ Two schemes, the same answers:
   term) ``auto`` picks ``literal``; where the tolerance cannot be met the run falls back to
   ``literal`` and says so.
 
-The solid runs on the electrophysiology's mesh, or (``solid_coarsening`` k > 1) on the
-same slab (2D or 3D) with k times fewer squares per side: λ, the displacement and D (a
-continuous P1 field, averaged per EP cell) then move to the EP mesh and T_a to the solid
+The solid (:class:`mefx.solid.Solid`) runs on the electrophysiology's mesh (any domain of
+simplices: slab, box, mesh file, the truncated ellipsoid), or (``solid_coarsening`` k > 1)
+on the same slab (2D or 3D) with k times fewer squares per side: λ, the displacement and D
+(a continuous P1 field, averaged per EP cell) then move to the EP mesh and T_a to the solid
 by a transfer matrix built once (:mod:`mefx.transfer`).
 """
 
@@ -38,9 +39,11 @@ from mefx.geometry import Block, Slab
 from mefx.kinematics import MechanicalFields, cell_geometry
 from mefx.projection import LumpedProjection
 from mefx.transfer import MeshTransfer
-from mefx.loading import Loading
-from mefx.mechanics import Mechanics, MooneyRivlin, NewtonSettings
+from mefx.loading import Loading, TimeLaw
 from mefx.mef import ActiveTension, StretchActivatedCurrent
+from mefx.solid import CardiacModel, Solid, SolverPolicy
+from mefx.solid.bcs import DIRICHLET, common_law
+from mefx.solid.slab import loading_bcs
 from mefx.telemetry import Timings
 
 log = logging.getLogger(__name__)
@@ -75,23 +78,31 @@ class MechanicsSetup:
     naming time, place and eigenvalue; ``record`` (for sweeps) stops it cleanly as
     "no propagation: indefinite diffusion".
 
+    The solid's boundary conditions: ``loading`` (one of the paper's, on the slab's named
+    edges, :mod:`mefx.solid.slab`) or ``bcs`` (:mod:`mefx.solid.bcs`, on any domain's
+    named regions), exactly one of the two. ``model``: material, active stress and
+    volumetric treatment (:class:`mefx.solid.CardiacModel`; the paper's by default).
+
     ``scheme``: ``literal`` solves the solid and reassembles D every step (the paper's
     scheme); ``load-path`` reuses states tabulated along the load path (valid when the
-    state is a function of the load factor alone: a hydrostatic active term); ``auto``
-    (default) takes ``load-path`` where it is valid, else ``literal``. ``load_path``: how
-    finely the load-path table is refined (when it cannot be, the run falls back to
-    ``literal`` and says so). ``solid_coarsening`` k: the solid on the slab with k times
-    fewer squares per side than the EP's (k divides both counts; 1: the same mesh; a 3D
-    slab also has max(1, nz // k) cubes through its thickness).
+    state is a function of the load factor alone: a hydrostatic active term J-Cinv on an
+    incompressible solid, every loaded condition on one time law); ``auto`` (default) takes
+    ``load-path`` where it is valid, else ``literal``. ``load_path``: how finely the
+    load-path table is refined (when it cannot be, the run falls back to ``literal`` and
+    says so). ``solid_coarsening`` k: the solid on the slab with k times fewer squares per
+    side than the EP's (k divides both counts; 1: the same mesh; a 3D slab also has
+    max(1, nz // k) cubes through its thickness).
     ``z_faces`` (a 3D slab): ``plane``, u_z = 0 on both z faces (the 2D plane-strain slab
-    extruded), or ``free``. ``fibre``: the constant fibre axis f0 (e1 when None) of
-    λ = |F f0|, of a fibre active stress and of an anisotropic tissue D (``sad.d_fibre``).
-    ``potential_range``: (V_rest, V_peak) of the cell model's potential, which the SAC and
-    T_a see as 0 and 1 (mefx.mef)."""
+    extruded), or ``free``. ``fibre``: a constant fibre axis f0 (e1 when None), or
+    ``fibres``: a fibre field (:mod:`mefx.geometry.fibres`: a rule or a file), built on the
+    solid's mesh and renormalised where it is evaluated; f0 is the axis of λ = abs(F f0), of
+    a fibre active stress and of an anisotropic tissue D (``sad.d_fibre``), s0 (n0) go to
+    the materials that read them. ``potential_range``: (V_rest, V_peak) of the cell
+    model's potential, which the SAC and T_a see as 0 and 1 (mefx.mef)."""
 
-    loading: Loading
-    material: MooneyRivlin = MooneyRivlin()
-    newton: NewtonSettings = NewtonSettings()
+    loading: Loading | None = None
+    model: CardiacModel = CardiacModel()
+    newton: SolverPolicy = SolverPolicy()
     sad: StressAssistedDiffusion = StressAssistedDiffusion()
     sac: StretchActivatedCurrent = StretchActivatedCurrent()
     active: ActiveTension = ActiveTension()
@@ -102,49 +113,100 @@ class MechanicsSetup:
     z_faces: str = "plane"
     fibre: tuple[float, ...] | None = None
     potential_range: tuple[float, float] = (0.0, 1.0)
+    bcs: tuple | None = None
+    fibres: object = None
 
     def __post_init__(self):
+        if (self.loading is None) == (self.bcs is None):
+            raise ValueError("the solid needs either a loading (the slab's) or bcs (on "
+                             "named regions), not both and not neither")
         if not (isinstance(self.solid_coarsening, int) and self.solid_coarsening >= 1):
             raise ValueError(f"solid_coarsening must be an integer >= 1, got {self.solid_coarsening!r}")
-        if self.scheme == "load-path" and self.material.active != "J-Cinv":
+        if self.fibre is not None and self.fibres is not None:
+            raise ValueError("give a constant fibre axis or a fibre field, not both")
+        if self.scheme == "load-path" and self.model.tension_moves_solid:
             raise ValueError(f"the load-path scheme needs the hydrostatic active term J-Cinv "
-                             f"(T_a does not move the solid); {self.material.active!r} does")
+                             f"on an incompressible solid (T_a does not move the solid); "
+                             f"{self.model.active_kind!r} does")
+        if self.scheme == "load-path" and self.bcs is not None:
+            common_law(self.bcs)        # raises where the loads follow different laws
         if self.on_indefinite not in INDEFINITE_POLICIES:
             raise ValueError(f"on_indefinite must be one of {INDEFINITE_POLICIES}")
         if self.scheme not in SCHEMES:
             raise ValueError(f"scheme must be one of {SCHEMES}, got {self.scheme!r}")
-        if not self.loading.dirichlet_components() and self.material.active == "fibre":
-            raise ValueError(f"loading {self.loading.name!r} holds no edge: a fibre-directed "
-                             "active stress would move the slab rigidly")
+        held = (self.loading.dirichlet_components() if self.loading is not None else
+                [b for b in self.bcs if isinstance(b, DIRICHLET) or type(b).__name__ == "Spring"])
+        if not held and self.model.active_kind == "fibre":
+            raise ValueError(f"{'loading ' + repr(self.loading.name) if self.loading else 'bcs'}"
+                             " hold no boundary: a fibre-directed active stress would move the "
+                             "solid rigidly")
+
+    @property
+    def law(self) -> TimeLaw:
+        """The load path's time law: the loading's, or the one of the loaded bcs."""
+        if self.loading is not None:
+            return self.loading.law
+        try:
+            return common_law(self.bcs) or TimeLaw()
+        except ValueError:
+            return None
+
+    def boundary_conditions(self, geometry) -> tuple:
+        """The solid's bcs: the loading's on the slab's (or 3D slab's) named edges, or
+        ``bcs`` as given."""
+        if self.bcs is not None:
+            return tuple(self.bcs)
+        size = ((geometry.lx, geometry.ly) if isinstance(geometry, Slab)
+                else (geometry.lx, geometry.ly, geometry.lz))
+        return loading_bcs(self.loading, size, self.z_faces)
+
+    @property
+    def load_path_valid(self) -> bool:
+        return not self.model.tension_moves_solid and self.law is not None
 
     @property
     def effective_scheme(self) -> str:
         if self.scheme != "auto":
             return self.scheme
-        return "load-path" if self.material.active == "J-Cinv" else "literal"
+        return "load-path" if self.load_path_valid else "literal"
 
     @property
     def scheme_reason(self) -> str:
         """Why ``effective_scheme`` is what it is (the run summary says it)."""
         if self.scheme != "auto":
             return f"{self.scheme}: asked for"
-        if self.material.active == "J-Cinv":
+        if self.load_path_valid:
             return ("auto -> load-path: the active term J-Cinv is hydrostatic, so the solid's "
                     "state is a function of the load factor alone")
-        return (f"auto -> literal: the active term {self.material.active} moves the solid with "
+        if self.law is None:
+            return "auto -> literal: the loaded boundary conditions follow different time laws"
+        return (f"auto -> literal: the active term {self.model.active_kind} moves the solid with "
                 "T_a, so the state is not a function of the load factor alone")
 
     @property
     def solves_mechanics(self) -> bool:
         """Free edges, no load and a hydrostatic T_a leave the slab in its reference state."""
-        return bool(self.loading.dirichlet_components()) or self.material.active == "fibre"
+        if self.bcs is not None:
+            return True
+        return (bool(self.loading.dirichlet_components()) or self.model.active_kind == "fibre"
+                or (self.model.active is not None and not self.model.incompressible))
+
+
+def solid_fibres(field, mesh):
+    """A fibre field (:mod:`mefx.geometry.fibres`) on the solid's mesh: its vectors at the
+    P2 nodes, renormalised where a form evaluates them (f divided by its length), so unit at every quadrature
+    point of any form (the stress, λ, D)."""
+    import ufl
+
+    V2 = dolfinx.fem.functionspace(mesh, ("Lagrange", 2))
+    return tuple(f / ufl.sqrt(ufl.inner(f, f)) for f in field.build(V2))
 
 
 class MechanicalFeedback:
     """Steps 2–3: the solid at t^{n+1} with T_a^{n+1}, then D (cell averages, a DG0 tensor
     the monodomain assembles) and λ (nodal) from it."""
 
-    def __init__(self, setup: MechanicsSetup, slab: Slab | Block, V: dolfinx.fem.FunctionSpace,
+    def __init__(self, setup: MechanicsSetup, geometry, domain, V: dolfinx.fem.FunctionSpace,
                  timings: Timings):
         self.setup, self.timings = setup, timings
         ep_mesh = V.mesh
@@ -152,19 +214,26 @@ class MechanicalFeedback:
         k = setup.solid_coarsening
         self.matching = k == 1
         if self.matching:
-            mesh, V1 = ep_mesh, V
+            solid_domain, V1 = domain, V
         else:
+            if not isinstance(geometry, (Slab, Block)):
+                raise ValueError("solid_coarsening needs a slab or a box (the solid's mesh is "
+                                 f"the same one with fewer cells), not a {type(geometry).__name__}")
+            slab = geometry
             if slab.nx % k or slab.ny % k:
                 raise ValueError(f"solid_coarsening {k} must divide the slab's {slab.nx} × "
                                  f"{slab.ny} squares")
             coarse = replace(slab, nx=slab.nx // k, ny=slab.ny // k)
             if d == 3:                  # through the thickness as far as it has cubes
                 coarse = replace(coarse, nz=max(1, slab.nz // k))
-            mesh = coarse.create_mesh(ep_mesh.comm)
-            V1 = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
-        size = (slab.lx, slab.ly) if d == 2 else (slab.lx, slab.ly, slab.lz)
-        self.mech = Mechanics(mesh, size, setup.material, setup.loading, setup.newton, V1=V1,
-                              z_faces=setup.z_faces, fibre=setup.fibre)
+            solid_domain = coarse.domain(ep_mesh.comm)
+            V1 = dolfinx.fem.functionspace(solid_domain.mesh, ("Lagrange", 1))
+        mesh = solid_domain.mesh
+        fibres = setup.fibre
+        if setup.fibres is not None:
+            fibres = solid_fibres(setup.fibres, mesh)
+        self.mech = Solid(solid_domain, setup.model, setup.boundary_conditions(geometry),
+                          setup.newton, fibres=fibres, V1=V1)
         self.fields = MechanicalFields(self.mech, V1)
         self.transfer = MeshTransfer()
         T = dolfinx.fem.functionspace(ep_mesh, ("DG", 0, (d, d)))
@@ -233,7 +302,7 @@ class MechanicalFeedback:
     def displacement(self) -> dolfinx.fem.Function:
         """φ of the current step at the EP's nodes (a P1 vector field on the EP mesh)."""
         self.prepare_output()
-        self.fields.displacement.interpolate(self.mech.state.sub(0))
+        self.fields.displacement.interpolate(self.mech.displacement_part())
         if not self.matching:
             self.transfer(self.ep_displacement, self.fields.displacement)
         return self.ep_displacement
@@ -243,10 +312,13 @@ class MechanicalFeedback:
         self.prepare_output()
         f = self.output
         self._solid_to_ep("J", self.mech.J, f["J"])
-        if self.matching:
-            f["p"].interpolate(self.mech.state.sub(1))
+        pressure = self.mech.pressure_part()
+        if pressure is None:
+            f["p"].x.array[:] = 0.0
+        elif self.matching:
+            f["p"].interpolate(pressure)
         else:
-            self._solid_p1.interpolate(self.mech.state.sub(1))
+            self._solid_p1.interpolate(pressure)
             self.transfer(f["p"], self._solid_p1)
         eig = symmetric_eigenvalues(self.D.x.array.reshape(-1, self.gdim, self.gdim))
         for k, name in zip((0, -1), ("D_min_eigenvalue", "D_max_eigenvalue")):
@@ -262,7 +334,9 @@ class MechanicalFeedback:
         tm = self.timings
         with tm("mechanics"):
             self._active_tension_to_solid()
-            report = self.mech.solve(self.setup.loading.law.factor(t), t=t)
+            law = self.setup.law
+            report = (self.mech.solve(law.factor(t), t=t) if law is not None
+                      else self.mech.solve(t=t))
         self.solves += 1
         self.newton_iterations += report.iterations
         with tm("d_assembly"):
@@ -330,8 +404,8 @@ class _Node:
 class LoadPathFeedback(MechanicalFeedback):
     scheme = "load-path"
 
-    def __init__(self, setup: MechanicsSetup, slab: Slab | Block, V, timings: Timings):
-        super().__init__(setup, slab, V, timings)
+    def __init__(self, setup: MechanicsSetup, geometry, domain, V, timings: Timings):
+        super().__init__(setup, geometry, domain, V, timings)
         self.settings = setup.load_path
         self._nodes: list[_Node] = []
         self._s_of_node: list[float] = []
@@ -341,7 +415,7 @@ class LoadPathFeedback(MechanicalFeedback):
         self.table_s = 0.0
         self._difference = None
         W = self.mech.W
-        self._Vp, self._p_dofs = W.sub(1).collapse()
+        self._Vp, self._p_dofs = W.sub(1).collapse()    # load-path: incompressible only
         self._p_extra = dolfinx.fem.Function(self._Vp)
 
     # -- the table ---------------------------------------------------------------
@@ -352,7 +426,7 @@ class LoadPathFeedback(MechanicalFeedback):
         mech.state.x.scatter_forward()
         mech.converged_load = s_start
         mech.Ta.x.array[:] = 0.0
-        mech._converged_Ta = np.zeros_like(mech.Ta.x.array)
+        mech.converged_Ta = np.zeros_like(mech.Ta.x.array)
         report = mech.solve(s, t=t)
         self.solves += 1
         self.newton_iterations += report.iterations
@@ -381,8 +455,8 @@ class LoadPathFeedback(MechanicalFeedback):
     def _build(self, monodomain, continuous: bool, s: float, t: float | None = None) -> None:
         """Solve from rest, the same way whatever the run did before (restarts agree)."""
         mech = self.mech
-        saved = (mech.state.x.array.copy(), mech.Ta.x.array.copy(), mech.converged_load,
-                 mech._converged_Ta, mech.load)
+        saved = (mech.state.x.array.copy(), mech.Ta.x.array.copy(),
+                 mech.converged_factors.copy(), mech.converged_Ta, mech.factors.copy())
         zero = np.zeros_like(mech.state.x.array)
         mech.drop_factorisation()       # not the Jacobian of whatever was solved last
         try:
@@ -420,12 +494,12 @@ class LoadPathFeedback(MechanicalFeedback):
             mech.state.x.array[:] = state
             mech.state.x.scatter_forward()
             mech.Ta.x.array[:] = ta
-            mech.converged_load, mech._converged_Ta = conv, conv_ta
-            mech.set_load(load)
+            mech.converged_factors, mech.converged_Ta = conv, conv_ta
+            mech.set_factors(load)
             mech.drop_factorisation()
 
     def _bracket(self, s: float, monodomain, t: float) -> tuple[_Node, _Node, float]:
-        continuous = self.setup.loading.law.kind in ("sin2", "rise")
+        continuous = self.setup.law.kind in ("sin2", "rise")
         if continuous and not self._nodes:
             self._build(monodomain, True, s, t)
         if not continuous and s not in self._s_of_node:
@@ -440,7 +514,7 @@ class LoadPathFeedback(MechanicalFeedback):
     def update(self, t: float, monodomain) -> None:
         if self.fallback_reason is not None:
             return super().update(t, monodomain)
-        s = self.setup.loading.law.factor(t)
+        s = self.setup.law.factor(t)
         if s == self._s:
             return
         tm = self.timings
@@ -523,7 +597,9 @@ class _ToleranceNotMet(RuntimeError):
 
 
 
-def make_feedback(setup: MechanicsSetup, slab: Slab | Block, V, timings: Timings) -> MechanicalFeedback:
+def make_feedback(setup: MechanicsSetup, geometry, domain, V, timings: Timings) -> MechanicalFeedback:
+    """The feedback of ``setup``'s scheme, its solid on ``domain`` (the EP's, of
+    ``geometry``) or on the coarsened slab."""
     if setup.effective_scheme == "load-path":
-        return LoadPathFeedback(setup, slab, V, timings)
-    return MechanicalFeedback(setup, slab, V, timings)
+        return LoadPathFeedback(setup, geometry, domain, V, timings)
+    return MechanicalFeedback(setup, geometry, domain, V, timings)

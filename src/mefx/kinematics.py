@@ -1,10 +1,11 @@
 """Fields of a mechanical state that the electrophysiology and the output use.
 
 - D (the pulled-back SAD tensor) as cell averages: what P1 diffusion sees of it exactly;
-- the fibre stretch λ = √C11 at the nodes (lumped L2 projection) for I_sac;
+- the fibre stretch λ = abs(F f0) at the nodes (lumped L2 projection) for I_sac;
 - J, σ, λ, the displacement and the smallest eigenvalue of d as P1 fields for output;
-- ranges over the slab and over its interior [L/10, 9L/10]², away from the clamped
-  corners where the solution is singular (docs: reproduction, §Facts of the set-up).
+- ranges over the domain and over its interior (the middle 80 % of its bounding box in x
+  and y), away from the clamped corners of the slab where the solution is singular (docs:
+  reproduction, §Facts of the set-up).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from mpi4py import MPI
 import dolfinx
 
 from mefx.diffusion import Definiteness, StressAssistedDiffusion, check_positive_definite, symmetric_eigenvalues
-from mefx.mechanics import Mechanics
+from mefx.solid import Solid
 from mefx.projection import CellAverage, LumpedProjection
 
 MPI_OPS = {np.min: MPI.MIN, np.max: MPI.MAX}
@@ -35,17 +36,17 @@ def cell_geometry(mesh: dolfinx.mesh.Mesh) -> tuple[np.ndarray, np.ndarray, int]
 
 
 class MechanicalFields:
-    def __init__(self, mech: Mechanics, V1: dolfinx.fem.FunctionSpace | None = None):
+    def __init__(self, mech: Solid, V1: dolfinx.fem.FunctionSpace | None = None):
         self.mech = mech
         mesh = mech.mesh
         self.V1 = V1 or mech.V1
         self.cell_average = CellAverage(mesh)
         self.project = LumpedProjection(self.V1)
         self.midpoints, self.areas, self.n_owned_cells = cell_geometry(mesh)
-        lx, ly = mech.size[:2]
+        lo, hi = mech.domain.bounds()
         m = self.midpoints
-        self.interior = ((m[:, 0] > 0.1 * lx) & (m[:, 0] < 0.9 * lx)
-                         & (m[:, 1] > 0.1 * ly) & (m[:, 1] < 0.9 * ly))
+        a, b = lo + 0.1 * (hi - lo), lo + 0.9 * (hi - lo)
+        self.interior = ((m[:, 0] > a[0]) & (m[:, 0] < b[0]) & (m[:, 1] > a[1]) & (m[:, 1] < b[1]))
         self.functions = {name: dolfinx.fem.Function(self.V1, name=name) for name in OUTPUT_NAMES}
         Vvec = dolfinx.fem.functionspace(mesh, ("Lagrange", 1, (mesh.geometry.dim,)))
         self.displacement = dolfinx.fem.Function(Vvec, name="displacement")
@@ -77,7 +78,7 @@ class MechanicalFields:
             sigma[:, 0, 0], sigma[:, 1, 1] = f["sigma_xx"].x.array, f["sigma_yy"].x.array
             sigma[:, 0, 1] = sigma[:, 1, 0] = f["sigma_xy"].x.array
             f["d_min_eigenvalue"].x.array[:] = symmetric_eigenvalues(sad.spatial_array(sigma))[:, 0]
-        self.displacement.interpolate(mech.state.sub(0))
+        self.displacement.interpolate(mech.displacement_part())
         return f
 
     def ranges(self) -> dict:
@@ -92,7 +93,7 @@ class MechanicalFields:
             local = op(a) if len(a) else (np.inf if op is np.min else -np.inf)
             return comm.allreduce(float(local), op=MPI_OPS[op])
 
-        disp = self.mech.state.sub(0).collapse().x.array.reshape(-1, self.mech.mesh.geometry.dim)
+        disp = self.mech.displacement().x.array.reshape(-1, self.mech.mesh.geometry.dim)
         return {"J_min": reduce(values[:, 0], np.min), "J_max": reduce(values[:, 0], np.max),
                 "lambda_max": reduce(values[:, 1], np.max),
                 "lambda_min": reduce(values[:, 1], np.min),

@@ -36,10 +36,11 @@ def mechanics_setup(sc: Scenario) -> MechanicsSetup | None:
     m = sc.mechanics
     if m is None:
         return None
-    return MechanicsSetup(m.build_loading(), m.material(), m.newton(), sc.mef.sad(sc.diffusion.d0),
+    return MechanicsSetup(m.build_loading(), m.model(), m.newton(), sc.mef.sad(sc.diffusion.d0),
                           sc.mef.sac(), sc.mef.active_tension(), sc.mef.on_indefinite, m.scheme,
                           LoadPathSettings(**m.load_path.model_dump()), m.solid_coarsening,
-                          m.z_faces, m.fibre, sc.potential_range())
+                          m.z_faces, m.fibre, sc.potential_range(), bcs=m.build_bcs(),
+                          fibres=m.fibre_field())
 
 
 def electro_setup(sc: Scenario) -> ElectroSetup:

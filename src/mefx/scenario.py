@@ -24,7 +24,8 @@ from mefx import geometry as geo
 from mefx.geometry import DIAGONALS, Slab
 from mefx.geometry.fibres import ConstantFibres, FibreFile, RotatingFibres
 from mefx.ionic_current import CURRENTS
-from mefx.mechanics import ACTIVE_TERMS, TRACES, MooneyRivlin, NewtonSettings
+from mefx.solid import (ACTIVE_KINDS as ACTIVE_TERMS, BC_KINDS, MATERIALS, TRACES, ActiveStress,
+                        CardiacModel, Incompressible, MooneyRivlin, Penalty, SolverPolicy)
 from mefx.mef import CASES, ActiveTension, StretchActivatedCurrent
 from mefx.monodomain import MASS_KINDS, PRECONDITIONERS, SOLVERS, LinearSolver
 from mefx import stimulus as stim
@@ -125,12 +126,47 @@ class FileMesh(_Section):
                             tuple(self.cell_regions.items()), tuple(self.facet_regions.items()))
 
 
+class EllipsoidMesh(_Section):
+    """The truncated ellipsoid of Land et al. 2015 (:class:`mefx.geometry.shapes.
+    TruncatedEllipsoid`), in cm: the shell between the ellipsoids of semi-axes ``endo`` and
+    ``epi`` (r_s, r_l), cut by the base plane z = ``base_z``, tetrahedra of size ``h``
+    (gmsh). Regions: base, endo, epi (facets), wall (cells)."""
+
+    kind: Literal["ellipsoid"]
+    """``ellipsoid``: the truncated ellipsoid."""
+    endo: tuple[PositiveFloat, PositiveFloat] = (0.7, 1.7)
+    """Endocardial semi-axes (r_s, r_l), cm (Land: 7, 17 mm)."""
+    epi: tuple[PositiveFloat, PositiveFloat] = (1.0, 2.0)
+    """Epicardial semi-axes (r_s, r_l), cm (Land: 10, 20 mm)."""
+    base_z: float = 0.5
+    """The base plane z, cm (Land: 5 mm)."""
+    h: PositiveFloat = 0.3
+    """Cell size, cm."""
+
+    @model_validator(mode="after")
+    def _nested(self):
+        if not (self.epi[0] > self.endo[0] and self.epi[1] > self.endo[1]):
+            raise ValueError("epi must enclose endo: both semi-axes larger")
+        if not -self.endo[1] < self.base_z < self.epi[1]:
+            raise ValueError("base_z must cut the ellipsoids (between -endo[1] and epi[1])")
+        return self
+
+    def geometry(self):
+        from mefx.geometry.shapes import TruncatedEllipsoid
+
+        return TruncatedEllipsoid(tuple(self.endo), tuple(self.epi), self.base_z, self.h)
+
+
+ELLIPSOID_REGIONS = ("base", "endo", "epi", "wall")
+
+
 def _mesh_kind(v) -> str:
     return v.get("kind", "slab") if isinstance(v, dict) else getattr(v, "kind", "slab")
 
 
 MeshConfig = Annotated[Union[Annotated[SlabMesh, Tag("slab")], Annotated[BoxMesh, Tag("box")],
-                             Annotated[FileMesh, Tag("file")]], Discriminator(_mesh_kind)]
+                             Annotated[FileMesh, Tag("file")],
+                             Annotated[EllipsoidMesh, Tag("ellipsoid")]], Discriminator(_mesh_kind)]
 
 
 class TimeConfig(_Section):
@@ -285,6 +321,27 @@ class FibreFileConfig(_Section):
 
     def build(self):
         return FibreFile(self.path, geo.meshfile.length_in_cm(self.unit), self.tolerance)
+
+
+class EllipsoidFibreConfig(_Section):
+    """The fibre rule of Land et al. 2015, problem 3 (:class:`mefx.geometry.fibres.
+    EllipsoidFibres`): on the family of ellipsoids through the wall, the angle α from
+    ``angle_deg[0]`` (endocardium) to ``angle_deg[1]`` (epicardium) between the
+    circumferential and the longitudinal direction."""
+
+    kind: Literal["ellipsoid"]
+    """``ellipsoid``: the Land benchmark's rule."""
+    endo: tuple[PositiveFloat, PositiveFloat] = (0.7, 1.7)
+    """Endocardial semi-axes (r_s, r_l), cm, as the mesh's."""
+    thickness: PositiveFloat = 0.3
+    """Wall thickness, cm (epi minus endo semi-axes)."""
+    angle_deg: tuple[float, float] = (90.0, -90.0)
+    """Fibre angle at the endocardium and the epicardium, degrees."""
+
+    def build(self):
+        from mefx.geometry.fibres import EllipsoidFibres
+
+        return EllipsoidFibres(tuple(self.endo), self.thickness, tuple(self.angle_deg))
 
 
 class TissueConfig(_Section):
@@ -693,10 +750,77 @@ class LoadPathConfig(_Section):
     """Most halvings of one interval."""
 
 
+BC_FIELDS = {"fixed": {"components"}, "displacement": {"value", "law"},
+             "traction": {"vector", "normal", "law"}, "pressure": {"value", "law"},
+             "spring": {"stiffness", "normal_only"}}
+
+
+class BcConfig(_Section):
+    """A boundary condition of the solid on a named region of the mesh
+    (:mod:`mefx.solid.bcs`), scaled by its time law ``law`` (none: the load factor 1):
+    ``fixed`` (``components``, all when not given), ``displacement`` (``value``: one entry
+    per component, mesh units; none leaves it free), ``traction`` (dead, per reference
+    area: ``vector``, or ``normal`` along the outward normal), ``pressure`` (a follower
+    pressure ``value`` on the deformed surface, against its outward normal) or ``spring``
+    (traction −``stiffness`` u, or only its normal part with ``normal_only``)."""
+
+    kind: Literal[tuple(BC_KINDS)]
+    """``fixed``, ``displacement``, ``traction``, ``pressure`` or ``spring``."""
+    region: str
+    """The mesh region it acts on (slab: left, right, bottom, top; box: x0 … z1; ellipsoid:
+    base, endo, epi; a mesh file: its named regions)."""
+    components: tuple[Annotated[int, Field(ge=0, le=2)], ...] | None = None
+    """``fixed``: the components held (0, 1, 2 for x, y, z; all when not given)."""
+    value: float | tuple[float | None, ...] | None = None
+    """``displacement``: the prescribed displacement per component (mesh units; none: free);
+    ``pressure``: the pressure (stress units of the material)."""
+    vector: tuple[float, ...] | None = None
+    """``traction``: the traction vector per reference area (stress units)."""
+    normal: float | None = None
+    """``traction``: the traction along the outward reference normal (stress units)."""
+    stiffness: PositiveFloat | None = None
+    """``spring``: the stiffness k (stress units per length)."""
+    normal_only: bool = False
+    """``spring``: act on the normal displacement only."""
+    law: TimeLawConfig | None = None
+    """The load factor in time (none: 1 at every t)."""
+
+    @model_validator(mode="after")
+    def _fields_of_its_kind(self):
+        extra = sorted(set(self.model_fields_set) - {"kind", "region"} - BC_FIELDS[self.kind])
+        if extra:
+            raise ValueError(f"{extra[0]} does not apply to a {self.kind} condition (it takes "
+                             f"{', '.join(sorted(BC_FIELDS[self.kind])) or 'no other field'})")
+        if self.kind == "pressure" and not isinstance(self.value, (int, float)):
+            raise ValueError("value: a pressure is one number")
+        if self.kind == "displacement" and not isinstance(self.value, tuple):
+            raise ValueError("value: a displacement has one entry per component")
+        if self.kind == "spring" and self.stiffness is None:
+            raise ValueError("stiffness: a spring needs its stiffness")
+        try:
+            self.build()
+        except (TypeError, ValueError) as e:
+            raise ValueError(str(e)) from None
+        return self
+
+    def build(self):
+        law = ld.TimeLaw(**self.law.model_dump()) if self.law is not None else None
+        cls = BC_KINDS[self.kind]
+        if self.kind == "fixed":
+            return cls(self.region, self.components)
+        if self.kind in ("displacement", "pressure"):
+            return cls(self.region, self.value, law)
+        if self.kind == "traction":
+            return cls(self.region, self.vector, self.normal, law)
+        return cls(self.region, self.stiffness, self.normal_only)
+
+
 class MechanicsConfig(_Section):
     """The solid: a ``loading`` preset (``mefx mechanics --list``) or ``custom`` with
-    ``clamped`` / ``displaced`` / ``tractions``; ``amplitude`` and ``law`` override the
-    preset's. Material and Newton options with the paper's defaults (docs: model, §The solid)."""
+    ``clamped`` / ``displaced`` / ``tractions`` on the slab's edges (``amplitude`` and
+    ``law`` override the preset's), or boundary conditions by region (``[[mechanics.bcs]]``,
+    on any mesh). Material, active stress, fibres and Newton options with the paper's
+    defaults (docs: model, §The solid, §One solid for every problem)."""
 
     loading: str = "cv-static"
     """A loading preset (docs: model, §Loadings: ``mefx mechanics --list``) or ``custom``."""
@@ -710,6 +834,27 @@ class MechanicsConfig(_Section):
     """Edges with a prescribed displacement (custom loading)."""
     tractions: tuple[TractionConfig, ...] | None = None
     """Edges with a traction (custom loading)."""
+    bcs: tuple[BcConfig, ...] | None = None
+    """Boundary conditions on named regions (``[[mechanics.bcs]]`` tables), instead of
+    ``loading``: the way to load a box, a mesh file or the ellipsoid."""
+    material: Literal[tuple(MATERIALS)] = "mooney-rivlin"
+    """The strain energy (:mod:`mefx.solid.materials`): ``mooney-rivlin`` (``c1``, ``c2``,
+    ``trace``: the paper's), ``neo-hookean``, ``guccione`` or ``holzapfel-ogden``."""
+    parameters: dict[str, float] = Field(default_factory=dict)
+    """The material's parameters by name (stress units of the problem; defaults: the
+    material's own): neo-hookean mu; guccione C, b_f, b_t, b_fs; holzapfel-ogden a, b, a_f,
+    b_f, a_s, b_s, a_fs, b_fs. Mooney–Rivlin takes ``c1`` and ``c2`` instead."""
+    kappa: PositiveFloat | None = None
+    """Nearly incompressible: the penalty κ/2 (J − 1)² on the isochoric energy (stress
+    units), displacement only; none: incompressible Taylor–Hood (the paper's)."""
+    transverse: float = Field(0.0, ge=0, le=1)
+    """With ``active = "fibre"``: the fraction η of T_a across the fibres, S_a = T_a (f0⊗f0
+    + η (I − f0⊗f0))."""
+    fibres: Annotated[Union[FibreRuleConfig, FibreFileConfig, EllipsoidFibreConfig],
+                      Field(discriminator="kind")] | None = None
+    """A fibre field for the solid (``[mechanics.fibres]``: a ``rule``, a ``file`` or the
+    Land ``ellipsoid`` rule), built on the solid's mesh and renormalised where it is
+    evaluated (replaces ``fibre``)."""
     c1: PositiveFloat = 6.0
     """Mooney–Rivlin c1 (paper: 6)."""
     c2: NonNegFloat = 2.0
@@ -754,8 +899,40 @@ class MechanicsConfig(_Section):
 
     @model_validator(mode="after")
     def _buildable(self):
+        slab_fields = {"loading", "amplitude", "law", "clamped", "displaced", "tractions"}
+        if self.bcs is not None:
+            given = sorted(slab_fields & self.model_fields_set)
+            if given:
+                raise ValueError(f"{given[0]} loads the slab's edges; with bcs (by region) "
+                                 "leave it out")
+            if not self.bcs:
+                raise ValueError("bcs: give at least one boundary condition")
+        if self.material != "mooney-rivlin":
+            given = sorted({"c1", "c2", "trace"} & self.model_fields_set)
+            if given:
+                raise ValueError(f"{given[0]} is a Mooney–Rivlin parameter; the {self.material} "
+                                 "material takes parameters")
+        elif self.parameters:
+            raise ValueError("parameters: Mooney–Rivlin takes c1 and c2")
+        known = set(MATERIALS[self.material].__dataclass_fields__) - {"trace"}
+        bad = sorted(set(self.parameters) - known)
+        if bad:
+            raise ValueError(f"parameters: {bad[0]!r} is not a {self.material} parameter; "
+                             f"it has {', '.join(sorted(known))}")
+        if self.transverse and self.active != "fibre":
+            raise ValueError("transverse: a transverse part needs active = \"fibre\"")
+        if self.fibres is not None and self.fibre is not None:
+            raise ValueError("fibres: give fibre (a constant axis) or [mechanics.fibres], not both")
+        needed = getattr(MATERIALS[self.material], "fibres_needed", 0)
+        if needed > 1 and not (self.fibres is not None and self.fibres.kind != "ellipsoid"):
+            raise ValueError(f"fibres: the {self.material} material needs the fibre and sheet "
+                             "directions, from a [mechanics.fibres] rule or file")
+        if self.kappa is not None and self.scheme == "load-path":
+            raise ValueError("kappa: the load-path scheme needs an incompressible solid (T_a "
+                             "compresses a penalty solid)")
         try:
             self.build_loading()
+            self.model()
         except ValueError as e:
             raise ValueError(str(e)) from None
         return self
@@ -769,7 +946,10 @@ class MechanicsConfig(_Section):
                              f"move the solid); active = {active!r} does: use literal or auto")
         return v
 
-    def build_loading(self) -> ld.Loading:
+    def build_loading(self) -> ld.Loading | None:
+        """The slab's loading (None with ``bcs``)."""
+        if self.bcs is not None:
+            return None
         base = ld.Loading("custom") if self.loading == "custom" else ld.PRESETS[self.loading]
         changes = {}
         if self.amplitude is not None:
@@ -784,13 +964,24 @@ class MechanicsConfig(_Section):
             changes["tractions"] = tuple(ld.Traction(**t.model_dump()) for t in self.tractions)
         return base.with_(**changes) if changes else base
 
-    def material(self) -> MooneyRivlin:
-        return MooneyRivlin(self.c1, self.c2, self.trace, self.active)
+    def build_bcs(self) -> tuple | None:
+        return None if self.bcs is None else tuple(b.build() for b in self.bcs)
 
-    def newton(self) -> NewtonSettings:
-        return NewtonSettings(rtol=self.rtol, max_it=self.max_it, linear=self.linear,
-                              jacobian=self.jacobian, continuation=self.continuation,
-                              max_cuts=self.max_cuts)
+    def fibre_field(self):
+        return None if self.fibres is None else self.fibres.build()
+
+    def model(self) -> CardiacModel:
+        if self.material == "mooney-rivlin":
+            material = MooneyRivlin(self.c1, self.c2, self.trace)
+        else:
+            material = MATERIALS[self.material](**self.parameters)
+        volumetric = Incompressible() if self.kappa is None else Penalty(self.kappa)
+        return CardiacModel(material, ActiveStress(self.active, self.transverse), volumetric)
+
+    def newton(self) -> SolverPolicy:
+        return SolverPolicy(rtol=self.rtol, max_it=self.max_it, linear=self.linear,
+                            jacobian=self.jacobian, continuation=self.continuation,
+                            max_cuts=self.max_cuts)
 
 
 class MefConfig(_Section):
@@ -912,11 +1103,18 @@ class Scenario(_Section):
                     isinstance(s, DiscStimulus) and s.centre is None):
                 raise ValueError(f"stimulus[{k}]: a {s.region} is drawn on the slab; on a "
                                  f"{self.mesh.kind} mesh use box, ball or tagged")
-        if self.mechanics is not None and not (self.mesh.kind == "box"
-                                               and self.mesh.cell == "tetrahedron"):
-            raise ValueError(f"[mechanics] runs on the slab or a box of tetrahedra (so far), "
-                             f"not on a {self.mesh.kind} mesh"
-                             + (f" of {self.mesh.cell}" if self.mesh.kind == "box" else ""))
+        m = self.mechanics
+        if m is not None and self.mesh.kind == "box" and self.mesh.cell != "tetrahedron":
+            raise ValueError(f"[mechanics] runs on simplices: a box of tetrahedra, not of "
+                             f"{self.mesh.cell}")
+        if m is not None and self.mesh.kind not in ("slab", "box") and m.bcs is None:
+            raise ValueError(f"mechanics.bcs: the {self.mesh.kind} mesh has no slab edges for a "
+                             "loading; give the boundary conditions by region")
+        if m is not None and m.bcs is not None and self.mesh.kind == "ellipsoid":
+            for k, bc in enumerate(m.bcs):
+                if bc.region not in ELLIPSOID_REGIONS[:3]:
+                    raise ValueError(f"mechanics.bcs[{k}].region: the ellipsoid has no boundary "
+                                     f"region {bc.region!r}; it has base, endo, epi")
         return self
 
     @model_validator(mode="after")
@@ -937,6 +1135,11 @@ class Scenario(_Section):
         out = []
         if self.mechanics is not None and self.mechanics.fibre is not None:
             out.append(("mechanics.fibre", self.mechanics.fibre))
+        for k, bc in enumerate((self.mechanics.bcs or ()) if self.mechanics is not None else ()):
+            for name in ("vector", "value"):
+                v = getattr(bc, name)
+                if isinstance(v, tuple):
+                    out.append((f"mechanics.bcs[{k}].{name}", v))
         if self.tissue is not None and "fibre" in self.tissue.model_fields_set:
             out.append(("tissue.fibre", self.tissue.fibre))
         if self.analysis.probe is not None:

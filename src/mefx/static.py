@@ -18,15 +18,16 @@ from mefx.geometry import Slab
 from mefx.io.gather import P1Gatherer
 from mefx.kinematics import MechanicalFields
 from mefx.loading import Loading
-from mefx.mechanics import Mechanics, MechanicsDiverged, MooneyRivlin, NewtonSettings
+from mefx.solid import CardiacModel, Solid, SolidDiverged, SolverPolicy
+from mefx.solid.slab import loading_bcs
 
 
 @dataclass(frozen=True)
 class StaticProblem:
     loading: Loading
     slab: Slab = Slab()
-    material: MooneyRivlin = MooneyRivlin()
-    newton: NewtonSettings = NewtonSettings()
+    model: CardiacModel = CardiacModel()
+    newton: SolverPolicy = SolverPolicy()
     sad: StressAssistedDiffusion = StressAssistedDiffusion()
     t: float | None = None            # None: the full load (factor 1)
 
@@ -38,7 +39,7 @@ class StaticProblem:
 @dataclass
 class StaticResult:
     numbers: dict
-    mechanics: Mechanics | None = None
+    mechanics: Solid | None = None
     fields: MechanicalFields | None = None
     files: list = field(default_factory=list)
 
@@ -49,18 +50,18 @@ def solve(problem: StaticProblem, comm: MPI.Comm = MPI.COMM_WORLD, out: Path | N
     (``converged`` false, ``error``)."""
     slab = problem.slab
     wall0 = time.perf_counter()
-    mesh = slab.create_mesh(comm)
-    mech = Mechanics(mesh, (slab.lx, slab.ly), problem.material, problem.loading, problem.newton)
+    mech = Solid(slab.domain(comm), problem.model,
+                 loading_bcs(problem.loading, (slab.lx, slab.ly)), problem.newton)
     numbers = {"loading": problem.loading.name, "amplitude": problem.loading.amplitude,
                "load_factor": problem.load_factor, "t_ms": problem.t, "n": slab.nx,
                "h_cm": slab.h, "dofs": _dofs(mech),
-               "ranks": comm.size, "trace": problem.material.trace,
-               "active": problem.material.active}
+               "ranks": comm.size, "trace": getattr(problem.model.material, "trace", None),
+               "active": problem.model.active_kind}
     mech.Ta.x.array[:] = active_tension
     numbers["T_a"] = active_tension
     try:
         report = mech.solve(problem.load_factor, t=problem.t)
-    except MechanicsDiverged as e:
+    except SolidDiverged as e:
         numbers |= {"converged": False, "error": str(e), "wall_s": time.perf_counter() - wall0}
         return StaticResult(numbers, mech)
     wall = time.perf_counter() - wall0
@@ -82,9 +83,8 @@ def solve(problem: StaticProblem, comm: MPI.Comm = MPI.COMM_WORLD, out: Path | N
     return result
 
 
-def _dofs(mech: Mechanics) -> int:
-    imap = mech.W.dofmap.index_map
-    return imap.size_global * mech.W.dofmap.index_map_bs
+def _dofs(mech: Solid) -> int:
+    return mech.dofs
 
 
 def write(result: StaticResult, problem: StaticProblem, out: Path) -> list[str]:

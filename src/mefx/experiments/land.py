@@ -32,6 +32,8 @@ GEOMETRY_ORDER = 2
 the cavity is smaller than the ellipsoid's and the apex of problem 2 converges from 1 %
 away (measured −26.34 mm at h 2.5 mm, −26.57 curved)."""
 STEPS = {"problem1": 4, "problem2": 10, "problem3": 20}
+ACTIVE_TENSION = 60.0
+"""Problem 3's T_a (kPa), along the fibres."""
 QUADRATURE_DEGREE = 4
 """The solid's quadrature (Ψ's exponentials would make UFL pick a very high one); problem
 3's fibres are evaluated at its points."""
@@ -41,33 +43,42 @@ def problem1(n: int, comm):
     import ufl
 
     from mefx.geometry import Block
-    from mefx.hyperelasticity import Fixed, Pressure, Solid
-    from mefx.materials import Guccione
+    from mefx.solid import CardiacModel, Fixed, Guccione, Pressure, Solid
 
     domain = Block(10.0, 1.0, 1.0, 10 * n, n, n).domain(comm)
-    solid = Solid(domain, Guccione(2.0, 8.0, 2.0, 4.0), [Fixed("x0")], [Pressure("z0", 0.004)],
+    solid = Solid(domain, CardiacModel(Guccione(2.0, 8.0, 2.0, 4.0), active=None),
+                  [Fixed("x0"), Pressure("z0", 0.004)], policy("problem1"),
                   fibres=(ufl.as_vector([1.0, 0.0, 0.0]),))
     return solid, {"problem1.z_mm": np.array([10.0, 0.5, 1.0])}
+
+
+def policy(problem: str):
+    """Full Newton to a tight tolerance, the loads ramped in ``STEPS[problem]`` equal
+    increments (halved where Newton fails)."""
+    from mefx.solid import SolverPolicy
+
+    return SolverPolicy(rtol=1e-9, atol=1e-10, reference_scale=False, jacobian="full",
+                        steps=STEPS[problem], max_cuts=12, quadrature_degree=QUADRATURE_DEGREE)
 
 
 def ellipsoid(problem: str, h: float, comm):
     from mefx.geometry.fibres import EllipsoidFibres
     from mefx.geometry.shapes import TruncatedEllipsoid
-    from mefx.hyperelasticity import ActiveStress, Fixed, Pressure, Solid
-    from mefx.materials import Guccione
+    from mefx.solid import ActiveStress, CardiacModel, Fixed, Guccione, Pressure, Solid
 
     shape = TruncatedEllipsoid(h=h, order=GEOMETRY_ORDER)
     domain = shape.domain(comm)
     points = {f"{problem}.apex_endo_z_mm": shape.apex("endo"),
               f"{problem}.apex_epi_z_mm": shape.apex("epi")}
     if problem == "problem2":
-        return Solid(domain, Guccione(10.0, 1.0, 1.0, 1.0), [Fixed("base")],
-                     [Pressure("endo", 10.0)]), points
+        return Solid(domain, CardiacModel(Guccione(10.0, 1.0, 1.0, 1.0), active=None),
+                     [Fixed("base"), Pressure("endo", 10.0)], policy(problem)), points
     # the rule evaluated where the stress is (unit there), not interpolated from nodes
     fibres = EllipsoidFibres().at_quadrature(domain.mesh, QUADRATURE_DEGREE)
-    return Solid(domain, Guccione(2.0, 8.0, 2.0, 4.0), [Fixed("base")], [Pressure("endo", 15.0)],
-                 fibres=fibres, active=ActiveStress(60.0),
-                 quadrature_degree=QUADRATURE_DEGREE), points
+    solid = Solid(domain, CardiacModel(Guccione(2.0, 8.0, 2.0, 4.0), ActiveStress("fibre")),
+                  [Fixed("base"), Pressure("endo", 15.0)], policy(problem), fibres=fibres)
+    solid.Ta.x.array[:] = ACTIVE_TENSION          # ramped with the pressure by the continuation
+    return solid, points
 
 
 def run_one(problem: str, size: float, comm=None, cut_to: Path | None = None) -> dict:
@@ -80,14 +91,14 @@ def run_one(problem: str, size: float, comm=None, cut_to: Path | None = None) ->
     t0 = time.perf_counter()
     solid, points = problem1(int(size), comm) if problem == "problem1" else ellipsoid(problem, size, comm)
     setup_s = time.perf_counter() - t0
-    record = solid.solve(steps=STEPS[problem])
+    record = solid.solve(1.0)
     names = list(points)
     deformed = solid.deformed(np.array([points[k] for k in names]))
     out = {"problem": problem, "size": size,
            "size_label": f"{int(size)} cells across" if problem == "problem1" else f"h {size:g} mm",
            "dofs": solid.dofs, "cells": solid.domain.mesh.topology.index_map(3).size_global,
-           "newton_iterations": record.total_iterations, "load_steps": len(record.load_factors),
-           "failed_steps": record.failures, "setup_s": setup_s, "solve_s": record.wall_s,
+           "newton_iterations": record.iterations, "load_steps": len(record.fractions),
+           "failed_steps": record.cuts, "setup_s": setup_s, "solve_s": record.wall_s,
            "wall_s": time.perf_counter() - t0, "ranks": comm.size,
            "positions_mm": {k: deformed[i].tolist() for i, k in enumerate(names)},
            **{k: float(deformed[i][2]) for i, k in enumerate(names)}}

@@ -1,11 +1,13 @@
 """Hyperelastic materials as strain energies Ψ(C; f0, s0, n0); every stress comes from
 differentiating Ψ (S = 2 ∂Ψ/∂C, by UFL), so no formula is written twice.
 
-Units are the caller's (the Land benchmark: kPa and mm). Each material is a frozen
-dataclass whose docstring prints its Ψ; ``strain_energy(C, fibres)`` returns it as UFL,
-``fibres`` the (f0, s0, n0) vectors in the reference configuration (None for isotropic
-ones). The incompressibility constraint is not part of Ψ: the solid adds −p (J − 1) or a
-volumetric penalty.
+Units: Ψ and S are in the stress units of the material's moduli (the paper's slab:
+nondimensional c1, c2; the Land benchmark: kPa, with mm lengths); the exponents b are
+nondimensional. Each material is a frozen dataclass whose docstring prints its Ψ;
+``strain_energy(C, fibres)`` returns it as UFL, ``fibres`` the (f0, s0, n0) unit vectors in
+the reference configuration (None for isotropic ones); ``fibres_needed`` says how many of
+them it reads. The incompressibility constraint is not part of Ψ: the cardiac model
+(:mod:`mefx.solid.model`) adds −p (J − 1) or a volumetric penalty.
 """
 
 from __future__ import annotations
@@ -15,10 +17,15 @@ from dataclasses import asdict, dataclass
 import ufl
 
 
-def invariants(C):
-    """I1 = tr C, I2 = ½ (I1² − tr C²)."""
-    i1 = ufl.tr(C)
-    return i1, 0.5 * (i1 ** 2 - ufl.tr(C * C))
+TRACES = ("plane-strain", "2d")
+
+
+def invariants(C, plane_strain: bool = False):
+    """I1 = tr C, I2 = ½ (I1² − tr C²); with ``plane_strain`` (a 2 × 2 C) those of the 3 × 3
+    C with C33 = 1: I1 = tr C + 1, I2 = ½ (I1² − tr C² − 1)."""
+    extra = 1.0 if plane_strain and ufl.shape(C)[0] == 2 else 0.0
+    i1 = ufl.tr(C) + extra
+    return i1, 0.5 * (i1 ** 2 - (ufl.tr(C * C) + extra))
 
 
 def green_lagrange(C):
@@ -27,9 +34,10 @@ def green_lagrange(C):
 
 @dataclass(frozen=True)
 class NeoHookean:
-    """Ψ = μ/2 (I1 − 3)."""
+    """Ψ = μ/2 (I1 − 3), μ the shear modulus (stress units)."""
 
     mu: float
+    fibres_needed = 0
 
     def strain_energy(self, C, fibres=None):
         return 0.5 * self.mu * (invariants(C)[0] - 3)
@@ -37,14 +45,26 @@ class NeoHookean:
 
 @dataclass(frozen=True)
 class MooneyRivlin:
-    """Ψ = c1 (I1 − 3) + c2 (I2 − 3). The paper's solid takes the defaults of
-    :class:`mefx.mechanics.MooneyRivlin` (``[mechanics] c1`` and ``c2`` of a scenario)."""
+    """Ψ = c1 (I1 − 3) + c2 (I2 − 3), so S = 2 (c1 + c2 I1) I − 2 c2 C (c1, c2 in stress
+    units; the paper's slab: c1 = 6, c2 = 2, nondimensional).
 
-    c1: float
-    c2: float
+    In 2D ``trace`` reads the invariants of the paper's 2 × 2 C: ``plane-strain`` (default)
+    those of the 3 × 3 C with C33 = 1 (I1 = tr C + 1; the only reading that agrees with the
+    paper's σ = 2c1 B − 2c2 B⁻¹ − pI), ``2d`` those of the 2 × 2 C (I1 = tr C, the c2 term
+    then hydrostatic). In 3D the invariants of the full C (``trace`` does not apply: with
+    u_z = 0 on the z faces it is the plane-strain reading)."""
+
+    c1: float = 6.0
+    c2: float = 2.0
+    trace: str = "plane-strain"
+    fibres_needed = 0
+
+    def __post_init__(self):
+        if self.trace not in TRACES:
+            raise ValueError(f"trace must be one of {TRACES}, got {self.trace!r}")
 
     def strain_energy(self, C, fibres=None):
-        i1, i2 = invariants(C)
+        i1, i2 = invariants(C, self.trace == "plane-strain")
         return self.c1 * (i1 - 3) + self.c2 * (i2 - 3)
 
 
@@ -56,12 +76,14 @@ class Guccione:
     E = ½ (C − I) in the fibre basis (f0, s0, n0). Transversely isotropic, so only f0 is
     needed: with E_f = E f0, E_ff = f0·E f0,
     Q = b_f E_ff² + b_t (E:E − 2 ‖E_f‖² + E_ff²) + 2 b_fs (‖E_f‖² − E_ff²).
-    b_f = b_t = b_fs gives the isotropic Q = b E:E (Land et al. 2015, problem 2)."""
+    b_f = b_t = b_fs gives the isotropic Q = b E:E (Land et al. 2015, problem 2). C in stress
+    units (Land: 2 kPa), b_f, b_t, b_fs nondimensional."""
 
-    C: float
-    b_f: float
-    b_t: float
-    b_fs: float
+    C: float = 2.0
+    b_f: float = 8.0
+    b_t: float = 2.0
+    b_fs: float = 4.0
+    fibres_needed = 1
 
     def strain_energy(self, C, fibres=None):
         E = green_lagrange(C)
@@ -87,7 +109,7 @@ class HolzapfelOgden:
 
     I4f = f0·C f0, I4s = s0·C s0, I8fs = f0·C s0; (x)₊ = max(x, 0): the fibres and sheets
     bear no load in compression (Holzapfel & Ogden 2009). Default parameters: their Table 1
-    (kPa)."""
+    (a in kPa, b nondimensional)."""
 
     a: float = 0.059
     b: float = 8.023
@@ -97,6 +119,7 @@ class HolzapfelOgden:
     b_s: float = 11.120
     a_fs: float = 0.216
     b_fs: float = 11.436
+    fibres_needed = 2
 
     def strain_energy(self, C, fibres=None):
         if fibres is None or len(fibres) < 2:
