@@ -1,0 +1,87 @@
+"""The coupled MEF loop on the Land truncated ellipsoid (issue 22): the shipped scenario
+(Fenton–Karma, the benchmark's fibre rule, Guccione, an endocardial pressure) at a small
+size. At rest the fibre stretch is 1 and D is D0 I at every point, which holds only if the
+fibres are unit where the forms evaluate them; under the rising pressure alone (no
+stimulus, T_a = 0) the cavity inflates (the apex moves down, the wall stretches along its
+fibres); where the stimulus raises T_a, the fibres there shorten."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import ufl
+
+import dolfinx
+
+from mefx import runner, scenario
+from mefx.coupling import Simulation
+from mefx.geometry.fibres import EllipsoidFibres
+
+SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "ellipsoid-mef.toml"
+STEPS = 6
+
+
+def simulation(stimulus: bool, pressure: bool) -> Simulation:
+    data = scenario.load(SCENARIO).model_dump(exclude_unset=True)
+    data["mesh"]["h"] = 0.4                          # cm: 4 200 solid dofs
+    data["mef"]["ta0"] = 0.0                         # T_a(0) = 0: the wall starts at rest
+    data["time"] = {"dt": 0.1, "duration": STEPS * 0.1}
+    if not stimulus:
+        data["stimulus"] = []
+    if not pressure:
+        data["mechanics"]["bcs"][1]["value"] = 0.0
+    return Simulation(runner.electro_setup(scenario.from_dict(data, "ellipsoid test")))
+
+
+@pytest.fixture(scope="module")
+def sim():
+    s = simulation(stimulus=False, pressure=True)
+    yield s
+    s.close()
+
+
+def test_at_rest_the_fibre_stretch_is_one_and_D_is_isotropic(sim):
+    fb = sim.feedback
+    assert fb.mech.load == 0.0 and fb.mech.law.kind == "rise"
+    np.testing.assert_allclose(sim.lam.x.array, 1.0, rtol=0, atol=1e-12)
+    d0 = fb.setup.sad.d0
+    D = fb.D.x.array.reshape(-1, 3, 3)
+    np.testing.assert_allclose(D, np.broadcast_to(d0 * np.eye(3), D.shape), rtol=0,
+                               atol=1e-12 * d0)
+    # the same rule on the P2 nodes, not renormalised, is not unit inside the cells
+    mesh = fb.mech.mesh
+    P2 = dolfinx.fem.functionspace(mesh, ("Lagrange", 2))
+    f = EllipsoidFibres((0.7, 1.7), 0.3).build(P2)[0]
+    dx = ufl.dx(domain=mesh, metadata={"quadrature_degree": 4})
+    dev = dolfinx.fem.assemble_scalar(dolfinx.fem.form((ufl.sqrt(ufl.inner(f, f)) - 1) ** 2 * dx))
+    vol = dolfinx.fem.assemble_scalar(dolfinx.fem.form(1.0 * dx))
+    assert np.sqrt(mesh.comm.allreduce(dev) / mesh.comm.allreduce(vol)) > 1e-3
+    unit = fb.mech.f0
+    dev = dolfinx.fem.assemble_scalar(
+        dolfinx.fem.form((ufl.sqrt(ufl.inner(unit, unit)) - 1) ** 2 * dx))
+    assert np.sqrt(mesh.comm.allreduce(dev) / mesh.comm.allreduce(vol)) < 1e-13
+
+
+def test_the_endocardial_pressure_inflates_the_ventricle(sim):
+    apex = np.array([[0.0, 0.0, -1.7], [0.0, 0.0, -2.0]])
+    summary = sim.run(STEPS * sim.dt)
+    assert sim.stopped is None, sim.stopped
+    fb = sim.feedback
+    s = fb.mech.load
+    assert s == pytest.approx(1 - np.exp(-STEPS * sim.dt / 20.0), rel=1e-12)
+    x = fb.mech.deformed(apex)
+    assert np.all(x[:, 2] < apex[:, 2] - 1e-5)      # endo and epi apex pushed down
+    lam = sim.lam.x.array
+    assert lam.max() > 1.0 + 1e-5                     # stretched along its fibres
+    assert summary["mechanics"]["D_min_eigenvalue"] > 0
+    assert summary["mechanics"]["solves"] == STEPS + 1
+
+
+def test_the_active_tension_shortens_the_fibres_where_the_wave_starts():
+    with simulation(stimulus=True, pressure=False) as sim:
+        sim.run(STEPS * sim.dt)
+        assert sim.stopped is None, sim.stopped
+        ta, lam = sim.Ta.x.array, sim.lam.x.array
+        active = ta > 0.5 * ta.max()
+        assert ta.max() > 1.0 and active.any()
+        assert lam[active].max() < 1.0 - 1e-4        # shortened along the fibres
