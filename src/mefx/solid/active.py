@@ -1,11 +1,11 @@
 """Active stress: the second Piola–Kirchhoff stress S_a of an active tension T_a (stress units
 of the material; the paper's T_a is nondimensional, mefx.mef).
 
-``J-Cinv``  S_a = T_a J C⁻¹: a Cauchy T_a I, hydrostatic (the paper's reading; on an
-            incompressible solid the pressure takes it all, so T_a does not move the solid);
-``Cinv``    S_a = T_a C⁻¹ (the paper's literal Step 2; hydrostatic too while J = 1);
-``fibre``   S_a = T_a (f0⊗f0 + η (I − f0⊗f0)), η = ``transverse`` (0: along the fibres only;
-            Land et al. 2015 problem 3: η = 0).
+- ``J-Cinv``: S_a = T_a J C⁻¹, a Cauchy T_a I, hydrostatic (the paper's reading; on an
+  incompressible solid the pressure takes it all, so T_a does not move the solid);
+- ``Cinv``: S_a = T_a C⁻¹ (the paper's literal Step 2; hydrostatic too while J = 1);
+- ``fibre``: S_a = T_a (f0⊗f0 + η (I − f0⊗f0)), η = ``transverse`` (0: along the fibres
+  only; Land et al. 2015 problem 3: η = 0).
 """
 
 from __future__ import annotations
