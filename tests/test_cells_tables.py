@@ -125,13 +125,16 @@ def test_the_fused_quadrature_current_is_the_generic_one(v_table):
         assert np.abs(fused - plain).max() < 1e-12 * scale
 
 
-def test_p8_at_05_mm_with_tables_is_the_exact_evaluations():
+@pytest.mark.parametrize("pc", ["jacobi", "icc"])
+def test_p8_at_05_mm_with_tables_is_the_exact_evaluations(pc):
     """The benchmark at Δx 0.5 mm, Δt 0.05 ms with TABLE: P1–P9 within 0.05 ms of the
     exact evaluation's, the run test_niederer pins (measured 2026-12-17: P8 differs by
-    2e-5 ms, every point by < 5e-5)."""
+    2e-5 ms, every point by < 5e-5), with CG + Jacobi as pinned or + ICC(0), which
+    benchmarks/niederer.py --pc icc offers (alone: within 8e-8 ms of the pin)."""
     from test_niederer import RECORDED_05 as exact
 
-    tables = niederer.run_one(0.5, 0.05, until_activated=True, v_table=TABLE)["activation_ms"]
+    tables = niederer.run_one(0.5, 0.05, until_activated=True, v_table=TABLE,
+                              preconditioner=pc)["activation_ms"]
     print({k: tables[k] - exact[k] for k in exact})
     assert exact["P8"] > 50                                         # the run activated
     assert all(abs(tables[k] - exact[k]) < 0.05 for k in exact)

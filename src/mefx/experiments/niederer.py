@@ -27,6 +27,9 @@ POINTS_MM = {"P1": (0, 0, 0), "P2": (0, 7, 0), "P3": (20, 0, 0), "P4": (20, 7, 0
              "P9": (10, 3.5, 1.5)}
 DIAGONAL_POINTS = 101
 T_END_MS = 150.0
+V_TABLE = (-100.0, 80.0, 0.05)
+"""TP06's lookup tables over V (mV: low, high, step) when tables are asked for (``OdeModel.v_table``;
+P1–P9 within 5e-5 ms of the exact evaluation at Δx 0.5 mm, tests/test_cells_tables.py)."""
 PUBLISHED_P8_MS = (37.8, 48.7)
 """P8 over the 11 codes at Δx 0.1 mm, Δt 0.005 ms (Niederer et al. 2011, text)."""
 
@@ -52,7 +55,7 @@ def tissue():
 
 
 def setup(dx_mm: float, dt: float, mass: str = "consistent", current: str = "nodal",
-          v_table: tuple[float, float, float] | None = None):
+          v_table: tuple[float, float, float] | None = None, preconditioner: str = "jacobi"):
     from mefx.cells import OdeModel
     from mefx.coupling import ElectroSetup
     from mefx.geometry import Block
@@ -66,7 +69,8 @@ def setup(dx_mm: float, dt: float, mass: str = "consistent", current: str = "nod
     cell = OdeModel.load("tentusscher-panfilov-2006-epi", v_table=v_table)
     return ElectroSetup(geometry=block, ionic=cell,
                         diffusion=t.tensor().tolist(), dt=dt, stimuli=(stim,), mass=mass,
-                        solver=LinearSolver("cg", 1e-10), ionic_current=current)
+                        solver=LinearSolver("cg", 1e-10, preconditioner=preconditioner),
+                        ionic_current=current)
 
 
 def diagonal_mm(n: int = DIAGONAL_POINTS) -> np.ndarray:
@@ -76,7 +80,8 @@ def diagonal_mm(n: int = DIAGONAL_POINTS) -> np.ndarray:
 def run_one(dx_mm: float, dt: float, mass: str = "consistent", current: str = "nodal",
             t_end: float = T_END_MS, comm=None, faces_to: Path | None = None,
             observers=(), until_activated: bool = False,
-            v_table: tuple[float, float, float] | None = None) -> dict:
+            v_table: tuple[float, float, float] | None = None,
+            preconditioner: str = "jacobi") -> dict:
     """One run of the benchmark: activation at P1–P9 and along P1–P8, the wall time, its
     split and the memory peak. ``faces_to``: also write the activation times of the nodes of
     the faces z = 0 and z = 3 mm there (npz, rank 0). ``observers``: more observers of the
@@ -84,7 +89,9 @@ def run_one(dx_mm: float, dt: float, mass: str = "consistent", current: str = "n
     activated, before ``t_end`` if it comes first: an activation time is the first upward
     crossing, so nothing after changes one, and every output is that of the run to
     ``t_end`` (``t_end_ms`` says where it stopped; the wall time is to there). ``v_table``:
-    the cell model's lookup tables over V (``OdeModel.v_table``; None: exact). Collective."""
+    the cell model's lookup tables over V (``OdeModel.v_table``; None: exact);
+    ``preconditioner``: CG's (``LinearSolver``; ICC is block Jacobi/ICC in parallel, so a
+    run on 2 ranks then differs from 1 rank's by the solver tolerance). Collective."""
     import resource
 
     from mpi4py import MPI
@@ -94,7 +101,7 @@ def run_one(dx_mm: float, dt: float, mass: str = "consistent", current: str = "n
 
     comm = comm or MPI.COMM_WORLD
     t0 = time.perf_counter()
-    with Simulation(setup(dx_mm, dt, mass, current, v_table), comm) as sim:
+    with Simulation(setup(dx_mm, dt, mass, current, v_table, preconditioner), comm) as sim:
         act = ActivationTimes(threshold=0.0)
         setup_s = time.perf_counter() - t0
         owned = np.arange(sim.V.dofmap.index_map.size_local)
@@ -114,7 +121,7 @@ def run_one(dx_mm: float, dt: float, mass: str = "consistent", current: str = "n
         return float(v) if np.isfinite(v) else None
 
     return {"dx_mm": dx_mm, "dt_ms": dt, "mass": mass, "ionic_current": current,
-            "v_table": None if v_table is None else list(v_table),
+            "v_table": None if v_table is None else list(v_table), "preconditioner": preconditioner,
             "activation_ms": {k: ms(v) for k, v in zip(names, at)},
             "diagonal_ms": [ms(v) for v in line], "vertices": vertices, "ranks": comm.size,
             "setup_s": setup_s, "wall_s": summary["wall_s"], "ms_per_step": summary["ms_per_step"],
