@@ -85,3 +85,20 @@ def test_the_active_tension_shortens_the_fibres_where_the_wave_starts():
         active = ta > 0.5 * ta.max()
         assert ta.max() > 1.0 and active.any()
         assert lam[active].max() < 1.0 - 1e-4        # shortened along the fibres
+
+
+@pytest.mark.mpi
+@pytest.mark.long
+def test_two_ranks_match_one_on_the_ellipsoid(tmp_path):
+    """The coupled run on the ellipsoid (stimulus, pressure, fibre active stress, SAD, SAC),
+    4 steps, on one and two ranks: every field and the deformed nodes within 1e-8 (before
+    the fibre rule fixed its direction on the axis, an apex node's f0 followed the
+    round-off of its coordinates, and λ differed by 5e-4 between the partitions)."""
+    from conftest import assert_final_fields_match, coupled_runs_on_one_and_two_ranks
+
+    text = SCENARIO.read_text().replace("h = 0.3", "h = 0.4").replace(
+        "duration = 300.0", "duration = 0.4")
+    runs = coupled_runs_on_one_and_two_ranks(tmp_path, text)
+    assert runs[2][1]["ranks"] == 2 and runs[1][1]["mechanics"]["solves"] == 5
+    assert_final_fields_match(runs[1][0], runs[2][0])
+    assert np.abs(runs[1][0]["deformed_coords"] - runs[1][0]["coords"]).max() > 1e-5

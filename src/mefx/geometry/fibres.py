@@ -187,7 +187,8 @@ class EllipsoidFibres(_FibreField):
         f0 = n(∂x/∂u) sin α + n(∂x/∂v) cos α,   α = α_endo + (α_epi − α_endo) t,
 
     n() normalising; α from 90° to −90°. The field is singular at the apex (∂x/∂v = 0
-    there: f0 takes n(∂x/∂u) of v = 0)."""
+    there: f0 takes n(∂x/∂u) of v = 0; points within round-off of the axis take v = π, so
+    the field does not depend on which cell computed a node's coordinates)."""
 
     endo: tuple[float, float] = (7.0, 17.0)
     thickness: float = 3.0
@@ -207,7 +208,10 @@ class EllipsoidFibres(_FibreField):
         t = self.wall_coordinate(x)
         rs, rl = self.endo[0] + self.thickness * t, self.endo[1] + self.thickness * t
         u = -np.arccos(np.clip(x[:, 2] / rl, -1.0, 1.0))
-        v = np.arctan2(-x[:, 1], -x[:, 0])
+        # on the axis v is undefined and the direction arbitrary: a node there whose x, y
+        # are round-off (which differs with the partition) takes v of x = y = 0
+        on_axis = np.hypot(x[:, 0], x[:, 1]) < 1e-12 * self.endo[0]
+        v = np.where(on_axis, np.pi, np.arctan2(-x[:, 1], -x[:, 0]))
         du = np.column_stack([rs * np.cos(u) * np.cos(v), rs * np.cos(u) * np.sin(v), -rl * np.sin(u)])
         dv = np.column_stack([-rs * np.sin(u) * np.sin(v), rs * np.sin(u) * np.cos(v), 0 * u])
         alpha = np.deg2rad(self.angle_deg[0] + (self.angle_deg[1] - self.angle_deg[0]) * t)
