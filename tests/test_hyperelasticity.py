@@ -216,3 +216,28 @@ def test_a_prescribed_displacement_gives_the_stretch_and_its_time_law_scales_it(
     assert stretch_of(s) == pytest.approx(1 + 0.5 * (lam - 1), abs=1e-12)
     s.solve(1.0)
     assert stretch_of(s) == pytest.approx(lam, abs=1e-12)
+
+
+def test_holzapfel_ogden_takes_its_sheets_and_stretches_as_its_closed_form():
+    """Holzapfel–Ogden with f0 = e1, s0 = e2 under a dead traction t along the fibres: F =
+    diag(λ, λ^-½, λ^-½), the sheets compressed (they bear nothing), S22 = 0 gives p, and
+    P11 = λ S11 = a e^{b(I1−3)} (λ − λ⁻²) + 2 a_f (λ² − 1) e^{b_f (λ² − 1)²} λ = t.
+    Without the sheet direction the solid is refused, saying so."""
+    from mefx.solid import HolzapfelOgden
+
+    m = HolzapfelOgden()
+    t = 3.0
+    e = [ufl.as_vector(v) for v in ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0])]
+    domain = Block(1.0, 1.0, 1.0, 2, 2, 2).domain()
+    s = Solid(domain, CardiacModel(m, active=None), [*SYMMETRY, Traction("x1", (t, 0.0, 0.0))],
+              tight(4), fibres=tuple(e))
+    s.solve(1.0)
+
+    def P11(lam):
+        i1 = lam ** 2 + 2 / lam
+        return (m.a * np.exp(m.b * (i1 - 3)) * (lam - lam ** -2)
+                + 2 * m.a_f * (lam ** 2 - 1) * np.exp(m.b_f * (lam ** 2 - 1) ** 2) * lam)
+
+    assert stretch_of(s) == pytest.approx(brentq(lambda l: P11(l) - t, 1, 2), abs=1e-9)
+    with pytest.raises(ValueError, match="needs 2 fibre direction"):
+        Solid(domain, CardiacModel(m, active=None), SYMMETRY, tight(1), fibres=(e[0],))
