@@ -1,7 +1,8 @@
 """The coupled MEF loop on the Land truncated ellipsoid (issue 22): the shipped scenario
 (Fenton–Karma, the benchmark's fibre rule, Guccione, an endocardial pressure) at a small
-size. At rest the fibre stretch is 1 and D is D0 I at every point, which holds only if the
-fibres are unit where the forms evaluate them; under the rising pressure alone (no
+size. At rest the fibre stretch is 1 and D the fibre tensor D0 I + (D_f − D0) f0⊗f0 (SAD's
+anisotropic stress-free part) at every point, which holds only if the fibres are unit where
+the forms evaluate them; under the rising pressure alone (no
 stimulus, T_a = 0) the cavity inflates (the apex moves down, the wall stretches along its
 fibres); where the stimulus raises T_a, the fibres there shorten."""
 
@@ -21,8 +22,13 @@ SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "ellipsoid-mef.to
 STEPS = 6
 
 
-def simulation(stimulus: bool, pressure: bool) -> Simulation:
+D_FIBRE = 3e-3        # cm²/ms: the tissue's D along the fibres (D0 = 1e-3 across)
+
+
+def simulation(stimulus: bool, pressure: bool, d_fibre: float | None = None) -> Simulation:
     data = scenario.load(SCENARIO).model_dump(exclude_unset=True)
+    if d_fibre is not None:
+        data["mef"]["d_fibre"] = d_fibre
     data["mesh"]["h"] = 0.4                          # cm: 4 200 solid dofs
     data["mef"]["ta0"] = 0.0                         # T_a(0) = 0: the wall starts at rest
     data["time"] = {"dt": 0.1, "duration": STEPS * 0.1}
@@ -35,19 +41,25 @@ def simulation(stimulus: bool, pressure: bool) -> Simulation:
 
 @pytest.fixture(scope="module")
 def sim():
-    s = simulation(stimulus=False, pressure=True)
+    s = simulation(stimulus=False, pressure=True, d_fibre=D_FIBRE)
     yield s
     s.close()
 
 
-def test_at_rest_the_fibre_stretch_is_one_and_D_is_isotropic(sim):
+def test_at_rest_the_fibre_stretch_is_one_and_D_is_the_tissue_tensor(sim):
+    """At rest D = D0 I + (D_f − D0) f0⊗f0 (the fibre tensor of SAD's stress-free part): its
+    trace is 2 D0 + D_f at every point where f0 is unit, so in every cell's average, and
+    its eigenvalues lie in [D0, D_f]."""
     fb = sim.feedback
     assert fb.mech.load == 0.0 and fb.mech.law.kind == "rise"
     np.testing.assert_allclose(sim.lam.x.array, 1.0, rtol=0, atol=1e-12)
     d0 = fb.setup.sad.d0
     D = fb.D.x.array.reshape(-1, 3, 3)
-    np.testing.assert_allclose(D, np.broadcast_to(d0 * np.eye(3), D.shape), rtol=0,
-                               atol=1e-12 * d0)
+    np.testing.assert_allclose(np.trace(D, axis1=1, axis2=2), 2 * d0 + D_FIBRE, rtol=1e-12)
+    np.testing.assert_allclose(D, D.transpose(0, 2, 1), rtol=0, atol=1e-15)
+    eig = np.linalg.eigvalsh(D)
+    assert eig.min() > d0 * (1 - 1e-12) and eig.max() < D_FIBRE * (1 + 1e-12)
+    assert eig.max() > d0 + 0.5 * (D_FIBRE - d0)        # the fibres do orient D
     # the same rule on the P2 nodes, not renormalised, is not unit inside the cells
     mesh = fb.mech.mesh
     P2 = dolfinx.fem.functionspace(mesh, ("Lagrange", 2))
