@@ -156,6 +156,9 @@ class MechanicsSetup:
         ``bcs`` as given."""
         if self.bcs is not None:
             return tuple(self.bcs)
+        if not isinstance(geometry, (Slab, Block)):
+            raise ValueError(f"the loading {self.loading.name!r} acts on the slab's edges; a "
+                             f"{type(geometry).__name__} needs bcs by region")
         size = ((geometry.lx, geometry.ly) if isinstance(geometry, Slab)
                 else (geometry.lx, geometry.ly, geometry.lz))
         return loading_bcs(self.loading, size, self.z_faces)

@@ -1,6 +1,7 @@
-"""The 3D solid against closed forms: a homogeneous incompressible cube under a dead
-traction, a follower pressure and fibre active stress; the Land beam converging; 2 ranks
-as 1."""
+"""The solid (mefx.solid) in 3D against closed forms: a homogeneous incompressible cube
+under a dead traction, a follower pressure, fibre active stress, a spring, a time-lawed
+displacement, Holzapfel-Ogden with its sheets, the penalty solid; the Land beam converging;
+2 ranks as 1. (The 2D slab's closed forms: test_mechanics.py.)"""
 
 import json
 import subprocess
