@@ -19,8 +19,11 @@ $(STAMP): pyproject.toml scripts/find-python.sh
 demo: $(STAMP)
 	$(VENV)/bin/mefx demo --out out/demo
 
+# one pytest worker per core, at most 4 (a test module stays on one worker: its fixtures
+# are built once); JOBS=0 runs it in this one process
+JOBS ?= $(shell n=$$(nproc 2>/dev/null || echo 2); [ $$n -gt 4 ] && n=4; echo $$n)
 test: $(STAMP) browser
-	$(VENV)/bin/python -m pytest -q
+	$(VENV)/bin/python -m pytest -q -n $(JOBS) --dist loadfile
 
 # the long lane: the benchmarks' pins and the independent transcription (about 5 minutes)
 test-long: $(STAMP)

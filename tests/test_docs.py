@@ -52,11 +52,12 @@ def test_type_names_read_as_a_user_writes_them():
 
 
 @pytest.mark.parametrize("demo", DEMOS, ids=[d.stem for d in DEMOS])
-def test_the_demo_runs_at_its_smallest_size(demo):
-    env = {**os.environ, "MEFX_DEMO_SIZE": "test", "MPLBACKEND": "Agg"}
-    r = subprocess.run([sys.executable, demo.name], cwd=demo.parent, env=env,
-                       capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr[-3000:]
+def test_the_demo_runs_at_its_smallest_size(site, demo):
+    """The docs build executes every demo at its test size (sphinx-gallery aborts the build
+    on a demo's error); each page then shows the figure its run drew."""
+    page = (site / "demos" / f"{demo.stem}.html").read_text()
+    assert f"sphx_glr_{demo.stem}_001.png" in page
+    assert (site / "_images" / f"sphx_glr_{demo.stem}_001.png").stat().st_size > 5_000
 
 
 def test_the_demos_are_cells_a_notebook_opens():

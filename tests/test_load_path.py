@@ -54,7 +54,7 @@ def differences(a, b):
     return acts, np.array(dist)
 
 
-@pytest.mark.slow
+@pytest.mark.long        # 4 min on 2 cores; the schemes' closed forms stay in make test
 def test_load_path_scheme_reproduces_the_literal_one():
     literal, fast = run("literal"), run("load-path")
     perturbed = run("load-path", d0=1e-3 * (1 + 1e-9))

@@ -148,7 +148,8 @@ def coupled_3d(scheme: str, k: int) -> str:
 
 
 @pytest.mark.mpi
-@pytest.mark.parametrize("scheme, k", [("load-path", 1), ("literal", 2)])
+@pytest.mark.parametrize("scheme, k", [pytest.param("load-path", 1, marks=pytest.mark.long),
+                                        ("literal", 2)])
 def test_two_ranks_match_one_on_a_3d_coupled_run(tmp_path, scheme, k):
     """SAD (D1 ≠ 0) + SAC + active tension under dynamic traction on a 3D slab, 20 ms:
     fields after the run within 1e-8 on one and two ranks, with the load-path scheme on
@@ -313,6 +314,7 @@ def test_the_sac_and_active_tension_follow_a_model_in_other_potential_units(tmp_
                             "mechanics": {"loading": "cv-static"}}, "no range")
 
 
+@pytest.mark.long        # the 2D kill and the any-ranks resumes stay in make test
 def test_a_killed_3d_coupled_run_resumes_to_the_same_fields(tmp_path):
     """The literal scheme with the solid on a coarser 3D mesh, killed after its 10 ms
     checkpoint and resumed: the fields at 20 ms are those of the run that was not killed."""

@@ -330,9 +330,10 @@ def test_the_html_report_renders_in_a_browser(reproduced):
     assert page.screenshot.stat().st_size > 10_000
 
 
-def test_the_spiral_study_on_a_larger_slab_keeps_h_and_reports_meander(tmp_path):
+def test_the_spiral_study_on_a_larger_slab_keeps_h_and_scales_its_loads(tmp_path):
     """--length: twice the side at the same h is twice the squares; the loads and S2 scale
-    with it; the results sit beside the paper's slab's and carry the meander metrics."""
+    with it (the run itself, whose results sit beside the paper's slab's and carry the
+    meander metrics, is in the long lane)."""
     from mefx.experiments import sized
 
     mode = sized("spiral-drift", TINY, 12.4)
@@ -344,6 +345,15 @@ def test_the_spiral_study_on_a_larger_slab_keeps_h_and_reports_meander(tmp_path)
         sized("s1s2", TINY, 12.4)
     with pytest.raises(ValueError, match="at least"):
         sized("chirality", TINY, 3 * TINY.h_cm)
+    r = mefx_cmd("reproduce", "s1s2", "--length", "12.4", "--out", tmp_path / "x")
+    assert r.returncode == 2 and "only spiral-drift and chirality" in r.stderr
+
+
+@pytest.mark.long        # 2 min on 2 cores: every spiral-drift case on the larger slab
+def test_the_spiral_study_runs_on_the_larger_slab_and_reports_meander(tmp_path):
+    from mefx.experiments import sized
+
+    mode = sized("spiral-drift", TINY, 12.4)
     small = TINY.with_(spiral_ms=mode.spiral_t2_ms + 40.0)
     done = reproduce("spiral-drift", tmp_path, mode=small, workers=2, progress=False, length=12.4)
     res = done["spiral-drift"]
@@ -358,8 +368,6 @@ def test_the_spiral_study_on_a_larger_slab_keeps_h_and_reports_meander(tmp_path)
                 "length_cm"} <= set(s) and s["length_cm"] == 12.4
         assert s["meander"] in ("none", "circular", "epicycloidal", "erratic")
     assert "spiral-drift-L12.4" in (tmp_path / "report.md").read_text()
-    r = mefx_cmd("reproduce", "s1s2", "--length", "12.4", "--out", tmp_path / "x")
-    assert r.returncode == 2 and "only spiral-drift and chirality" in r.stderr
 
 
 def test_chirality_under_a_stress_scale_scales_its_d2():
