@@ -371,8 +371,9 @@ class Solid:
         """Equilibrium at load factor s (every condition), else at the time laws' factors
         at t, else at the current factors; with the current T_a, from the current state.
 
-        Continuation walks a homotopy α ∈ (0, 1] from the last converged (factors, T_a) to
-        the target in ``policy.steps`` increments, halving one on divergence up to
+        Continuation walks a homotopy α ∈ (0, 1] from the last converged (factors, T_a) (at
+        first the reference state: factors 0, T_a = 0) to the target in ``policy.steps``
+        increments, halving one on divergence up to
         ``max_cuts`` times. Raises :class:`SolidDiverged` (state, load and T_a restored to
         the last converged ones) when that does not help.
         """
@@ -386,7 +387,8 @@ class Solid:
             target = self.factors.copy()
         start = self.converged_factors.copy()
         ta_target = self.Ta.x.array.copy()
-        ta_start = self.converged_Ta if self.converged_Ta is not None else ta_target
+        # before the first converged state: the reference, at rest under T_a = 0
+        ta_start = self.converged_Ta if self.converged_Ta is not None else 0.0 * ta_target
         report = SolveReport(load=self._scalar(target))
         done, step, cuts = 0.0, 1.0 / self.policy.steps, 0
         while True:
