@@ -114,3 +114,42 @@ def test_two_ranks_match_one_on_the_ellipsoid(tmp_path):
     assert runs[2][1]["ranks"] == 2 and runs[1][1]["mechanics"]["solves"] == 5
     assert_final_fields_match(runs[1][0], runs[2][0])
     assert np.abs(runs[1][0]["deformed_coords"] - runs[1][0]["coords"]).max() > 1e-5
+
+
+@pytest.mark.parametrize("mechanics, field", [
+    ({"material": "guccione", "parameters": {"Q": 1.0}}, "parameters: 'Q' is not a guccione"),
+    ({"material": "neo-hookean", "c1": 3.0}, "c1 is a Mooney–Rivlin parameter"),
+    ({"material": "holzapfel-ogden"}, "fibres: the holzapfel-ogden material needs the fibre and sheet"),
+    ({"bcs": [{"kind": "fixed", "region": "top"}]}, "mechanics.bcs[0].region: the ellipsoid has no"),
+    ({"bcs": [{"kind": "fixed", "region": "base", "value": 1.0}]}, "value does not apply to a fixed"),
+    ({"bcs": [{"kind": "spring", "region": "epi"}]}, "stiffness: a spring needs"),
+    ({"bcs": [{"kind": "pressure", "region": "endo", "value": [1.0, 2.0]}]}, "value: a pressure is one"),
+    ({"loading": "cv-static", "bcs": [{"kind": "fixed", "region": "base"}]}, "loading loads the slab"),
+    ({"active": "J-Cinv", "transverse": 0.2, "bcs": [{"kind": "fixed", "region": "base"}]},
+     "transverse: a transverse part needs"),
+    ({}, "mechanics.bcs: the ellipsoid mesh has no slab edges"),
+])
+def test_a_scenario_names_the_solid_and_refuses_bad_input_by_field(mechanics, field):
+    data = {"mesh": {"kind": "ellipsoid"}, "mechanics": mechanics}
+    with pytest.raises(scenario.ScenarioError) as e:
+        scenario.from_dict(data, "s")
+    assert field in str(e.value), str(e.value)
+
+
+def test_a_scenario_builds_the_bcs_material_and_fibres_it_names():
+    from mefx.solid import Fixed, Guccione, Pressure, Spring
+
+    sc = scenario.from_dict({"mesh": {"kind": "ellipsoid"}, "mechanics": {
+        "material": "guccione", "parameters": {"C": 1.5}, "active": "fibre", "transverse": 0.1,
+        "fibres": {"kind": "ellipsoid"},
+        "bcs": [{"kind": "fixed", "region": "base", "components": [2]},
+                {"kind": "spring", "region": "epi", "stiffness": 0.5, "normal_only": True},
+                {"kind": "pressure", "region": "endo", "value": 2.0,
+                 "law": {"kind": "sin2", "t2": 0.0}}]}})
+    m = sc.mechanics
+    model = m.model()
+    assert model.material == Guccione(C=1.5) and model.active.transverse == 0.1
+    bcs = m.build_bcs()
+    assert bcs[0] == Fixed("base", (2,)) and bcs[1] == Spring("epi", 0.5, True)
+    assert isinstance(bcs[2], Pressure) and bcs[2].law.factor(100.0) == pytest.approx(0.5)
+    assert m.build_loading() is None and m.fibre_field() == EllipsoidFibres((0.7, 1.7), 0.3)
