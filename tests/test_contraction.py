@@ -1,5 +1,5 @@
 """The Land 2017 contraction model (mefx.contraction, the gotranx file
-cells/models/land2017.ode) against a separately written NumPy right-hand side under
+cells/contraction/land2017.ode) against a separately written NumPy right-hand side under
 scipy's LSODA, and its steady state against the closed form derived by hand from the
 equations (the force–pCa curve, Ca50 shifted by stretch)."""
 
@@ -191,3 +191,13 @@ def test_a_changed_parameter_changes_the_tension(land):
         land.step(s1, 1.0, 1.0, 0.0, n * 0.5, 0.5, T1)
         other.step(s2, 1.0, 1.0, 0.0, n * 0.5, 0.5, T2)
     assert T2[0] == pytest.approx(0.5 * T1[0], rel=1e-12)
+
+
+def test_the_contraction_model_is_not_offered_as_a_cell_model():
+    """``[ionic] model`` names only models with a membrane potential: every built-in one
+    loads as a cell model, and Land 2017 is not among them."""
+    from mefx.cells.ode import builtin_models
+    from mefx.contraction import LAND2017
+
+    assert LAND2017.is_file() and LAND2017.stem not in builtin_models()
+    assert LAND2017.parent not in {p.parent for p in builtin_models().values()}

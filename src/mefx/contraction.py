@@ -1,6 +1,6 @@
 """Active tension from the cell's calcium: the Land et al. 2017 contraction model.
 
-The model is the gotranx file ``mefx/cells/models/land2017.ode`` (its header gives the
+The model is the gotranx file ``mefx/cells/contraction/land2017.ode`` (its header gives the
 equations, units and sources). Its inputs are three of its parameters, set per node each
 step: ``Ca_i`` (µM), ``lambda_f`` (fibre stretch) and ``dlambda_dt`` (1/ms); its output
 is the expression ``Ta`` (kPa). mefx compiles it, like a cell model
@@ -34,9 +34,10 @@ from pathlib import Path
 
 import numpy as np
 
-from mefx.cells.ode import MODELS, CellModelError, _arg, _parse, _printer, cache_dir, gates
+from mefx.cells.ode import CellModelError, _arg, _parse, _printer, cache_dir, gates
 
-LAND2017 = MODELS / "land2017.ode"
+# beside the cell models, not among them: an [ionic] model must have a potential
+LAND2017 = Path(__file__).parent / "cells" / "contraction" / "land2017.ode"
 INPUTS = ("Ca_i", "lambda_f", "dlambda_dt")
 OUTPUT = "Ta"
 GENERATOR_VERSION = "2"
