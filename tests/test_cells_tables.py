@@ -150,3 +150,19 @@ def test_p8_at_02_mm_with_tables_is_the_exact_evaluations():
     assert 37 < exact["P8"] < 49
     assert all(abs(tables[k] - exact[k]) < 0.05 for k in exact)
 
+
+
+def test_a_scenario_asks_for_the_tables_and_a_preset_cannot():
+    """``[ionic] v_table`` reaches the run's reaction step (its table is built at the first
+    step, for the run's Δt); the Fenton–Karma preset has no tables to give."""
+    from mefx import runner, scenario
+    from mefx.coupling import Simulation
+
+    sc = scenario.from_dict({"mesh": {"n": 4}, "time": {"dt": 0.05},
+                             "ionic": {"model": TP06, "v_table": list(TABLE)}})
+    with Simulation(runner.electro_setup(sc)) as sim:
+        sim.step()
+        assert sim.reaction.v_table == TABLE
+        assert sim.reaction.table(0.05).shape == (3601, len(sim.setup.ionic.kernel.table_columns))
+    with pytest.raises(ValueError, match="v_table needs a model"):
+        scenario.from_dict({"ionic": {"v_table": list(TABLE)}})
