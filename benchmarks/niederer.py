@@ -56,7 +56,8 @@ def main() -> None:
         return
     cell = f"tables {V_TABLE} mV" if a.tables else "exact"
     print(f"Niederer 2011, dx {a.dx} mm, dt {a.dt} ms, {a.mass} mass, {a.current} current, "
-          f"TP06 {cell}, CG + {a.pc}, {r['vertices']} vertices, {r['ranks']} rank(s), to {r['t_end_ms']:g} ms")
+          f"TP06 {cell}, CG + {a.pc}, {r['vertices']} vertices, {r['ranks']} rank(s), "
+          f"to {r['t_end_ms']:g} ms")
     print("activation (ms): " + ", ".join(f"{k} {v:.2f}" if v is not None else f"{k} -"
                                           for k, v in r["activation_ms"].items()))
     print(f"wall {r['wall_s']:.1f} s + set-up {r['setup_s']:.1f} s, {r['ms_per_step']:.2f} ms/step "

@@ -93,8 +93,9 @@ def main() -> None:
                     times.append(time.perf_counter() - t)
                     its.append(ksp.getIterationNumber())
                     dist.append(np.abs(x.array - rec[k][2][:own]).max())
-            print(f"{pc:7s} {kind:24s} its {np.mean(its):5.2f}  solve {1e3 * statistics.median(times):7.3f} ms"
-                  f"  max|u - u_run| {max(dist):.1e} mV  set-up {setup_s:.3f} s", flush=True)
+            print(f"{pc:7s} {kind:24s} its {np.mean(its):5.2f}  solve "
+                  f"{1e3 * statistics.median(times):7.3f} ms  max|u - u_run| {max(dist):.1e} mV"
+                  f"  set-up {setup_s:.3f} s", flush=True)
         ksp.destroy()
     sim.close()
 

@@ -1,4 +1,4 @@
-"""Two more kernels generated from a gotranx model beside the exact ``step`` (:mod:`mefx.cells.ode`).
+"""Kernels generated from a gotranx model beside the exact ``step`` (:mod:`mefx.cells.ode`).
 
 ``quadrature_load``: the ionic current at the quadrature points (state-variable
 interpolation, :mod:`mefx.ionic_current`) in one loop over the cells: at each point only
@@ -58,10 +58,11 @@ class _Model:
                 self.vonly.add(sym)
             if self.V in fs or fs & self.depends_on_v:
                 self.depends_on_v.add(sym)
-            if any(_is_expensive_node(n) for n in sympy.preorder_traversal(e)) or (fs & self.expensive):
+            if (any(_is_expensive_node(n) for n in sympy.preorder_traversal(e))
+                    or fs & self.expensive):
                 self.expensive.add(sym)
-            self.state_deps[sym] = {self.state_symbols[f] for f in fs if f in self.state_symbols}.union(
-                *(self.state_deps.get(f, set()) for f in fs))
+            direct = {self.state_symbols[f] for f in fs if f in self.state_symbols}
+            self.state_deps[sym] = direct.union(*(self.state_deps.get(f, set()) for f in fs))
 
     def is_vonly(self, e) -> bool:
         return e.free_symbols <= ({self.V} | self.params | self.vonly)
@@ -202,7 +203,8 @@ def generate(ode, potential: str, rush_larsen: tuple[str, ...], printer, arg) ->
         for y, (g, f0) in gate_blocks.items():
             lines += [f"{indent}_g = {p(g)}", f"{indent}_f0 = {p(f0)}",
                       f"{indent}_E_{y} = math.exp(_g * dt)",
-                      f"{indent}_F_{y} = (_f0 * math.expm1(_g * dt) / _g) if _g != 0.0 else _f0 * dt"]
+                      f"{indent}_F_{y} = ((_f0 * math.expm1(_g * dt) / _g) if _g != 0.0 "
+                      "else _f0 * dt)"]
         return lines
 
     pre = [s for s in body if s in m.vonly]                 # cheap V-only ones the body reads

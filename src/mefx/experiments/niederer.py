@@ -28,8 +28,9 @@ POINTS_MM = {"P1": (0, 0, 0), "P2": (0, 7, 0), "P3": (20, 0, 0), "P4": (20, 7, 0
 DIAGONAL_POINTS = 101
 T_END_MS = 150.0
 V_TABLE = (-100.0, 80.0, 0.05)
-"""TP06's lookup tables over V (mV: low, high, step) when tables are asked for (``OdeModel.v_table``;
-P1–P9 within 5e-5 ms of the exact evaluation at Δx 0.5 mm, tests/test_cells_tables.py)."""
+"""TP06's lookup tables over V (mV: low, high, step) when tables are asked for
+(``OdeModel.v_table``; P1–P9 within 5e-5 ms of the exact evaluation at Δx 0.5 mm,
+tests/test_cells_tables.py)."""
 PUBLISHED_P8_MS = (37.8, 48.7)
 """P8 over the 11 codes at Δx 0.1 mm, Δt 0.005 ms (Niederer et al. 2011, text)."""
 
