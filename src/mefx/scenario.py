@@ -927,9 +927,6 @@ class MechanicsConfig(_Section):
         if needed > 1 and not (self.fibres is not None and self.fibres.kind != "ellipsoid"):
             raise ValueError(f"fibres: the {self.material} material needs the fibre and sheet "
                              "directions, from a [mechanics.fibres] rule or file")
-        if self.kappa is not None and self.scheme == "load-path":
-            raise ValueError("kappa: the load-path scheme needs an incompressible solid (T_a "
-                             "compresses a penalty solid)")
         try:
             self.build_loading()
             self.model()
@@ -940,10 +937,15 @@ class MechanicsConfig(_Section):
     @field_validator("scheme")
     @classmethod
     def _scheme_fits_active(cls, v, info):
-        active = info.data.get("active", "J-Cinv")
-        if v == "load-path" and active != "J-Cinv":
-            raise ValueError(f"load-path needs the hydrostatic active term J-Cinv (T_a must not "
-                             f"move the solid); active = {active!r} does: use literal or auto")
+        """The rule is the model's (CardiacModel.tension_moves_solid), as MechanicsSetup's."""
+        active, kappa = info.data.get("active", "J-Cinv"), info.data.get("kappa")
+        model = CardiacModel(active=ActiveStress(active),
+                             volumetric=Incompressible() if kappa is None else Penalty(kappa))
+        if v == "load-path" and model.tension_moves_solid:
+            what = f"active = {active!r}" + (f" with kappa = {kappa:g}" if kappa else "")
+            raise ValueError(f"load-path needs the hydrostatic active term J-Cinv on an "
+                             f"incompressible solid (T_a must not move the solid); {what} "
+                             "does: use literal or auto")
         return v
 
     def build_loading(self) -> ld.Loading | None:
