@@ -1,0 +1,437 @@
+"""The beat loop: the paper's staggered scheme (SPEC §5, Steps 1–3) on the left ventricle,
+with the Land 2017 contraction and a circulation in it.
+
+Per EP step Δt (Step 1): the monodomain with TP06 (:class:`mefx.coupling.Simulation`,
+its stimulus on the endocardium's nodes, the tissue's D in physical units along the
+helix fibres), the SAC from the fibre stretch λ of the last mechanics step where it is
+on, then the Land 2017 model at every node with the new Ca_i (TP06's mM × 1000 = µM) and
+λ, dλ/dt of the last mechanics step held.
+
+Every N EP steps (Δt_mech = N Δt, Steps 2–3): the solid (one mesh with the EP: the P1 EP
+space is the solid's P1 space, so T_a and λ need no transfer) with the new T_a along
+the fibres, loaded by the cavity pressure p on the endocardium (a follower pressure);
+the circulation (:class:`mefx.circulation.Circulation`) finds p of its phase by solving
+the solid at trial pressures (``volume(p)``: solve, then the cavity volume closed by the
+base plane); then λ, dλ/dt and, where the feedback sees the solid, D.
+
+The feedback (``FEEDBACKS``), the paper's cases on the ventricle:
+
+- ``none``: the EP never sees the solid: D the tissue's fibre tensor of the reference
+  state, no SAC (the EP equals the EP run alone: tests/test_beat.py);
+- ``geometric``: D = J F⁻¹ d F⁻ᵀ with d the tissue's tensor along the deformed fibres
+  (:class:`mefx.diffusion.StressAssistedDiffusion` with D1 = D2 = 0): what deformation
+  alone does (the paper's case A);
+- ``sad``: the same with D1 σ + D2 σ² (case B);
+- ``sac``: geometric D and the SAC on the fibre stretch (case C);
+- ``sad+sac``: both (case D).
+
+D enters the monodomain as the UFL expression of the solid's state (one mesh), so the
+operator is reassembled after each mechanics step; where it has stress terms its cell
+averages are checked positive definite (an indefinite D stops the beat naming where).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import asdict, dataclass, field, replace
+from typing import Callable
+
+import numpy as np
+import ufl
+from mpi4py import MPI
+
+import dolfinx
+
+from mefx.circulation import MMHG, Circulation, CirculationError, Windkessel
+from mefx.contraction import Land2017
+from mefx.diffusion import IndefiniteDiffusion, StressAssistedDiffusion, check_positive_definite
+from mefx.geometry.ventricle import CavityVolume, LeftVentricle, check_regions
+from mefx.mef import ActiveTension, FeedbackStep, StretchActivatedCurrent
+from mefx.projection import CellAverage, LumpedProjection
+from mefx.solid import (ActiveStress, CardiacModel, Fixed, HolzapfelOgden, Pressure, Solid,
+                        SolidDiverged, SolverPolicy, Spring)
+from mefx.stimulus import Box, Stimulus, Tagged
+from mefx.tissue import Tissue
+
+log = logging.getLogger(__name__)
+
+FEEDBACKS = ("none", "geometric", "sad", "sac", "sad+sac")
+SUPPORTS = ("fixed-base", "springs")
+EXCITATIONS = ("endocardium", "wall-apex-to-base")
+TP06 = "tentusscher-panfilov-2006-epi"
+
+PAPER_TA_PEAK = 9.58
+"""k_Ta, the peak of the paper's nondimensional T_a (mefx.mef.ActiveTension)."""
+TA_REFERENCE_KPA = 60.0
+"""The T_a (kPa) that the paper's peak T_a stands for when its SAD coefficients are carried
+to the ventricle in kPa (``BeatSetup.sad``): one paper stress unit = 60/9.58 kPa."""
+
+
+class BeatStopped(RuntimeError):
+    """The beat cannot go on; the message names the phase, the time and why."""
+
+
+@dataclass(frozen=True)
+class _Built:
+    """A geometry whose Domain is already built (so the solid and the EP share the mesh)."""
+
+    built: object
+    cell: str = "tetrahedron"
+
+    def domain(self, comm=None):
+        return self.built
+
+
+def default_circulation(ventricle: LeftVentricle, filling_ms: float) -> Circulation:
+    """The human Windkessel defaults scaled to the ventricle's cavity (ratio V0/120 mL:
+    the same pressures), p_ed 8 mmHg, p_atrial 6 mmHg."""
+    return Circulation(Windkessel().scaled(ventricle.cavity_volume() / 120.0),
+                       filling_ms=filling_ms, volume_rtol=5e-7)
+
+
+@dataclass(frozen=True)
+class BeatSetup:
+    """One beat. Times in ms, lengths in cm, stresses and pressures in kPa, volumes in mL.
+
+    ``mech_every`` N: the solid every N EP steps (Δt_mech = N ``dt``).
+    ``stimulus_ms``: when the endocardium is excited (after the filling ramp; the beat
+    runs to ``duration``). ``material``: Holzapfel–Ogden with the parameters of Holzapfel &
+    Ogden 2009, Table 1 (kPa) by default. ``supports``: ``fixed-base`` (u = 0 on the base:
+    the base stays planar, so the cavity volume closed by it is exact) or ``springs``
+    (``spring_kpa_per_cm`` on the base, all components, and normal-only on the
+    epicardium). ``sad_d1``, ``sad_d2``: D1 (cm²/ms per kPa) and D2 (per kPa²) of the
+    ``sad`` feedbacks; by default the paper's case-B ratios D1/D0 = −0.075 and D2/D0 =
+    0.01 per paper stress unit, one unit taken as ``TA_REFERENCE_KPA``/``PAPER_TA_PEAK``
+    kPa, with D0 the tissue's cross-fibre D. ``gs``: the SAC's G_s (the paper's case C/D
+    0.125 /ms) on TP06's potential mapped onto [0, 1] by ``potential_range`` (mV).
+    ``p_arterial``: the Windkessel's pressure at the start (kPa)."""
+
+    ventricle: LeftVentricle = LeftVentricle(h=0.3)
+    feedback: str = "none"
+    ionic_model: str = TP06
+    tissue: Tissue = Tissue()
+    material: object = field(default_factory=HolzapfelOgden)
+    supports: str = "fixed-base"
+    spring_kpa_per_cm: float = 10.0
+    dt: float = 0.05
+    mech_every: int = 20
+    duration: float = 800.0
+    stimulus_ms: float = 100.0
+    stimulus_amplitude: float = 50.0          # mV/ms for 2 ms on the endocardial nodes
+    stimulus_duration: float = 2.0
+    excite: str = "endocardium"
+    excite_speed: float = 0.05                # cm/ms, wall-apex-to-base
+    excite_band: float = 0.2                  # cm
+    circulation: Circulation | None = None    # None: default_circulation(ventricle, stimulus_ms)
+    p_arterial: float = 80.0 * MMHG
+    sad_d1: float | None = None
+    sad_d2: float | None = None
+    gs: float = 0.125
+    potential_range: tuple[float, float] = (-85.23, 40.0)
+    contraction_parameters: tuple[tuple[str, float], ...] = ()
+    policy: SolverPolicy = SolverPolicy(rtol=1e-8, reference_scale=True, modified_max_it=4,
+                                        quadrature_degree=4, max_cuts=10)
+    progress_every_ms: float = 50.0
+
+    def __post_init__(self):
+        if self.feedback not in FEEDBACKS:
+            raise ValueError(f"beat.feedback must be one of {FEEDBACKS}, got {self.feedback!r}")
+        if self.supports not in SUPPORTS:
+            raise ValueError(f"beat.supports must be one of {SUPPORTS}, got {self.supports!r}")
+        if self.excite not in EXCITATIONS:
+            raise ValueError(f"beat.excite must be one of {EXCITATIONS}, got {self.excite!r}")
+        if not (isinstance(self.mech_every, int) and self.mech_every >= 1):
+            raise ValueError(f"beat.mech_every must be an integer >= 1, got {self.mech_every!r}")
+        for name in ("dt", "duration", "spring_kpa_per_cm", "stimulus_duration"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ValueError(f"beat.{name} must be > 0, got {getattr(self, name)!r}")
+        if not 0 <= self.stimulus_ms < self.duration:
+            raise ValueError(f"beat.stimulus_ms must lie in [0, duration), got {self.stimulus_ms}")
+        steps = self.duration / (self.dt * self.mech_every)
+        if abs(steps - round(steps)) > 1e-9:
+            raise ValueError(f"beat.duration ({self.duration:g} ms) must be a whole number of "
+                             f"mechanics steps ({self.dt * self.mech_every:g} ms)")
+        if not self.gs >= 0:
+            raise ValueError(f"beat.gs must be >= 0, got {self.gs}")
+
+    @property
+    def dt_mech(self) -> float:
+        return self.dt * self.mech_every
+
+    @property
+    def sees_solid(self) -> bool:
+        return self.feedback != "none"
+
+    @property
+    def has_sad(self) -> bool:
+        return "sad" in self.feedback
+
+    @property
+    def has_sac(self) -> bool:
+        return "sac" in self.feedback
+
+    def sad(self) -> StressAssistedDiffusion:
+        """The tissue's D (cross-fibre d_t, along the fibres d_l) with this feedback's
+        stress terms."""
+        d_t, d_l = self.tissue.d_t, self.tissue.d_l
+        unit = TA_REFERENCE_KPA / PAPER_TA_PEAK
+        d1 = self.sad_d1 if self.sad_d1 is not None else -0.075 * d_t / unit
+        d2 = self.sad_d2 if self.sad_d2 is not None else 0.01 * d_t / unit ** 2
+        if not self.has_sad:
+            d1 = d2 = 0.0
+        return StressAssistedDiffusion(d0=d_t, d1=d1, d2=d2, d_fibre=d_l)
+
+    def circ(self) -> Circulation:
+        return self.circulation or default_circulation(self.ventricle, self.stimulus_ms)
+
+    def describe(self) -> dict:
+        s = self.sad()
+        return {"feedback": self.feedback, "ventricle": asdict(self.ventricle),
+                "material": {"name": type(self.material).__name__, **asdict(self.material),
+                             "source": "Holzapfel & Ogden 2009, Table 1" if
+                             isinstance(self.material, HolzapfelOgden) else None},
+                "active_stress": "fibre (T_a f0 (x) f0)", "supports": self.supports,
+                "spring_kpa_per_cm": self.spring_kpa_per_cm if self.supports == "springs" else None,
+                "dt_ms": self.dt, "mech_every": self.mech_every, "dt_mech_ms": self.dt_mech,
+                "duration_ms": self.duration, "stimulus_ms": self.stimulus_ms,
+                "excite": self.excite, "ionic_model": self.ionic_model,
+                "D_t": s.d0, "D_l": s.d_fibre, "D1": s.d1, "D2": s.d2,
+                "G_s": self.gs if self.has_sac else 0.0,
+                "circulation": {**asdict(self.circ())}, "p_arterial0_kPa": self.p_arterial}
+
+
+def stimuli(setup: BeatSetup) -> tuple[Stimulus, ...]:
+    """``endocardium``: the endocardium's nodes at ``stimulus_ms``; ``wall-apex-to-base``:
+    every node of the wall, in bands of ``excite_band`` cm in z, each at ``stimulus_ms`` +
+    (z_band − z_apex)/``excite_speed`` (for meshes too coarse for the wave to cross the
+    wall: the activation is then prescribed, not propagated)."""
+    s = setup
+    if s.excite == "endocardium":
+        return (Stimulus(Tagged("endocardium"), s.stimulus_ms, s.stimulus_duration,
+                         s.stimulus_amplitude),)
+    z_apex, z_base = -s.ventricle.epi[1], s.ventricle.base_z
+    n = max(1, int(math.ceil((z_base - z_apex) / s.excite_band)))
+    edges = np.linspace(z_apex - 1e-3, z_base + 1e-3, n + 1)
+    big = 10 * max(s.ventricle.epi)
+    return tuple(Stimulus(Box(-big, big, -big, big, float(lo), float(hi) - 1e-9),
+                          s.stimulus_ms + float(lo - edges[0]) / s.excite_speed,
+                          s.stimulus_duration, s.stimulus_amplitude)
+                 for lo, hi in zip(edges[:-1], edges[1:]))
+
+
+def _cell_geometry(mesh) -> tuple[np.ndarray, np.ndarray, int]:
+    """Midpoints and volumes of the cells' straight tetrahedra (their four vertices, the
+    first nodes of a curved cell too), and the number of owned cells."""
+    g = mesh.geometry
+    nodes = g.x[g.dofmaps[0][:, :4]]
+    edges = nodes[:, 1:] - nodes[:, :1]
+    return nodes.mean(axis=1), np.abs(np.linalg.det(edges)) / 6.0, \
+        mesh.topology.index_map(3).size_local
+
+
+class Beat:
+    """The coupled ventricle of ``setup`` (see the module). :meth:`run` returns the record
+    (per mechanics step: time, phase, p, V, ...) and the run's numbers."""
+
+    def __init__(self, setup: BeatSetup, comm: MPI.Comm = MPI.COMM_WORLD,
+                 progress: Callable[[str], None] | None = None):
+        from mefx.analysis.maps import RepolarisationMaps
+        from mefx.cells import OdeModel
+        from mefx.coupling import ElectroSetup, Simulation
+        from mefx.feedback import solid_fibres
+
+        self.setup, self.comm, self.progress = setup, comm, progress
+        t0 = time.perf_counter()
+        self.circulation = setup.circ()
+        domain = setup.ventricle.domain(comm)
+        check_regions(domain)
+        self.domain = domain
+        mesh = domain.mesh
+        V = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
+        fibres = solid_fibres(setup.ventricle.fibres(), mesh)      # P2, unit where evaluated
+        bcs = [Pressure("endocardium", 1.0)]
+        if setup.supports == "fixed-base":
+            bcs.append(Fixed("base"))
+        else:
+            k = setup.spring_kpa_per_cm
+            bcs += [Spring("base", k), Spring("epicardium", k, normal_only=True)]
+        model = CardiacModel(setup.material, ActiveStress("fibre"))
+        self.solid = Solid(domain, model, bcs, setup.policy, fibres=fibres, V1=V)
+        self.cavity = CavityVolume(domain, self.solid.u)
+        self._project = LumpedProjection(V)
+        sad = self.sad = setup.sad()
+        I = ufl.Identity(3)
+        f0 = self.solid.f0
+        if setup.sees_solid:
+            D = sad.reference(self.solid.F, self.solid.S, f0)
+        else:
+            D = sad.d0 * I + (sad.d_fibre - sad.d0) * ufl.outer(f0, f0)
+        self.D_expr = D
+        ionic = OdeModel.load(setup.ionic_model)
+        self.sim = Simulation(ElectroSetup(geometry=_Built(domain), ionic=ionic, diffusion=D,
+                                           dt=setup.dt, stimuli=stimuli(setup)), comm)
+        # the EP's P1 space and the solid's are the same layout (one mesh): no transfer
+        assert np.array_equal(self.sim.V.dofmap.list, V.dofmap.list)
+        if setup.has_sac:       # the SAC of Step 1 from λ^n (FeedbackStep; its T_a unused)
+            self.sim.mef = FeedbackStep(StretchActivatedCurrent(setup.gs), ActiveTension(),
+                                        setup.potential_range)
+        self.land = Land2017.load(dict(setup.contraction_parameters))
+        n = len(self.sim.u.x.array)
+        self.land_states = self.land.initial_states(n)
+        self.Ta = np.zeros(n)
+        self.lam = dolfinx.fem.Function(V, name="lambda")
+        self.lam.x.array[:] = 1.0
+        self.dlam = np.zeros(n)
+        self.ca = self.sim.states["Ca_i"].x.array
+        self.maps = RepolarisationMaps(-40.0, -40.0, ionic.initial_values[ionic.potential])
+        self._average = CellAverage(mesh)
+        self._cells = _cell_geometry(mesh)
+        self.record: list[dict] = []
+        self.newton_iterations = 0
+        self.solves = 0
+        self.cuts = 0
+        self.timings = {"ep": 0.0, "contraction": 0.0, "solid": 0.0, "circulation": 0.0,
+                        "feedback": 0.0}
+        self.setup_s = time.perf_counter() - t0
+
+    # -- the solid under a trial pressure ---------------------------------------------
+    def _volume(self, p: float, t: float, phase: str) -> float:
+        t0 = time.perf_counter()
+        try:
+            report = self.solid.solve(p, t=t)
+        except SolidDiverged as e:
+            raise BeatStopped(f"{phase} at t = {t:g} ms: the solid cannot carry the cavity "
+                              f"pressure {p:.4g} kPa ({p / MMHG:.4g} mmHg) with max T_a "
+                              f"{self.Ta.max():.4g} kPa: {str(e).split(';')[0]}") from None
+        finally:
+            self.timings["solid"] += time.perf_counter() - t0
+        self.solves += 1
+        self.newton_iterations += report.iterations
+        self.cuts += report.cuts
+        log.debug("solid at t = %g ms, p = %.6g kPa: %d Newton iterations, %d cuts, %d "
+                  "Jacobians, %.2f s", t, p, report.iterations, report.cuts, report.jacobians,
+                  report.wall_s)
+        J = self._average("J", self.solid.J)[: self._cells[2]]
+        jmin = self.comm.allreduce(float(J.min(initial=np.inf)), op=MPI.MIN)
+        if not jmin > 0.05:
+            raise BeatStopped(f"{phase} at t = {t:g} ms: the cavity pressure {p:.4g} kPa "
+                              f"inverts cells (min cell J = {jmin:.3g})")
+        return self.cavity()
+
+    def _solve_at(self, p: float) -> None:
+        """The solid at pressure p with the current T_a (the state the step accepted)."""
+        if self.solid.factors[0] != p:
+            self._volume(p, self.sim.t, "re-solve")
+
+    # -- Steps 2-3 --------------------------------------------------------------------
+    def _mechanics(self, state):
+        s, sim = self.setup, self.sim
+        self.solid.Ta.x.array[:] = self.Ta
+        t0 = time.perf_counter()
+        solid_before = self.timings["solid"]
+        try:
+            new = self.circulation.step(state, s.dt_mech,
+                                        lambda p: self._volume(p, sim.t, state.phase))
+        except CirculationError as e:
+            raise BeatStopped(str(e)) from None
+        self.timings["circulation"] += (time.perf_counter() - t0
+                                        - (self.timings["solid"] - solid_before))
+        self._solve_at(new.pressure)
+        t0 = time.perf_counter()
+        old = self.lam.x.array.copy()
+        self._project("lambda", self.solid.fibre_stretch, self.lam)
+        self.dlam[:] = (self.lam.x.array - old) / s.dt_mech
+        if s.sees_solid:
+            if s.has_sad:
+                cells = self._average("D", self.D_expr)
+                mid, size, n_owned = self._cells
+                check = check_positive_definite(cells[:n_owned], mid[:n_owned], size[:n_owned],
+                                                self.comm)
+                if not check.ok:
+                    raise BeatStopped(str(IndefiniteDiffusion(check, sim.t)))
+            sim.monodomain.rebuild()
+            if s.has_sac:
+                sim.lam.x.array[:] = self.lam.x.array
+        self.timings["feedback"] += time.perf_counter() - t0
+        return new
+
+    def _row(self, state) -> dict:
+        owned = self.sim.gatherer.n_owned
+        lam = self.lam.x.array[:owned]
+        c = self.comm
+        return {"t": state.t, "phase": state.phase, "p": state.pressure, "V": state.volume,
+                "p_arterial": state.p_arterial, "flow": state.flow,
+                "solves": self.solves, "newton_iterations": self.newton_iterations,
+                "lambda_min": c.allreduce(float(lam.min(initial=np.inf)), op=MPI.MIN),
+                "lambda_max": c.allreduce(float(lam.max(initial=-np.inf)), op=MPI.MAX),
+                "Ta_max": c.allreduce(float(self.Ta[:owned].max(initial=0.0)), op=MPI.MAX),
+                "u_max": c.allreduce(float(np.max(self.sim.u.x.array[:owned], initial=-np.inf)),
+                                     op=MPI.MAX)}
+
+    def _say(self, text: str) -> None:
+        if self.progress is not None and self.comm.rank == 0:
+            self.progress(text)
+
+    def run(self) -> dict:
+        s, sim = self.setup, self.sim
+        wall0 = time.perf_counter()
+        self.maps.start(sim)
+        state = self.circulation.initial_state(lambda p: self._volume(p, 0.0, "filling"),
+                                               s.p_arterial)
+        self.record.append(self._row(state))
+        n_mech = int(round(s.duration / s.dt_mech))
+        next_say = 0.0
+        stopped = None
+        try:
+            for k in range(n_mech):
+                t0 = time.perf_counter()
+                for _ in range(s.mech_every):
+                    sim.step()                                      # Step 1
+                    self.maps.after_step(sim)
+                    t1 = time.perf_counter()
+                    self.land.step(self.land_states, 1000.0 * self.ca, self.lam.x.array,
+                                   self.dlam, sim.t - s.dt, s.dt, self.Ta)
+                    self.timings["contraction"] += time.perf_counter() - t1
+                sim.check_finite()
+                self.timings["ep"] += time.perf_counter() - t0
+                state = self._mechanics(state)                      # Steps 2-3
+                self.record.append(self._row(state))
+                changed = state.phase != self.record[-2]["phase"]
+                if changed or state.t >= next_say - 1e-9 or k == n_mech - 1:
+                    r = self.record[-1]
+                    self._say(f"lv-beat {s.feedback}: t = {state.t:6.1f} ms  {state.phase:<22} "
+                              f"p = {state.pressure:6.2f} kPa ({state.pressure / MMHG:5.1f} mmHg)"
+                              f"  V = {state.volume:.4f} mL  T_a max {r['Ta_max']:.1f} kPa")
+                    next_say = state.t + s.progress_every_ms
+        except BeatStopped as e:
+            stopped = {"t_ms": sim.t, "phase": state.phase, "message": str(e)}
+            self._say(f"lv-beat {s.feedback}: stopped: {e}")
+        except Exception as e:      # e.g. RunStopped (non-finite EP)
+            stopped = {"t_ms": sim.t, "phase": state.phase, "message": f"{type(e).__name__}: {e}"}
+            self._say(f"lv-beat {s.feedback}: stopped: {stopped['message']}")
+        summary = self.maps.finish(sim)
+        wall = time.perf_counter() - wall0
+        steps = max(sim.n, 1)
+        return {"setup": s.describe(), "record": self.record, "stopped": stopped,
+                "wall_s": wall, "setup_s": self.setup_s, "ep_steps": sim.n,
+                "mechanics_steps": len(self.record) - 1, "solid_solves": self.solves,
+                "newton_iterations": self.newton_iterations,
+                "split_s": dict(self.timings),
+                "ms_per_ep_step": 1e3 * wall / steps, "maps": summary.get("maps"),
+                "dofs": {"ep": sim.V.dofmap.index_map.size_global, "solid": self.solid.dofs}}
+
+    def close(self) -> None:
+        self.sim.close()
+        self.solid.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def with_feedback(setup: BeatSetup, feedback: str) -> BeatSetup:
+    return replace(setup, feedback=feedback)
