@@ -140,3 +140,27 @@ def test_problem_3_at_h_4_is_within_1_percent_of_the_fine_meshes():
     r = land.run_one("problem3", 4.0, MPI.COMM_WORLD)
     assert r["problem3.apex_endo_z_mm"] == pytest.approx(-11.612, rel=0.01)
     assert r["problem3.apex_epi_z_mm"] == pytest.approx(-15.445, rel=0.01)
+
+
+def test_a_trend_is_judged_only_on_meshes_two_cells_through_the_wall():
+    """Why the apex jumped at h = 1.5 mm: not the apex (a mesh vertex; every colliding cell
+    maps it back to 1e-13), the base (all its facets on z = 5, no exterior facet untagged)
+    or the cells (det J > 0, min/max 0.65 in every curved cell), but the wall: gmsh makes
+    the 3 mm wall one cell thick for h ≥ 2 and two from h = 1.5, so h 4 → 1.75 refined along
+    the wall only and its flat series was no sign of convergence. Before, the report called
+    that series' trend over every mesh; now the one-cell meshes are named and left out."""
+    from mefx.geometry.shapes import TruncatedEllipsoid
+
+    def spanning(h):
+        shape = TruncatedEllipsoid(h=h, order=2)
+        return shape.cells_spanning_wall(shape.domain(MPI.COMM_WORLD))
+
+    assert spanning(3.0) > 0.9 and spanning(1.5) < land.WALL_RESOLVED
+    thin = {"cells_spanning_wall": 0.99}
+    runs = [{"problem": "problem3", "size": h, "size_label": f"h {h:g} mm", "dofs": d,
+             "problem3.apex_endo_z_mm": z, **(thin if h > 1.5 else {"cells_spanning_wall": 0.0})}
+            for h, d, z in ((3.0, 1, -11.63), (2.0, 2, -11.60), (1.75, 3, -11.61),
+                            (1.5, 4, -11.98))]
+    assert [land.resolves_wall(r) for r in runs] == [False, False, False, True]
+    assert land._trend([r["problem3.apex_endo_z_mm"] for r in runs if land.resolves_wall(r)]) \
+        == "1 mesh resolving the wall: no trend"

@@ -26,6 +26,14 @@ TOLERANCE = {"problem1.z_mm": 0.01, "problem2.apex_endo_z_mm": 0.005,
 BEAM_N_FULL = (1, 2, 3, 4, 6)       # cells across the 1 mm section (10 n along)
 BEAM_N_QUICK = (1, 2, 3)
 ELLIPSOID_H_FULL = (3.0, 2.5, 2.0, 1.75, 1.5)   # mm (1.25: ~74 000 dofs, estimated > 10 min for problem 3 alone)
+WALL_RESOLVED = 0.05
+"""A mesh resolves the 3 mm wall when at most this fraction of its cells spans it (a vertex
+on both the endocardium and the epicardium: ``TruncatedEllipsoid.cells_spanning_wall``).
+gmsh makes the wall one cell thick for h ≥ 2 mm (0.93–0.99 of the cells span it), half so at
+1.75 (0.51) and two cells thick from h = 1.5 (0.006): the apex jumps there (problem 3's
+endo apex −11.61 → −11.98 mm from h 1.75 to 1.5, after −11.57 to −11.63 over h 4–1.75),
+the meshes above being refined along the wall only. A trend is judged on the resolved
+meshes alone."""
 ELLIPSOID_H_QUICK = (4.0, 3.0, 2.5)
 GEOMETRY_ORDER = 2
 """The ellipsoid's cells are curved (second-order gmsh geometry): with straight-sided cells
@@ -91,6 +99,11 @@ def run_one(problem: str, size: float, comm=None, cut_to: Path | None = None) ->
     t0 = time.perf_counter()
     solid, points = problem1(int(size), comm) if problem == "problem1" else ellipsoid(problem, size, comm)
     setup_s = time.perf_counter() - t0
+    spanning = None
+    if problem != "problem1":
+        from mefx.geometry.shapes import TruncatedEllipsoid
+
+        spanning = TruncatedEllipsoid.cells_spanning_wall(solid.domain)
     record = solid.solve(1.0)
     names = list(points)
     deformed = solid.deformed(np.array([points[k] for k in names]))
@@ -100,6 +113,7 @@ def run_one(problem: str, size: float, comm=None, cut_to: Path | None = None) ->
            "newton_iterations": record.iterations, "load_steps": len(record.fractions),
            "failed_steps": record.cuts, "setup_s": setup_s, "solve_s": record.wall_s,
            "wall_s": time.perf_counter() - t0, "ranks": comm.size,
+           "cells_spanning_wall": spanning,
            "positions_mm": {k: deformed[i].tolist() for i, k in enumerate(names)},
            **{k: float(deformed[i][2]) for i, k in enumerate(names)}}
     if cut_to is not None:
@@ -127,6 +141,24 @@ def _write_cut(solid, problem: str, path: Path) -> None:
 SECTIONS = {"problem1": (1, 0.5), "problem2": (1, 0.0), "problem3": (1, 0.0)}
 """The plane each figure cuts (axis, offset mm): the beam's mid-plane y = 0.5 (through the
 reported point), the ellipsoid's axis plane y = 0."""
+
+
+def resolves_wall(run: dict) -> bool:
+    """Whether a run's mesh is at least two cells through the wall (:data:`WALL_RESOLVED`);
+    the beam, and runs recorded before the fraction was, count as resolved."""
+    spanning = run.get("cells_spanning_wall")
+    return spanning is None or spanning <= WALL_RESOLVED
+
+
+def _trend(values: list[float]) -> str:
+    if len(values) < 3:
+        return f"{len(values)} mesh{'es' if len(values) != 1 else ''} resolving the wall: no trend"
+    steps = np.diff(values)
+    monotone = bool(np.all(steps > 0) or np.all(steps < 0))
+    shrinking = bool(np.all(np.abs(steps[1:]) < np.abs(steps[:-1])))
+    return ("converging monotonically: each refinement moves it less" if monotone and shrinking
+            else "changes shrink but change sign: not yet monotone" if shrinking
+            else "not yet in the asymptotic range")
 
 
 def case(params: dict, case_dir: Path) -> dict:
@@ -185,17 +217,14 @@ def run(ctx) -> dict:
                              + f" the {100 * TOLERANCE[k]:g} % band.")
     for problem in ("problem1", "problem2", "problem3"):
         series = sorted((r for r in runs if r["problem"] == problem), key=lambda r: r["dofs"])
+        coarse = [r["size_label"] for r in series if not resolves_wall(r)]
         for k in (k for k in (series[0] if series else {}) if k.startswith(problem + ".")):
             values = [r[k] for r in series]
-            steps = np.diff(values)
-            monotone = bool(np.all(steps > 0) or np.all(steps < 0))
-            shrinking = bool(np.all(np.abs(steps[1:]) < np.abs(steps[:-1])))
-            trend = ("converging monotonically: each refinement moves it less"
-                     if len(steps) > 1 and monotone and shrinking else
-                     "changes shrink but change sign: not yet monotone" if len(steps) > 1
-                     and shrinking else "not yet in the asymptotic range")
+            trend = _trend([r[k] for r in series if resolves_wall(r)])
             notes.append(f"{k} against refinement: " + ", ".join(f"{v:.3f}" for v in values)
-                         + f" mm ({trend}).")
+                         + f" mm ({trend}"
+                         + (f"; judged without {', '.join(coarse)}: one cell through the wall"
+                            if coarse else "") + ").")
     for r in sorted(runs, key=lambda r: (r["problem"], r["dofs"])):
         z = [f"{r[k]:.4f}" for k in r if k.startswith(r["problem"] + ".")] + [""]
         table_rows.append([r["problem"], r["size_label"], r["dofs"], r["newton_iterations"],

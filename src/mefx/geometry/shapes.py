@@ -74,5 +74,32 @@ class TruncatedEllipsoid:
         regions = {name: (g.dim, (int(g.tag),)) for name, g in data.physical_groups.items()}
         return Domain(data.mesh, self.name, {3: data.cell_tags, 2: data.facet_tags}, regions)
 
+    @staticmethod
+    def cells_spanning_wall(domain: Domain) -> float:
+        """The fraction of the (owned) cells that touch both the endocardium and the
+        epicardium: a vertex on each, so one cell spans the whole wall there. Near 1 the
+        mesh is one cell through the thickness, near 0 at least two. For the benchmark's
+        3 mm wall gmsh gives 0.99 at h = 3 mm, 0.93 at 2, 0.51 at 1.75, 0.09 at 1.6 and
+        0.006 at 1.5 (the wall two cells thick from h = wall / 2 on). Collective."""
+
+        mesh = domain.mesh
+        tdim = mesh.topology.dim
+        mesh.topology.create_connectivity(tdim - 1, 0)
+        mesh.topology.create_connectivity(tdim, 0)
+        f2v, c2v = mesh.topology.connectivity(tdim - 1, 0), mesh.topology.connectivity(tdim, 0)
+        n_vertices = mesh.topology.index_map(0).size_local + mesh.topology.index_map(0).num_ghosts
+        on = {}
+        for name in ("endo", "epi"):
+            mark = np.zeros(n_vertices, bool)
+            facets = domain.region(name)[1]
+            if len(facets):
+                mark[np.concatenate([f2v.links(f) for f in facets])] = True
+            on[name] = mark
+        n_cells = mesh.topology.index_map(tdim).size_local
+        cells = np.array([c2v.links(c) for c in range(n_cells)]).reshape(n_cells, -1)
+        spanning = int((on["endo"][cells].any(1) & on["epi"][cells].any(1)).sum())
+        total = mesh.comm.allreduce(n_cells)
+        return mesh.comm.allreduce(spanning) / max(total, 1)
+
     def apex(self, which: str) -> np.ndarray:
         return np.array([0.0, 0.0, -(self.endo if which == "endo" else self.epi)[1]])
