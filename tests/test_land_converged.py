@@ -135,8 +135,10 @@ def test_problem_3_at_h_4_is_within_1_percent_of_the_fine_meshes():
     −11.593 / −15.444 (2.5), −11.593 / −15.403 (2), −11.612 / −15.445 mm (1.75). From h = 4
     to 1.75 the values stay within 0.5 % of each other (unstructured, non-nested meshes: not
     monotone at that level), so the coarse mesh is held to 1 % of the h = 1.75 value. (h =
-    1.5 gives −11.977 / −15.561, a 3 % jump that problem 2 shows at the same mesh too.) The
-    benchmark's codes: endo −11.6 to −13.8, epi −15.2 to −16.0."""
+    1.5 gives −11.977 / −15.561, a 3 % jump that problem 2 shows at the same mesh too: the
+    first mesh two cells through the wall, :data:`land.WALL_RESOLVED`; every mesh above is
+    one cell thick, so this pins the one-cell value, not a converged one.) The benchmark's
+    codes: endo −11.6 to −13.8, epi −15.2 to −16.0."""
     r = land.run_one("problem3", 4.0, MPI.COMM_WORLD)
     assert r["problem3.apex_endo_z_mm"] == pytest.approx(-11.612, rel=0.01)
     assert r["problem3.apex_epi_z_mm"] == pytest.approx(-15.445, rel=0.01)
