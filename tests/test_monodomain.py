@@ -130,8 +130,11 @@ def test_the_cg_start_extrapolates_the_last_corrections():
     a, b, c = (rng.normal(size=len(V.tabulate_dof_coordinates())) for _ in range(3))
     seq = [a + b * k + c * k ** 2 for k in range(6)]
     expected = [np.zeros_like(a), seq[0], 2 * seq[1] - seq[0], seq[3], seq[4], seq[5]]
+    base, start = rng.normal(size=len(a)), np.empty_like(a)
     for k in range(6):
         np.testing.assert_allclose(ep._predicted_correction(), expected[k], rtol=1e-12, atol=1e-12)
+        ep.start(base, start)             # the fused start: numpy's arithmetic bit for bit
+        assert np.array_equal(start, base + ep._predicted_correction())
         ep._remember(seq[k])
     ep.rebuild(dt=0.1)
     assert not ep._predicted_correction().any()

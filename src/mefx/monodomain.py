@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import ufl
 from petsc4py import PETSc
@@ -23,6 +24,24 @@ import dolfinx.fem.petsc
 MASS_KINDS = ("consistent", "lumped")
 SOLVERS = ("cg", "lu")
 PRECONDITIONERS = ("jacobi", "icc")
+
+
+@numba.njit(cache=True, fastmath=False)
+def _cg_start(base, c0, c1, c2, known, out):
+    """out = base + the predicted correction, in one pass with numpy's operations in
+    numpy's order (Monodomain._predicted_correction): the same numbers bit for bit."""
+    if known == 0:
+        for i in range(len(out)):
+            out[i] = base[i] + 0.0
+    elif known == 1:
+        for i in range(len(out)):
+            out[i] = base[i] + c0[i]
+    elif known == 2:
+        for i in range(len(out)):
+            out[i] = base[i] + ((c0[i] - c1[i]) + c0[i])
+    else:
+        for i in range(len(out)):
+            out[i] = base[i] + ((c0[i] - c1[i]) * 3.0 + c2[i])
 
 
 @dataclass(frozen=True)
@@ -105,9 +124,11 @@ class Monodomain:
         self._b = dolfinx.fem.Function(V)
         # the CG start (see LinearSolver): the last three corrections u^{n+1} − rhs^n and how
         # many of them are known (a checkpoint stores them: checkpoint_state)
-        self._corrections = np.zeros((3, len(self._b.x.array)))
+        self._corrections = [np.zeros(len(self._b.x.array)) for _ in range(3)]
         self._known = np.zeros(1, dtype=np.int64)
         self._guess = np.empty(len(self._b.x.array))
+        self._b_vec = self._b.x.petsc_vec
+        self._view_cache: dict = {}
 
         self.ksp = PETSc.KSP().create(comm)
         self.ksp.setOptionsPrefix(f"mefx_ep_{id(self)}_")
@@ -205,21 +226,40 @@ class Monodomain:
         """u ← (M + Δt K)⁻¹ (M rhs + load), where ``rhs`` holds u^n + Δt f^n at the nodes
         and ``load`` (owned rows) is a right-hand side assembled elsewhere; CG starts from
         ``guess_from`` (default ``rhs``) plus the predicted correction."""
-        base = (guess_from if guess_from is not None else rhs).x.array
-        self.M.mult(rhs.x.petsc_vec, self._b.x.petsc_vec)
+        rhs_arr, rhs_vec = self._views(rhs)
+        u_arr, u_vec = self._views(u)
+        base = self._views(guess_from)[0] if guess_from is not None else rhs_arr
+        b = self._b_vec
+        self.M.mult(rhs_vec, b)
         if load is not None:
-            self._b.x.petsc_vec.axpy(1.0, load.x.petsc_vec)
-        np.add(base, self._predicted_correction(), out=u.x.array)
-        self.ksp.solve(self._b.x.petsc_vec, u.x.petsc_vec)
+            b.axpy(1.0, self._views(load)[1])
+        self.start(base, u_arr)
+        self.ksp.solve(b, u_vec)
         reason = self.ksp.getConvergedReason()
         if reason < 0:
             raise RuntimeError(f"monodomain linear solve failed (PETSc reason {reason})")
         u.x.scatter_forward()
-        np.subtract(u.x.array, base, out=self._guess)
-        self._remember(self._guess)
+        np.subtract(u_arr, base, out=self._corrections[2])   # the oldest becomes the newest
+        self._rotate()
         its = self.ksp.getIterationNumber()
         self.iterations += its
         return its
+
+    def start(self, base: np.ndarray, out: np.ndarray) -> None:
+        """CG's initial guess: out = base + :meth:`_predicted_correction`, fused."""
+        c = self._corrections
+        _cg_start(base, c[0], c[1], c[2], int(self._known[0]), out)
+
+    def _views(self, f: dolfinx.fem.Function):
+        """``f``'s local array and PETSc vector, made once per Function: each ``x.array``
+        access builds a new numpy wrapper (~10 µs under load; five a step). A caller that
+        passes a new Function each time only refills the few entries kept."""
+        views = self._view_cache.get(id(f))
+        if views is None or views[0] is not f:
+            if len(self._view_cache) >= 8:
+                self._view_cache.clear()
+            views = self._view_cache[id(f)] = (f, f.x.array, f.x.petsc_vec)
+        return views[1], views[2]
 
     def checkpoint_state(self) -> dict:
         """What a resumed run needs to take the same CG path (:mod:`mefx.io.checkpoint`):
@@ -237,10 +277,14 @@ class Monodomain:
         self.iterations = state["iterations"]
 
     def _remember(self, correction: np.ndarray) -> None:
+        self._corrections[2][:] = correction
+        self._rotate()
+
+    def _rotate(self) -> None:
+        """The newest correction, written into the oldest's array, moves to the front: the
+        arrays change places instead of their values being copied."""
         c = self._corrections
-        c[2] = c[1]
-        c[1] = c[0]
-        c[0] = correction
+        c[0], c[1], c[2] = c[2], c[0], c[1]
         self._known[0] = min(self._known[0] + 1, 3)
 
     def _predicted_correction(self) -> np.ndarray:
