@@ -303,7 +303,8 @@ def mechanics(loading: Annotated[str, typer.Option(help="loading preset (mefx me
 @app.command()
 def reproduce(name: Annotated[str, typer.Argument(help="baseline-cv | cv-sweep | s1s2 | point | corners | "
                                                  "spiral-drift | chirality | ambiguities | calibration | all (the paper), or "
-                                                 "niederer | land (the EP and mechanics benchmarks)")],
+                                                 "niederer | land (the EP and mechanics benchmarks) | "
+                                                 "lv-beat (one beat of the ventricle per feedback)")],
               out: Annotated[Path, typer.Option("--out", "-o", help="reproduction folder")] = Path("out/reproduce"),
               quick: Annotated[bool, typer.Option("--quick", help="coarse mesh, short runs: every step, in minutes")] = False,
               workers: Annotated[Optional[int], typer.Option(

@@ -1,5 +1,5 @@
-"""The beat loop: the paper's staggered scheme (SPEC §5, Steps 1–3) on the left ventricle,
-with the Land 2017 contraction and a circulation in it.
+"""The beat loop: the paper's staggered scheme (docs: model, §Time stepping, Steps 1–3)
+on the left ventricle, with the Land 2017 contraction and a circulation in it.
 
 Per EP step Δt (Step 1): the monodomain with TP06 (:class:`mefx.coupling.Simulation`,
 its stimulus on the endocardium's nodes, the tissue's D in physical units along the
@@ -106,7 +106,11 @@ class BeatSetup:
     0.01 per paper stress unit, one unit taken as ``TA_REFERENCE_KPA``/``PAPER_TA_PEAK``
     kPa, with D0 the tissue's cross-fibre D. ``gs``: the SAC's G_s (the paper's case C/D
     0.125 /ms) on TP06's potential mapped onto [0, 1] by ``potential_range`` (mV).
-    ``p_arterial``: the Windkessel's pressure at the start (kPa)."""
+    ``p_arterial``: the Windkessel's pressure at the start (kPa). ``stretch_rate``: feed
+    Land's dλ/dt (the last mechanics step's difference quotient); off by default: taken
+    explicitly over Δt_mech = 2 ms it makes T_a oscillate between steps (measured max T_a
+    3.0, 0.8, 31, 1.2, 55, 2.4, 68.5 kPa on consecutive steps at h = 0.4 cm), so λ enters and
+    its rate does not (the rate needs the solid and Land in one implicit solve)."""
 
     ventricle: LeftVentricle = LeftVentricle(h=0.3)
     feedback: str = "none"
@@ -131,6 +135,7 @@ class BeatSetup:
     gs: float = 0.125
     potential_range: tuple[float, float] = (-85.23, 40.0)
     contraction_parameters: tuple[tuple[str, float], ...] = ()
+    stretch_rate: bool = False
     policy: SolverPolicy = SolverPolicy(rtol=1e-8, reference_scale=True, modified_max_it=4,
                                         quadrature_degree=4, max_cuts=10)
     progress_every_ms: float = 50.0
@@ -198,7 +203,7 @@ class BeatSetup:
                 "duration_ms": self.duration, "stimulus_ms": self.stimulus_ms,
                 "excite": self.excite, "ionic_model": self.ionic_model,
                 "D_t": s.d0, "D_l": s.d_fibre, "D1": s.d1, "D2": s.d2,
-                "G_s": self.gs if self.has_sac else 0.0,
+                "G_s": self.gs if self.has_sac else 0.0, "stretch_rate": self.stretch_rate,
                 "circulation": {**asdict(self.circ())}, "p_arterial0_kPa": self.p_arterial}
 
 
@@ -342,7 +347,8 @@ class Beat:
         t0 = time.perf_counter()
         old = self.lam.x.array.copy()
         self._project("lambda", self.solid.fibre_stretch, self.lam)
-        self.dlam[:] = (self.lam.x.array - old) / s.dt_mech
+        if s.stretch_rate:
+            self.dlam[:] = (self.lam.x.array - old) / s.dt_mech
         if s.sees_solid:
             if s.has_sad:
                 cells = self._average("D", self.D_expr)

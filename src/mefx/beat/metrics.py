@@ -21,11 +21,13 @@ def pv_metrics(record: list[dict]) -> dict:
     p = np.array([r["p"] for r in record])
     V = np.array([r["V"] for r in record])
     phases = [r["phase"] for r in record]
-    ivc = [k for k in range(1, len(phases)) if phases[k] != "filling" and phases[k - 1] == "filling"]
+    ivc = [k for k in range(1, len(phases))
+           if phases[k] != "filling" and phases[k - 1] == "filling"]
     ed = ivc[0] - 1 if ivc else int(np.argmax(V))
     edv = float(V[ed])
     esv = float(V[ed:].min())
-    work = float(-np.sum(0.5 * (p[ed + 1:] + p[ed:-1]) * np.diff(V[ed:]))) if len(V) > ed + 1 else 0.0
+    work = (float(-np.sum(0.5 * (p[ed + 1:] + p[ed:-1]) * np.diff(V[ed:])))
+            if len(V) > ed + 1 else 0.0)
     dpdt = np.diff(p) / np.diff(t) if len(t) > 1 else np.zeros(1)
     starts, durations = {}, {}
     for k in range(1, len(phases)):

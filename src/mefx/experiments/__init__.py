@@ -27,8 +27,9 @@ from mefx import __version__
 
 ORDER = ("baseline-cv", "cv-sweep", "s1s2", "point", "corners", "spiral-drift", "chirality",
          "ambiguities", "calibration")
-BENCHMARKS = ("niederer", "land")
-"""Community benchmarks: reproduced by name only (not part of ``all``, which is the paper)."""
+BENCHMARKS = ("niederer", "land", "lv-beat")
+"""Community benchmarks and the beating ventricle (issue 23): reproduced by name only (not
+part of ``all``, which is the paper)."""
 NAMES = (*ORDER, *BENCHMARKS, "all")
 SIZED = ("spiral-drift", "chirality")
 """The experiments that run on a slab of another side (``length``)."""
@@ -41,7 +42,8 @@ def module(name: str):
 
     mod = {"baseline-cv": "baseline_cv", "cv-sweep": "cv_sweep", "s1s2": "s1s2",
            "point": "point", "corners": "corners", "spiral-drift": "spiral_drift",
-           "chirality": "chirality", "ambiguities": "ambiguities", "calibration": "calibration", "niederer": "niederer", "land": "land"}[name]
+           "chirality": "chirality", "ambiguities": "ambiguities", "calibration": "calibration", "niederer": "niederer", "land": "land",
+           "lv-beat": "lv_beat"}[name]
     return import_module(f"mefx.experiments.{mod}")
 
 

@@ -1,0 +1,208 @@
+"""One beat of the left ventricle for each of the paper's feedbacks (issue 23),
+``mefx reproduce lv-beat --out DIR [--quick]``: the beat loop of :mod:`mefx.beat` (TP06,
+Land 2017, Holzapfel–Ogden with a fibre active stress, the base fixed, a three-element
+Windkessel with the four phases), one case per feedback (``mefx.beat.FEEDBACKS``), run as a
+sweep (parallel, resumable). results.json: per run EDV, ESV, EF, peak pressure, stroke
+work, dP/dt max, activation time and APD90 (mean, max, and the per-node differences from
+the run without feedback), the fibre-stretch range, Newton iterations, wall time; figures:
+the PV loops on one plot and p, V against time with the phases shaded.
+
+Sizes (``SIZES``): ``full`` a beat of 800 ms on h = 0.35 cm, the solid every 5 ms;
+``quick`` 400 ms on h = 0.4 cm, every 10 ms; any other mode (tests) 60 ms on h = 0.4 cm
+(h = 0.5 cm is too coarse: Newton stalls under 3 kPa on its curved cells).
+On these meshes (wall 3 mm, cells 4–5 mm) the wave cannot cross the wall at the tissue's
+conductivities, so the wall is excited apex to base at 0.5 m/s (``wall-apex-to-base``):
+the activation is prescribed, and SAD or the pulled-back D can change it only through the
+electrotonic load, not through conduction.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+NAME = "lv-beat"
+TITLE = "A beating left ventricle with mechano-electric feedback"
+ITEM = "issue 23"
+
+SIZES = {"full": {"h": 0.35, "mech_every": 100, "duration": 800.0, "stimulus_ms": 100.0},
+         "quick": {"h": 0.4, "mech_every": 200, "duration": 400.0, "stimulus_ms": 20.0},
+         "tiny": {"h": 0.4, "mech_every": 200, "duration": 60.0, "stimulus_ms": 2.0}}
+
+
+def sizes(mode) -> dict:
+    return SIZES.get(mode.name, SIZES["tiny"])
+
+
+def setup_for(params: dict):
+    from mefx.beat import BeatSetup
+    from mefx.geometry.ventricle import LeftVentricle
+
+    return BeatSetup(LeftVentricle(h=params["h"]), feedback=params["feedback"],
+                     mech_every=params["mech_every"], duration=params["duration"],
+                     stimulus_ms=params["stimulus_ms"], excite="wall-apex-to-base")
+
+
+def case(params: dict, case_dir: Path) -> dict:
+    from mpi4py import MPI
+
+    from mefx.beat import Beat, pv_metrics
+
+    case_dir = Path(case_dir)
+    case_dir.mkdir(parents=True, exist_ok=True)
+    label = params["feedback"]
+
+    def say(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+
+    with Beat(setup_for(params), MPI.COMM_SELF, progress=say) as beat:
+        out = beat.run()
+        maps = beat.maps.maps
+    np.savez_compressed(case_dir / "maps.npz", **{k: v for k, v in maps.items()})
+    rec = out["record"]
+    lam = [r["lambda_min"] for r in rec] + [r["lambda_max"] for r in rec]
+    m = pv_metrics(rec)
+    return {"feedback": label, **m, "fibre_stretch_min": float(min(lam)),
+            "fibre_stretch_max": float(max(lam)), "record": rec, "stopped": out["stopped"],
+            "wall_s": out["wall_s"], "newton_iterations": out["newton_iterations"],
+            "solid_solves": out["solid_solves"], "mechanics_steps": out["mechanics_steps"],
+            "ep_steps": out["ep_steps"], "ms_per_ep_step": out["ms_per_ep_step"],
+            "split_s": out["split_s"], "dofs": out["dofs"], "maps": out["maps"],
+            "setup": out["setup"]}
+
+
+def _map_differences(folder: Path, feedbacks) -> dict:
+    """Per node, activation and APD90 of each run minus those of ``none``."""
+    base = folder / "none" / "maps.npz"
+    if not base.exists():
+        return {}
+    ref = np.load(base)
+    out = {}
+    for fb in feedbacks:
+        path = folder / fb / "maps.npz"
+        if fb == "none" or not path.exists():
+            continue
+        d = np.load(path)
+        entry = {}
+        for name in ("activation_ms", "apd90_ms"):
+            diff = d[name] - ref[name]
+            ok = np.isfinite(diff)
+            entry[name.removesuffix("_ms")] = (
+                {"mean_ms": float(diff[ok].mean()), "max_abs_ms": float(np.abs(diff[ok]).max()),
+                 "nodes": int(ok.sum())} if ok.any() else None)
+        out[fb] = entry
+    return out
+
+
+def _figures(folder: Path, runs: list[dict]) -> list[dict]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from mefx.circulation import MMHG
+
+    figs = []
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for r in runs:
+        V = [x["V"] for x in r["record"]]
+        p = [x["p"] / MMHG for x in r["record"]]
+        ax.plot(V, p, label=f"{r['feedback']} (EF {100 * (r['EF'] or 0):.1f} %)")
+    ax.set_xlabel("cavity volume (mL)")
+    ax.set_ylabel("cavity pressure (mmHg)")
+    ax.legend()
+    ax.set_title("Pressure-volume loops, one per feedback")
+    fig.tight_layout()
+    fig.savefig(folder / "pv_loops.png", dpi=120)
+    plt.close(fig)
+    figs.append({"file": "pv_loops.png", "caption": "PV loops of every feedback on one plot"})
+
+    colours = {"filling": "#dde8f5", "isovolumic contraction": "#f8e0c8",
+               "ejection": "#f5cccc", "isovolumic relaxation": "#e0f0d8"}
+    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5.5))
+    ref = next((r for r in runs if r["feedback"] == "none"), runs[0])
+    rec = ref["record"]
+    for k in range(1, len(rec)):
+        for a in (a1, a2):
+            a.axvspan(rec[k - 1]["t"], rec[k]["t"], color=colours.get(rec[k]["phase"], "w"),
+                      lw=0)
+    for r in runs:
+        t = [x["t"] for x in r["record"]]
+        a1.plot(t, [x["p"] / MMHG for x in r["record"]], label=r["feedback"])
+        a2.plot(t, [x["V"] for x in r["record"]], label=r["feedback"])
+    a1.set_ylabel("p (mmHg)")
+    a2.set_ylabel("V (mL)")
+    a2.set_xlabel("t (ms)")
+    handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in colours.values()]
+    a1.legend(loc="upper right", fontsize=7)
+    a2.legend(handles, list(colours), loc="lower right", fontsize=7)
+    a1.set_title(f"Pressure and volume against time (phases of the {ref['feedback']} run shaded)")
+    fig.tight_layout()
+    fig.savefig(folder / "pressure_volume_time.png", dpi=120)
+    plt.close(fig)
+    figs.append({"file": "pressure_volume_time.png",
+                 "caption": "p and V against time, the phases shaded"})
+    return figs
+
+
+def run(ctx) -> dict:
+    from mefx.beat import FEEDBACKS
+    from mefx.experiments.results import row
+    from mefx.experiments.sweep import Case
+
+    folder = ctx.folder(NAME)
+    size = sizes(ctx.mode)
+    cases = [Case(fb.replace("+", "-"), {"feedback": fb, **size}) for fb in FEEDBACKS]
+    res = ctx.sweep(cases, folder / "runs", "LV beats", fn=case)
+    runs = [res[c.key] for c in cases if "EDV_mL" in res[c.key]]
+    failed = [c.key for c in cases if "EDV_mL" not in res[c.key]]
+    diffs = _map_differences(folder / "runs", [c.key for c in cases])
+    rows, table = [], []
+    for r in runs:
+        fb = r["feedback"]
+        act, apd = (r["maps"] or {}).get("activation", {}), (r["maps"] or {}).get("apd90", {})
+        for what, value, unit in (
+                ("EDV", r["EDV_mL"], "mL"), ("ESV", r["ESV_mL"], "mL"), ("EF", r["EF"], ""),
+                ("peak pressure", r["peak_pressure_mmHg"], "mmHg"),
+                ("stroke work", r["stroke_work_mJ"], "mJ"),
+                ("dP/dt max", r["dPdt_max_mmHg_per_s"], "mmHg/s"),
+                ("activation time, mean", act.get("mean_ms"), "ms"),
+                ("activation time, max", act.get("max_ms"), "ms"),
+                ("APD90, mean", apd.get("mean_ms"), "ms"), ("APD90, max", apd.get("max_ms"), "ms"),
+                ("fibre stretch, min", r["fibre_stretch_min"], ""),
+                ("fibre stretch, max", r["fibre_stretch_max"], ""),
+                ("Newton iterations", r["newton_iterations"], ""), ("wall time", r["wall_s"], "s")):
+            rows.append(row(what, value, case=fb, unit=unit))
+        d = diffs.get(fb.replace("+", "-"), {})
+        for name in ("activation", "apd90"):
+            if d.get(name):
+                rows.append(row(f"{name} − none, mean over nodes", d[name]["mean_ms"], case=fb,
+                                unit="ms"))
+                rows.append(row(f"{name} − none, max abs over nodes", d[name]["max_abs_ms"],
+                                case=fb, unit="ms"))
+        table.append([fb, f"{r['EDV_mL']:.4f}", f"{r['ESV_mL']:.4f}", f"{100 * (r['EF'] or 0):.2f}",
+                      f"{r['peak_pressure_mmHg']:.1f}", f"{r['stroke_work_mJ']:.4f}",
+                      f"{r['dPdt_max_mmHg_per_s']:.0f}", r["newton_iterations"],
+                      f"{r['wall_s']:.0f}", (r["stopped"] or {}).get("message", "")])
+    notes = [f"Sizes: {json.dumps(size)} (h cm, EP dt 0.05 ms, the solid every mech_every "
+             "EP steps, ms). Excitation: the whole wall, apex to base at 0.5 m/s: on these "
+             "meshes the wave does not cross the wall, so activation is prescribed.",
+             "Material: Holzapfel-Ogden, Holzapfel & Ogden 2009 Table 1 (kPa); active stress "
+             "T_a along the fibres (Land 2017, Ca_i of TP06 in µM); base fixed; Windkessel "
+             "scaled to the cavity (V0/120 mL), p_ed 8 mmHg, aortic pressure 80 mmHg at start."]
+    if failed:
+        notes.append(f"FAILED runs: {', '.join(failed)} (see runs/KEY/error.txt)")
+    stopped = [f"{r['feedback']}: {r['stopped']['message']}" for r in runs if r["stopped"]]
+    if stopped:
+        notes.append("Stopped early: " + "; ".join(stopped))
+    out = {"experiment": NAME, "title": TITLE, "spec_item": ITEM, "rows": rows, "claims": [],
+           "options": {"sizes": size}, "runs": [{k: v for k, v in r.items() if k != "record"}
+                                                for r in runs],
+           "map_differences": diffs, "failed": failed, "notes": notes,
+           "tables": [{"title": "Every beat", "header": [
+               "feedback", "EDV mL", "ESV mL", "EF %", "peak mmHg", "stroke work mJ",
+               "dP/dt max mmHg/s", "Newton", "wall s", "stopped"], "rows": table}]}
+    out["figures"] = _figures(folder, runs) if runs else []
+    return out
