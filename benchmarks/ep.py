@@ -4,8 +4,9 @@ reaction (stimulus + fused Fenton–Karma kernel) and the linear solve (mass pro
 
 Each repeat builds a fresh simulation, starts a planar S1 wave, discards the first
 `--warmup` ms (so a front is on the slab and caches are warm), then times `--steps`
-steps. The medians over repeats are printed, for every solver configuration asked for,
-all measured in this one run so their ratios are comparable.
+steps. The repeats of the configurations asked for take turns (A B C A B C ...), so a
+change in the machine's load falls on all of them alike; the medians over repeats are
+printed, all measured in this one run so their ratios are comparable.
 
     .venv/bin/python benchmarks/ep.py [--n 100] [--repeats 5] [--json]
     .venv/bin/mpiexec -n 2 .venv/bin/python benchmarks/ep.py
@@ -61,11 +62,12 @@ def main():
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     comm = MPI.COMM_WORLD
-    results = {}
-    for name in args.configs:
-        runs = [measure(args.n, args.dt, CONFIGS[name], args.warmup, args.steps)
-                for _ in range(args.repeats)]
-        results[name] = {key: statistics.median(r[key] for r in runs) for key in runs[0]}
+    runs = {name: [] for name in args.configs}
+    for _ in range(args.repeats):
+        for name in args.configs:
+            runs[name].append(measure(args.n, args.dt, CONFIGS[name], args.warmup, args.steps))
+    results = {name: {key: statistics.median(r[key] for r in rs) for key in rs[0]}
+               for name, rs in runs.items()}
     if comm.rank:
         return
     out = {"benchmark": "ep", "n": args.n, "dt_ms": args.dt, "ranks": comm.size,
