@@ -5,7 +5,8 @@ Per EP step Δt (Step 1): the monodomain with TP06 (:class:`mefx.coupling.Simula
 its stimulus on the endocardium's nodes, the tissue's D in physical units along the
 helix fibres), the SAC from the fibre stretch λ of the last mechanics step where it is
 on, then the Land 2017 model at every node with the new Ca_i (TP06's mM × 1000 = µM) and
-λ, dλ/dt of the last mechanics step held.
+λ of the last mechanics step held (and its rate dλ/dt where ``stretch_rate`` is on: off by
+default, see BeatSetup).
 
 Every N EP steps (Δt_mech = N Δt, Steps 2–3): the solid (one mesh with the EP: the P1 EP
 space is the solid's P1 space, so T_a and λ need no transfer) with the new T_a along
