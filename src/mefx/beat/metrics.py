@@ -5,7 +5,8 @@
 - ESV: the smallest volume from then on; EF = (EDV − ESV)/EDV;
 - stroke work: the work the wall does on the blood over the beat from end-diastole,
   W = −∫ p dV (trapezoidal, kPa·mL = mJ), the area of the PV loop when it closes;
-- dP/dt max: the largest pressure rise over one mechanics step (kPa/ms = 1000 kPa/s);
+- dP/dt max: the largest pressure rise over one mechanics step from end-diastole on
+  (kPa/ms = 1000 kPa/s);
 - the time spent in each phase and when each began.
 """
 
@@ -28,7 +29,8 @@ def pv_metrics(record: list[dict]) -> dict:
     esv = float(V[ed:].min())
     work = (float(-np.sum(0.5 * (p[ed + 1:] + p[ed:-1]) * np.diff(V[ed:])))
             if len(V) > ed + 1 else 0.0)
-    dpdt = np.diff(p) / np.diff(t) if len(t) > 1 else np.zeros(1)
+    # from end-diastole on: the filling ramp's own rise is not the contraction's
+    dpdt = np.diff(p[ed:]) / np.diff(t[ed:]) if len(t) > ed + 1 else np.zeros(1)
     starts, durations = {}, {}
     for k in range(1, len(phases)):
         durations[phases[k]] = durations.get(phases[k], 0.0) + (t[k] - t[k - 1])
