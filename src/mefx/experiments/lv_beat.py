@@ -10,6 +10,11 @@ the PV loops on one plot and p, V against time with the phases shaded.
 Sizes (``SIZES``): ``full`` a beat of 800 ms on h = 0.35 cm, the solid every 5 ms;
 ``quick`` 400 ms on h = 0.4 cm, every 10 ms; any other mode (tests) 60 ms on h = 0.4 cm
 (h = 0.5 cm is too coarse: Newton stalls under 3 kPa on its curved cells).
+
+What it costs (measured on 2 shared cores): the ``quick`` beat without feedback took 578 s,
+564 of them in the solid (295 solves, 2 535 Newton iterations over 40 mechanics steps), so
+``--quick`` takes about half an hour for the five, not minutes; its numbers: EDV 3.144 mL,
+ESV 2.208 mL, EF 29.8 %, peak 118 mmHg, dP/dt max 1 618 mmHg/s, ejection 110–230 ms.
 On these meshes (wall 3 mm, cells 4–5 mm) the wave cannot cross the wall at the tissue's
 conductivities, so the wall is excited apex to base at 0.5 m/s (``wall-apex-to-base``):
 the activation is prescribed, and SAD or the pulled-back D can change it only through the
