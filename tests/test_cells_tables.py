@@ -166,3 +166,22 @@ def test_a_scenario_asks_for_the_tables_and_a_preset_cannot():
         assert sim.reaction.table(0.05).shape == (3601, len(sim.setup.ionic.kernel.table_columns))
     with pytest.raises(ValueError, match="v_table needs a model"):
         scenario.from_dict({"ionic": {"v_table": list(TABLE)}})
+
+
+def test_a_model_with_nothing_to_tabulate_compiles_and_its_tables_are_the_exact_step(tmp_path):
+    """Aliev–Panfilov (demo 4) has no voltage-only rate: the generated module, tables
+    variant included, must still compile (an empty branch once broke every such model),
+    and its 'tables' step is the exact one to the bit."""
+    path = tmp_path / "aliev_panfilov.ode"
+    path.write_text('parameters("AP", k=8.0, a=0.15, eps0=0.002, mu1=0.2, mu2=0.3)\n'
+                    'states("AP", v=0.0, r=0.0)\n'
+                    'expressions("AP")\n'
+                    "eps = eps0 + mu1*r/(v + mu2)\n"
+                    "dv_dt = -k*v*(v - a)*(v - 1) - v*r\n"
+                    "dr_dt = eps*(-r - k*v*(v - a - 1))\n")
+    model = OdeModel.load(path, potential="v")
+    kick = lambda t: 0.5 if t < 1.0 else 0.0    # noqa: E731
+    _, exact = integrate(model, 0.05, 40.0, kick)
+    _, tabled = integrate(model.with_tables((-0.5, 1.5, 0.01)), 0.05, 40.0, kick)
+    assert exact["v"].max() > 0.9
+    np.testing.assert_array_equal(tabled["v"], exact["v"])

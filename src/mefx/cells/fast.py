@@ -233,6 +233,7 @@ def generate(ode, potential: str, rush_larsen: tuple[str, ...], printer, arg) ->
             "        else:",
             *[f"            {p(s)} = {p(m.expr[s])}" for s in fallback],
             *exact_lines("            "),
+            "            pass",                 # a model with nothing to tabulate
             *[f"        {p(s)} = {p(rewritten[s])}" for s in body if s not in m.vonly]]
     for y in others:
         d = p(m.derivative[y])

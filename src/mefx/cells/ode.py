@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 MODELS = Path(__file__).parent / "models"
-GENERATOR_VERSION = "4"
+GENERATOR_VERSION = "5"
 
 
 class CellModelError(ValueError):
