@@ -207,8 +207,7 @@ region = "strip"
 def test_what_a_3d_slab_cannot_take_is_refused_naming_the_field(tmp_path):
     assert_scenario_rejected(tmp_path, BOX.format(cell='cell = "hexahedron"',
                                                   extra="[mechanics]\nloading = \"cv-static\""),
-                             "[mechanics] runs on the slab or a box of tetrahedra (so far), not on a "
-                             "box mesh of hexahedron")
+                             "[mechanics] runs on simplices: a box of tetrahedra, not of hexahedron")
     assert_scenario_rejected(tmp_path, BOX.format(cell="", extra="[diffusion]\ntensor = [[1e-3, 0], [0, 1e-3]]"),
                              "diffusion.tensor: a 2×2 tensor on a 3D box mesh; give 3×3")
     assert_scenario_rejected(tmp_path, BOX.format(
