@@ -105,8 +105,10 @@ def test_specific_outputs(reproduced):
 
 def test_stress_scaled_cases_slow_case_a_as_the_stress_falls(tmp_path):
     """Case A has D1 = 0, so d = D0 I + D2 (sσ)²: the less stress, the slower; s = 1, given
-    as an explicit D2, is the default case."""
-    mode = TINY.with_(n=30)
+    as an explicit D2, is the default case. At n = 30 (h 0.21 cm) the stress-free wave sits
+    at the edge of propagation failure: D2 = 0 against 1e-12 decides whether it reaches the
+    fit line; at n = 40 every case propagates."""
+    mode = TINY.with_(n=40)
     ctx = Context(tmp_path, mode, None, progress=False)
     cases = [planar.case(ctx, "cv-static", build.stress_scaled("A", s)) for s in (1.0, 0.5, 0.0)]
     default = planar.case(ctx, "cv-static", "A")
