@@ -10,6 +10,28 @@ from mpi4py import MPI
 from mefx.geometry.domain import Domain
 
 
+def mesh_solid(comm: MPI.Comm, h: float, order: int, name: str) -> Domain:
+    """Mesh the gmsh model rank 0 has built (its physical groups become the regions) with
+    tetrahedra of size h to h/2 and geometry of ``order``, and finalise gmsh."""
+    import gmsh
+    from dolfinx.io.gmsh import model_to_mesh
+
+    if comm.rank == 0:
+        gmsh.option.setNumber("Mesh.MeshSizeMax", h)
+        gmsh.option.setNumber("Mesh.MeshSizeMin", 0.5 * h)
+        gmsh.option.setNumber("Mesh.Optimize", 1)
+        gmsh.model.mesh.generate(3)
+        if order > 1:
+            gmsh.model.mesh.setOrder(order)
+    try:
+        data = model_to_mesh(gmsh.model, comm, 0, gdim=3)
+    finally:
+        if comm.rank == 0:
+            gmsh.finalize()
+    regions = {n: (g.dim, (int(g.tag),)) for n, g in data.physical_groups.items()}
+    return Domain(data.mesh, name, {3: data.cell_tags, 2: data.facet_tags}, regions)
+
+
 @dataclass(frozen=True)
 class TruncatedEllipsoid:
     """The ventricle of Land et al. 2015: the shell between the ellipsoids
@@ -29,7 +51,6 @@ class TruncatedEllipsoid:
 
     def domain(self, comm: MPI.Comm = MPI.COMM_WORLD) -> Domain:
         import gmsh
-        from dolfinx.io.gmsh import model_to_mesh
 
         if comm.rank == 0:
             gmsh.initialize(interruptible=False)
@@ -60,19 +81,7 @@ class TruncatedEllipsoid:
             gmsh.model.addPhysicalGroup(3, [t for _, t in wall], 1, name="wall")
             for k, (name, tags) in enumerate(surfaces.items(), start=1):
                 gmsh.model.addPhysicalGroup(2, tags, k, name=name)
-            gmsh.option.setNumber("Mesh.MeshSizeMax", self.h)
-            gmsh.option.setNumber("Mesh.MeshSizeMin", 0.5 * self.h)
-            gmsh.option.setNumber("Mesh.Optimize", 1)
-            gmsh.model.mesh.generate(3)
-            if self.order > 1:
-                gmsh.model.mesh.setOrder(self.order)
-        try:
-            data = model_to_mesh(gmsh.model, comm, 0, gdim=3)
-        finally:
-            if comm.rank == 0:
-                gmsh.finalize()
-        regions = {name: (g.dim, (int(g.tag),)) for name, g in data.physical_groups.items()}
-        return Domain(data.mesh, self.name, {3: data.cell_tags, 2: data.facet_tags}, regions)
+        return mesh_solid(comm, self.h, self.order, self.name)
 
     @staticmethod
     def cells_spanning_wall(domain: Domain) -> float:

@@ -143,7 +143,8 @@ class LeftVentricle:
         size ``h``, the same order), regions ``endocardium`` and ``base``: a second,
         independent way to the cavity's volume, ∫ J dx over it."""
         import gmsh
-        from dolfinx.io.gmsh import model_to_mesh
+
+        from mefx.geometry.shapes import mesh_solid
 
         if comm.rank == 0:
             gmsh.initialize(interruptible=False)
@@ -164,20 +165,7 @@ class LeftVentricle:
             gmsh.model.addPhysicalGroup(3, [t for _, t in cavity], 1, name="cavity")
             gmsh.model.addPhysicalGroup(2, endo, 1, name="endocardium")
             gmsh.model.addPhysicalGroup(2, base, 2, name="base")
-            gmsh.option.setNumber("Mesh.MeshSizeMax", self.h)
-            gmsh.option.setNumber("Mesh.MeshSizeMin", 0.5 * self.h)
-            gmsh.option.setNumber("Mesh.Optimize", 1)
-            gmsh.model.mesh.generate(3)
-            if self.order > 1:
-                gmsh.model.mesh.setOrder(self.order)
-        try:
-            data = model_to_mesh(gmsh.model, comm, 0, gdim=3)
-        finally:
-            if comm.rank == 0:
-                gmsh.finalize()
-        regions = {name: (g.dim, (int(g.tag),)) for name, g in data.physical_groups.items()}
-        return Domain(data.mesh, f"left-ventricular cavity, h = {self.h:g} cm",
-                      {3: data.cell_tags, 2: data.facet_tags}, regions)
+        return mesh_solid(comm, self.h, self.order, f"left-ventricular cavity, h = {self.h:g} cm")
 
     def cavity_volume(self) -> float:
         """The closed-form volume (mL = cm³) of the smooth cavity: the endocardial
