@@ -182,7 +182,7 @@ def test_the_pv_loop_matches_the_circuits_odes_to_first_order(beats):
         assert e < 1e-4, (key, e, ref)
     for key in ("V_es", "p_max"):
         ratio = errors[0.1][key] / errors[0.05][key]
-        assert 1.7 < ratio < 2.3, (key, errors)
+        assert ratio == pytest.approx(2.0, rel=0.15), (key, errors)     # first order in Δt
     # a sensible loop: ejection fraction and pressures of a human left ventricle
     ef = 1 - ref["V_es"] / ref["V_ed"]
     assert 0.5 < ef < 0.75

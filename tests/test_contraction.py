@@ -114,7 +114,7 @@ def test_a_twitch_matches_lsoda_on_an_independent_rhs(land, stretch):
         got = kernel_run(land, dt, 600.0, lam, dlam, 120)
         errors[dt] = np.abs(got - ref).max() / ref.max()
     assert errors[0.05] < 2e-3, errors
-    assert 1.7 < errors[0.1] / errors[0.05] < 2.3, errors
+    assert errors[0.1] / errors[0.05] == pytest.approx(2.0, rel=0.15), errors   # first order
     assert ref.max() > 20.0 and ref[-1] < 0.2 * ref.max()      # kPa: a twitch that relaxes
 
 
