@@ -26,10 +26,11 @@ OUTPUT_NAMES = ("lambda", "J", "sigma_xx", "sigma_xy", "sigma_yy", "d_min_eigenv
 
 def cell_geometry(mesh: dolfinx.mesh.Mesh) -> tuple[np.ndarray, np.ndarray, int]:
     """Midpoints (local cells incl. ghosts, gdim) and areas (triangles) or volumes
-    (tetrahedra) of a simplex mesh, and the number of owned cells."""
+    (tetrahedra) of a simplex mesh, and the number of owned cells; of a curved cell, those
+    of the straight simplex through its vertices (its first d + 1 nodes)."""
     g = mesh.geometry
     d = mesh.topology.dim
-    nodes = g.x[g.dofmaps[0]][:, :, :d]
+    nodes = g.x[g.dofmaps[0][:, : d + 1]][:, :, :d]
     edges = nodes[:, 1:] - nodes[:, :1]
     sizes = np.abs(np.linalg.det(edges)) / (2.0 if d == 2 else 6.0)
     return nodes.mean(axis=1), sizes, mesh.topology.index_map(d).size_local

@@ -49,6 +49,7 @@ from mefx.circulation import MMHG, Circulation, CirculationError, Windkessel
 from mefx.contraction import Land2017
 from mefx.diffusion import IndefiniteDiffusion, StressAssistedDiffusion, check_positive_definite
 from mefx.geometry.ventricle import CavityVolume, LeftVentricle, check_regions
+from mefx.kinematics import cell_geometry
 from mefx.mef import ActiveTension, FeedbackStep, StretchActivatedCurrent
 from mefx.projection import CellAverage, LumpedProjection
 from mefx.solid import (ActiveStress, CardiacModel, Fixed, HolzapfelOgden, Pressure, Solid,
@@ -227,16 +228,6 @@ def stimuli(setup: BeatSetup) -> tuple[Stimulus, ...]:
                  for lo, hi in zip(edges[:-1], edges[1:]))
 
 
-def _cell_geometry(mesh) -> tuple[np.ndarray, np.ndarray, int]:
-    """Midpoints and volumes of the cells' straight tetrahedra (their four vertices, the
-    first nodes of a curved cell too), and the number of owned cells."""
-    g = mesh.geometry
-    nodes = g.x[g.dofmaps[0][:, :4]]
-    edges = nodes[:, 1:] - nodes[:, :1]
-    return nodes.mean(axis=1), np.abs(np.linalg.det(edges)) / 6.0, \
-        mesh.topology.index_map(3).size_local
-
-
 class Beat:
     """The coupled ventricle of ``setup`` (see the module). :meth:`run` returns the record
     (per mechanics step: time, phase, p, V, ...) and the run's numbers."""
@@ -293,7 +284,7 @@ class Beat:
         self.ca = self.sim.states["Ca_i"].x.array
         self.maps = RepolarisationMaps(-40.0, -40.0, ionic.initial_values[ionic.potential])
         self._average = CellAverage(mesh)
-        self._cells = _cell_geometry(mesh)
+        self._cells = cell_geometry(mesh)
         self.record: list[dict] = []
         self.newton_iterations = 0
         self.solves = 0
