@@ -9,7 +9,7 @@
   pressure, stroke work, dP/dt max).
 """
 
-from mefx.beat.loop import FEEDBACKS, Beat, BeatSetup, BeatStopped
+from mefx.beat.loop import FEEDBACKS, Beat, BeatObserver, BeatSetup, BeatStopped
 from mefx.beat.metrics import pv_metrics
 
-__all__ = ["Beat", "BeatSetup", "BeatStopped", "FEEDBACKS", "pv_metrics"]
+__all__ = ["Beat", "BeatObserver", "BeatSetup", "BeatStopped", "FEEDBACKS", "pv_metrics"]

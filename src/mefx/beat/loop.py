@@ -37,7 +37,7 @@ import logging
 import math
 import time
 from dataclasses import asdict, dataclass, field, replace
-from typing import Callable
+from typing import Callable, Protocol, Sequence
 
 import numpy as np
 import ufl
@@ -228,18 +228,35 @@ def stimuli(setup: BeatSetup) -> tuple[Stimulus, ...]:
                  for lo, hi in zip(edges[:-1], edges[1:]))
 
 
+class BeatObserver(Protocol):
+    """What reads a beat as it runs (outputs, maps, checks), without being wired into the
+    loop: ``start`` before the first step, ``after_mechanics`` after each accepted
+    mechanics step (Steps 2–3 done, the solid at the step's pressure), ``finish`` once at
+    the end, returning what goes into the run's result under the observer's ``name``."""
+
+    name: str
+
+    def start(self, beat: "Beat") -> None: ...
+
+    def after_mechanics(self, beat: "Beat", state) -> None: ...
+
+    def finish(self, beat: "Beat") -> dict | None: ...
+
+
 class Beat:
     """The coupled ventricle of ``setup`` (see the module). :meth:`run` returns the record
     (per mechanics step: time, phase, p, V, ...) and the run's numbers."""
 
     def __init__(self, setup: BeatSetup, comm: MPI.Comm = MPI.COMM_WORLD,
-                 progress: Callable[[str], None] | None = None):
+                 progress: Callable[[str], None] | None = None,
+                 observers: Sequence[BeatObserver] = ()):
         from mefx.analysis.maps import RepolarisationMaps
         from mefx.cells import OdeModel
         from mefx.coupling import ElectroSetup, Simulation
         from mefx.feedback import solid_fibres
 
         self.setup, self.comm, self.progress = setup, comm, progress
+        self.observers = tuple(observers)
         t0 = time.perf_counter()
         self.circulation = setup.circ()
         domain = setup.ventricle.domain(comm)
@@ -379,6 +396,8 @@ class Beat:
         state = self.circulation.initial_state(lambda p: self._volume(p, 0.0, "filling"),
                                                s.p_arterial)
         self.record.append(self._row(state))
+        for o in self.observers:
+            o.start(self)
         n_mech = int(round(s.duration / s.dt_mech))
         next_say = 0.0
         stopped = None
@@ -396,6 +415,8 @@ class Beat:
                 self.timings["ep"] += time.perf_counter() - t0
                 state = self._mechanics(state)                      # Steps 2-3
                 self.record.append(self._row(state))
+                for o in self.observers:
+                    o.after_mechanics(self, state)
                 changed = state.phase != self.record[-2]["phase"]
                 if changed or state.t >= next_say - 1e-9 or k == n_mech - 1:
                     r = self.record[-1]
@@ -410,6 +431,7 @@ class Beat:
             stopped = {"t_ms": sim.t, "phase": state.phase, "message": f"{type(e).__name__}: {e}"}
             self._say(f"lv-beat {s.feedback}: stopped: {stopped['message']}")
         summary = self.maps.finish(sim)
+        outputs = {o.name: o.finish(self) for o in self.observers}
         wall = time.perf_counter() - wall0
         steps = max(sim.n, 1)
         return {"setup": s.describe(), "record": self.record, "stopped": stopped,
@@ -418,7 +440,8 @@ class Beat:
                 "newton_iterations": self.newton_iterations,
                 "split_s": dict(self.timings),
                 "ms_per_ep_step": 1e3 * wall / steps, "maps": summary.get("maps"),
-                "dofs": {"ep": sim.V.dofmap.index_map.size_global, "solid": self.solid.dofs}}
+                "dofs": {"ep": sim.V.dofmap.index_map.size_global, "solid": self.solid.dofs},
+                "outputs": outputs}
 
     def close(self) -> None:
         self.sim.close()
