@@ -2,14 +2,16 @@
 ``DIR/NAME/results.json``), rewritten after each experiment: a table of ours against the
 paper's numbers with match / mismatch, the claims tested, the readings of the paper's
 ambiguities ([choice]s, docs: reproduction, §The ambiguities), the figures, the
-ambiguities study and the community benchmarks. Its title says which of these it holds."""
+ambiguities study, then each group of experiments beside the paper (the community
+benchmarks, the beating ventricle: :data:`mefx.registry.GROUPS`) under its own
+heading. Its title says which of these it holds."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
-from mefx.experiments import BENCHMARKS, ORDER
+from mefx.registry import GROUPS, ORDER, PAPER_TITLE
 
 
 def _load(out: Path, names=ORDER) -> dict[str, dict]:
@@ -69,15 +71,12 @@ def _mode_line(res: dict) -> str:
             f"cases when they ran; finished {res.get('finished', '?')}")
 
 
-PAPER_TITLE = "reproduction of Loppini et al. (2018)"
-BENCHMARKS_TITLE = "community benchmarks"
-
-
-def title(found: dict, benchmarks: dict) -> str:
-    """The report's title, for what it holds: the paper's reproduction, the community
-    benchmarks, or both."""
-    held = [PAPER_TITLE] * bool(found) + [BENCHMARKS_TITLE] * bool(benchmarks)
-    return "mefx: " + (" and ".join(held) if held else "nothing run yet")
+def title(found: dict, groups: dict[str, dict]) -> str:
+    """The report's title, for what it holds: the paper's reproduction and each group
+    (name → its results) that has any."""
+    held = [PAPER_TITLE] * bool(found) + [name for name, res in groups.items() if res]
+    return "mefx: " + (", ".join(held[:-1]) + " and " + held[-1] if len(held) > 1
+                       else held[0] if held else "nothing run yet")
 
 
 _EXECUTOR_WORDS = {"RenewingPool": "worker processes", "ProcessPoolExecutor": "worker processes",
@@ -92,12 +91,12 @@ def _executor(res: dict) -> str:
 
 def render(out: Path) -> str:
     found = _load(Path(out))
-    benchmarks = _load(Path(out), BENCHMARKS)
-    lines = [f"# {title(found, benchmarks)}", ""]
+    groups = {name: _load(Path(out), names) for name, names, _ in GROUPS}
+    lines = [f"# {title(found, groups)}", ""]
     if not found:
-        if benchmarks:
+        if any(groups.values()):
             return "\n".join(lines + ["No experiment of the paper has been run here.", "",
-                                       *_benchmark_sections(benchmarks)])
+                                       *_group_sections(groups)])
         return "\n".join(lines + ["Nothing has been run yet.", ""])
     quick = [n for n, r in found.items() if r["quick"]]
     if quick:
@@ -157,7 +156,7 @@ def render(out: Path) -> str:
             lines += [extra["title"], ""] + _table(extra["header"], extra["rows"])
         for f in r.get("figures", []):
             lines += [f"![{f['caption']}]({n}/{f['file']})", "", f"*{f['caption']}*", ""]
-    return "\n".join(lines + _benchmark_sections(benchmarks))
+    return "\n".join(lines + _group_sections(groups))
 
 
 def _variant(r: dict) -> str:
@@ -193,14 +192,22 @@ def _spiral_claims(found: dict[str, dict]) -> list[str]:
     return lines
 
 
-def _benchmark_sections(found: dict[str, dict]) -> list[str]:
-    """Community benchmarks: mefx's numbers beside the published range (never tuned to it)."""
+def _group_sections(groups: dict[str, dict]) -> list[str]:
+    """Each group that has results under its own heading, then its experiments: mefx's
+    numbers beside the published range (never tuned to it)."""
+    lines = []
+    for name, _, about in GROUPS:
+        if groups.get(name):
+            lines += [f"## {name[0].upper()}{name[1:]}", ""]
+            lines += _experiment_sections(groups[name], about)
+    return lines
+
+
+def _experiment_sections(found: dict[str, dict], about: str) -> list[str]:
     lines = []
     for n, r in found.items():
         mode = "QUICK" if r.get("quick") else "full"
-        lines += [f"## {r['title']} (`{n}`)", "",
-                  "The benchmark's definition and the published results: the documentation, "
-                  "benchmarks page.", "",
+        lines += [f"### {r['title']} (`{n}`)", "", about, "",
                   f"{mode} mode; {_wall(r)}, {r.get('case_wall_s', 0):.0f} s summed "
                   f"over its runs; finished {r.get('finished', '?')}", ""]
         lines += [f"- {note}" for note in r.get("notes", [])] + [""]

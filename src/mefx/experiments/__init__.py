@@ -24,13 +24,8 @@ from pathlib import Path
 from mpi4py import MPI
 
 from mefx import __version__
+from mefx.registry import BENCHMARKS, MODULES, NAMES, ORDER  # noqa: F401 (the package's names)
 
-ORDER = ("baseline-cv", "cv-sweep", "s1s2", "point", "corners", "spiral-drift", "chirality",
-         "ambiguities", "calibration")
-BENCHMARKS = ("niederer", "land", "lv-beat")
-"""Community benchmarks and the beating ventricle (issue 23): reproduced by name only (not
-part of ``all``, which is the paper)."""
-NAMES = (*ORDER, *BENCHMARKS, "all")
 SIZED = ("spiral-drift", "chirality")
 """The experiments that run on a slab of another side (``length``)."""
 SCALED = ("baseline-cv", "s1s2", "spiral-drift", "chirality")
@@ -40,11 +35,7 @@ SCALED = ("baseline-cv", "s1s2", "spiral-drift", "chirality")
 def module(name: str):
     from importlib import import_module
 
-    mod = {"baseline-cv": "baseline_cv", "cv-sweep": "cv_sweep", "s1s2": "s1s2",
-           "point": "point", "corners": "corners", "spiral-drift": "spiral_drift",
-           "chirality": "chirality", "ambiguities": "ambiguities", "calibration": "calibration", "niederer": "niederer", "land": "land",
-           "lv-beat": "lv_beat"}[name]
-    return import_module(f"mefx.experiments.{mod}")
+    return import_module(f"mefx.experiments.{MODULES[name]}")
 
 
 ATTEMPTS_FILE = "attempts.json"
