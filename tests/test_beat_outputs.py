@@ -1,0 +1,172 @@
+"""What a beat leaves to look at (mefx.beat.outputs), read back and checked against the beat
+itself and against quantities computed without the observers: the VTX file's fields at the
+last step equal what the beat held, its displacement equals the solid's own point
+evaluation, and its σ_ff integrates (through the lumped projection) to ∫ f0·CSC f0/(J λ²)
+assembled from S; the epicardium's triangles lie on the epicardial ellipsoid; the
+activation difference against a reference run shifted by a known field.
+
+One short beat (2 ms, the solid every 0.5 ms: 4 mechanics steps while the cavity fills, the
+whole wall excited within 0.5 ms) on h = 0.4 cm."""
+
+import shutil
+
+import numpy as np
+import pytest
+import ufl
+
+import dolfinx
+
+from mefx.beat import Beat, BeatSetup
+from mefx.beat.outputs import (ACTIVATION_FIGURE, FIELDS, SURFACE_FILE, EpicardialActivation,
+                               VTXOutput, activation_difference)
+from mefx.circulation import Circulation, Windkessel
+from mefx.geometry.ventricle import LeftVentricle
+
+LV = LeftVentricle(h=0.4)
+STEPS = 4
+
+
+def on_epicardium(x, tol=1e-6):
+    (rs, rl) = LV.epi
+    return np.abs((x[:, 0] ** 2 + x[:, 1] ** 2) / rs ** 2 + x[:, 2] ** 2 / rl ** 2 - 1) < tol
+
+
+class _State:
+    def __init__(self, t, phase, volume):
+        self.t, self.phase, self.volume = t, phase, volume
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("beat_outputs")
+    circ = Circulation(Windkessel().scaled(LV.cavity_volume() / 120), filling_ms=2.0,
+                       volume_rtol=5e-7)
+    setup = BeatSetup(LV, circulation=circ, duration=2.0, stimulus_ms=0.0, mech_every=10,
+                      excite="wall-apex-to-base", excite_speed=5.0)
+    observers = [VTXOutput(folder / "fields.bp"),
+                 VTXOutput(folder / "every2.bp", every=2, name="every2"),
+                 EpicardialActivation(folder / "case")]
+    got = {"folder": folder}
+    with Beat(setup, observers=observers) as beat:
+        got["out"] = out = beat.run()
+        assert out["stopped"] is None, out["stopped"]
+        assert out["mechanics_steps"] == STEPS
+        V = beat.sim.V
+        got["coords"] = V.tabulate_dof_coordinates()
+        got["lam"] = beat.lam.x.array.copy()
+        got["Ta"] = beat.Ta.copy()
+        got["V"] = beat.sim.u.x.array.copy()
+        got["deformed"] = beat.solid.deformed(got["coords"])
+        got["maps"] = {k: v.copy() for k, v in beat.maps.maps.items()}
+        solid = beat.solid
+        # σ_ff written anew from S: f0·(C S C) f0 / (J λ²), and ∫ φ_i of the P1 space
+        C = solid.F.T * solid.F
+        f0 = solid.f0
+        s_ff = ufl.inner(f0, C * solid.S * C * f0) / (solid.J * ufl.inner(f0, C * f0))
+        dx2 = ufl.dx(domain=V.mesh, metadata={"quadrature_degree": 2})
+        got["int_sigma_ff"] = dolfinx.fem.assemble_scalar(dolfinx.fem.form(s_ff * dx2))
+        got["mass"] = dolfinx.fem.assemble_vector(
+            dolfinx.fem.form(ufl.TestFunction(V) * ufl.dx)).array.copy()
+        _, facets = beat.domain.region("epicardium")
+        got["epi_facets"] = len(facets)
+        # end-systole read from a sequence of phases (the real beat is too short to eject)
+        es = EpicardialActivation(folder / "es")
+        es.start(beat)
+        for t, phase, vol in ((10, "filling", 3.0), (20, "isovolumic contraction", 3.0),
+                              (30, "ejection", 2.6), (40, "ejection", 2.2),
+                              (50, "isovolumic relaxation", 2.2000001),
+                              (60, "filling", 2.5)):
+            es.after_mechanics(beat, _State(float(t), phase, vol))
+        got["es"] = es.finish(beat)
+    return got
+
+
+def frames(path):
+    import adios2
+
+    with adios2.FileReader(str(path)) as f:
+        names = set(f.available_variables())
+        n = f.num_steps()
+        t = [float(np.atleast_1d(f.read("step", step_selection=[k, 1]))[0]) for k in range(n)]
+        last = {name: f.read(name, step_selection=[n - 1, 1]) for name in FIELDS}
+        geometry = f.read("geometry", step_selection=[0, 1])
+    return names, t, last, geometry
+
+
+def test_vtx_holds_every_step_and_the_beats_last_state(run):
+    names, t, last, geometry = frames(run["folder"] / "fields.bp")
+    assert set(FIELDS) <= names
+    assert t == pytest.approx([0.5 * k for k in range(STEPS + 1)], abs=1e-12)
+    assert np.array_equal(geometry, run["coords"])        # serial: the P1 dofs in order
+    np.testing.assert_array_equal(last["lambda"].reshape(-1), run["lam"])
+    np.testing.assert_array_equal(last["T_a"].reshape(-1), run["Ta"])
+    np.testing.assert_array_equal(last["V"].reshape(-1), run["V"])
+    assert run["lam"].max() > 1.005                       # the cavity filled: it stretched
+    u = last["u"].reshape(len(geometry), -1)[:, :3]
+    np.testing.assert_allclose(geometry + u, run["deformed"], rtol=0, atol=1e-10)
+    assert np.abs(u).max() > 1e-3                         # cm: it moved
+    out = run["out"]["outputs"]["fields"]
+    assert out["frames"] == STEPS + 1 and out["names"] == list(FIELDS)
+
+
+def test_vtx_sigma_ff_integrates_to_the_fibre_stress_written_from_S(run):
+    *_, last, _ = frames(run["folder"] / "fields.bp")
+    sigma = last["sigma_ff"].reshape(-1)
+    lumped = float(np.dot(run["mass"], sigma))
+    assert abs(run["int_sigma_ff"]) > 1e-3                 # kPa·cm³: the wall is loaded
+    assert lumped == pytest.approx(run["int_sigma_ff"], rel=1e-10)
+
+
+def test_vtx_every_second_step(run):
+    _, t, last, _ = frames(run["folder"] / "every2.bp")
+    assert t == pytest.approx([0.0, 1.0, 2.0], abs=1e-12)
+    np.testing.assert_array_equal(last["lambda"].reshape(-1), run["lam"])
+    assert run["out"]["outputs"]["every2"]["frames"] == 3
+
+
+def test_epicardium_saved_and_drawn_at_the_end_when_the_beat_did_not_eject(run):
+    case = run["folder"] / "case"
+    s = np.load(case / SURFACE_FILE)
+    tri, X = s["triangles"], s["coords"]
+    assert len(tri) == run["epi_facets"]
+    assert on_epicardium(X[np.unique(tri)]).all()
+    assert not on_epicardium(X).all()                     # the other nodes are not picked
+    np.testing.assert_allclose(s["end"], run["deformed"], atol=1e-10)
+    assert np.isnan(s["t_end_systole_ms"])
+    np.testing.assert_array_equal(s["activation_ms"], run["maps"]["activation_ms"])
+    assert np.isfinite(s["activation_ms"]).all()          # the whole wall was excited
+    out = run["out"]["outputs"]["activation_figure"]
+    assert "did not eject" in out["drawn"] and out["t_end_systole_ms"] is None
+    assert (case / ACTIVATION_FIGURE).stat().st_size > 20_000
+
+
+def test_end_systole_is_the_smallest_volume_after_end_diastole(run):
+    es = run["es"]
+    assert es["t_end_systole_ms"] == 40.0
+    assert "end-systole (t = 40 ms)" in es["drawn"]
+    assert (run["folder"] / "es" / ACTIVATION_FIGURE).exists()
+
+
+def test_activation_difference_against_a_reference_shifted_by_a_known_field(run, tmp_path):
+    case = run["folder"] / "case"
+    a = run["maps"]["activation_ms"]
+    X = np.load(case / SURFACE_FILE)["coords"]
+    sad, none = tmp_path / "sad", tmp_path / "none"
+    shutil.copytree(case, sad)
+    none.mkdir()
+    np.savez_compressed(sad / "maps.npz", activation_ms=a)
+    b = a - 0.1 * X[:, 2]                                  # so sad − none = 0.1 z
+    b[0] = np.nan
+    np.savez_compressed(none / "maps.npz", activation_ms=b)
+    out = activation_difference(tmp_path / "diff.png", sad, none)
+    epi = on_epicardium(X)
+    epi[0] = False
+    assert out["epicardium"]["max_abs_ms"] == pytest.approx(0.1 * np.abs(X[epi, 2]).max(),
+                                                            rel=1e-12)
+    assert out["epicardium"]["nodes"] == epi.sum()
+    assert out["all_nodes"]["nodes"] == len(a) - 1
+    assert out["all_nodes"]["mean_ms"] == pytest.approx(0.1 * X[1:, 2].mean(), rel=1e-12)
+    assert (tmp_path / "diff.png").stat().st_size > 20_000
+    np.savez_compressed(none / "maps.npz", activation_ms=b[:-1])
+    with pytest.raises(ValueError, match="not on one mesh"):
+        activation_difference(tmp_path / "x.png", sad, none)
