@@ -175,26 +175,62 @@ def test_helix_fibres_as_functions(domain):
     assert np.allclose(np.linalg.norm(a, axis=1), 1.0)
 
 
+def one_line_error(call, field: str) -> str:
+    """``call()`` raises a GeometryError of one line that names ``field``; returns it."""
+    with pytest.raises(GeometryError) as e:
+        call()
+    text = str(e.value)
+    assert "\n" not in text, text
+    assert field in text, text
+    return text
+
+
 @pytest.mark.parametrize("kwargs, field", [
-    (dict(helix_deg=(200.0, -60.0)), r"ventricle\.helix_deg\[0\]"),
-    (dict(helix_deg=(60.0, math.nan)), r"ventricle\.helix_deg\[1\]"),
-    (dict(epi=(0.6, 2.0)), r"ventricle\.epi"),
-    (dict(base_z=1.8), r"ventricle\.base_z"),
-    (dict(h=0.0), r"ventricle\.h"),
-    (dict(order=3), r"ventricle\.order")])
+    (dict(helix_deg=(200.0, -60.0)), "ventricle.helix_deg[0]"),
+    (dict(helix_deg=(60.0, math.nan)), "ventricle.helix_deg[1]"),
+    (dict(helix_deg=(60.0, -180.5)), "ventricle.helix_deg[1]"),
+    (dict(helix_deg=(60.0,)), "ventricle.helix_deg"),
+    (dict(epi=(0.6, 2.0)), "ventricle.epi"),                 # no wall at the equator
+    (dict(epi=(1.0, 1.7)), "ventricle.epi"),                 # none at the apex
+    (dict(endo=(0.7, -1.7)), "ventricle.endo"),
+    (dict(epi=(1.0, math.inf)), "ventricle.epi"),
+    (dict(base_z=1.8), "ventricle.base_z"),                  # above the cavity
+    (dict(base_z=1.7), "ventricle.base_z"),
+    (dict(base_z=-1.7), "ventricle.base_z"),                 # at the apex
+    (dict(base_z=math.nan), "ventricle.base_z"),
+    (dict(h=0.0), "ventricle.h"),
+    (dict(h=-0.1), "ventricle.h"),
+    (dict(h=math.nan), "ventricle.h"),
+    (dict(h=1.0), "ventricle.h"),                            # the size of the ventricle
+    (dict(order=3), "ventricle.order"),
+    (dict(order=True), "ventricle.order")])
 def test_impossible_ventricles_are_refused_naming_the_field(kwargs, field):
-    with pytest.raises(GeometryError, match=field):
-        LeftVentricle(**kwargs)
+    one_line_error(lambda: LeftVentricle(**kwargs), field)
+
+
+def test_sizes_at_the_edge_of_sense_are_accepted():
+    LeftVentricle(base_z=-1.69, h=0.99, helix_deg=(180.0, -180.0), order=1)
+    LeftVentricle(epi=(np.float64(0.71), 1.71), h=np.float64(0.3))
+
+
+def test_wall_thickness_is_stated_in_the_refusal():
+    text = one_line_error(lambda: LeftVentricle(epi=(0.6, 2.0)), "ventricle.epi")
+    assert "-0.1 cm thick at the equator" in text and "0.3 cm at the apex" in text
 
 
 def test_fibre_angles_outside_180_are_refused():
-    with pytest.raises(GeometryError, match=r"fibres\.helix_deg\[1\]"):
-        HelixFibres(helix_deg=(60.0, -190.0))
+    one_line_error(lambda: HelixFibres(helix_deg=(60.0, -190.0)), "fibres.helix_deg[1]")
+    one_line_error(lambda: HelixFibres(helix_deg=(math.inf, 0.0)), "fibres.helix_deg[0]")
+    one_line_error(lambda: HelixFibres(epi=(0.5, 2.0)), "fibres.epi")
 
 
 def test_a_mesh_without_the_regions_is_refused_naming_them(domain):
-    bare = Domain(domain.mesh, "some mesh", domain.tags, {"wall": domain.regions["wall"]})
-    with pytest.raises(GeometryError, match="missing endocardium, epicardium, base"):
-        check_regions(bare)
-    with pytest.raises(GeometryError, match="missing endocardium"):
-        cavity_volume(bare)
+    bare = Domain(domain.mesh, "some\nmesh", domain.tags, {"wall": domain.regions["wall"]})
+    text = one_line_error(lambda: check_regions(bare), "missing endocardium, epicardium, base")
+    assert "some mesh" in text and "(it has wall)" in text
+    one_line_error(lambda: cavity_volume(bare), "missing endocardium")
+    # named but empty: a tag no facet carries
+    empty = Domain(domain.mesh, "m", domain.tags, {**domain.regions, "base": (2, (999,))})
+    text = one_line_error(lambda: check_regions(empty), "missing base (named, but no entity")
+    assert "endocardium (" not in text
+    check_regions(domain)                                    # the real one has all three

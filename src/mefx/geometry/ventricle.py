@@ -18,6 +18,7 @@ breaks (a mesh written cannot be read back). mefx avoids h5py.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,9 +33,37 @@ REGIONS = ("endocardium", "epicardium", "base")
 ALIASES = {"endo": "endocardium", "epi": "epicardium"}
 
 
+def _real(value) -> bool:
+    return (isinstance(value, numbers.Real) and not isinstance(value, bool)
+            and math.isfinite(value))
+
+
 def _check_angle(name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and -180 <= value <= 180):
+    if not (_real(value) and -180 <= value <= 180):
         raise GeometryError(f"{name} must be an angle within ±180°, got {value!r}")
+
+
+def _check_angles(prefix: str, helix_deg) -> None:
+    if not (isinstance(helix_deg, (tuple, list)) and len(helix_deg) == 2):
+        raise GeometryError(f"{prefix}.helix_deg must be two angles (endocardium, "
+                            f"epicardium) in degrees, got {helix_deg!r}")
+    for k, a in enumerate(helix_deg):
+        _check_angle(f"{prefix}.helix_deg[{k}]", a)
+
+
+def _check_shell(prefix: str, endo, epi) -> None:
+    """Two positive semi-axes (short, long; cm) each, the epicardium enclosing the
+    endocardium: a wall thicker than nothing at the equator and at the apex."""
+    for name, v in (("endo", endo), ("epi", epi)):
+        if not (isinstance(v, (tuple, list)) and len(v) == 2 and all(_real(a) and a > 0
+                                                                      for a in v)):
+            raise GeometryError(f"{prefix}.{name} must be two positive semi-axes (short, "
+                                f"long; cm), got {v!r}")
+    side, apex = epi[0] - endo[0], epi[1] - endo[1]
+    if not (side > 0 and apex > 0):
+        raise GeometryError(f"{prefix}.epi {tuple(epi)} must enclose {prefix}.endo "
+                            f"{tuple(endo)}: the wall is {side:g} cm thick at the equator and "
+                            f"{apex:g} cm at the apex, both must be > 0")
 
 
 @dataclass(frozen=True)
@@ -56,8 +85,8 @@ class HelixFibres(_FibreField):
     helix_deg: tuple[float, float] = (60.0, -60.0)
 
     def __post_init__(self):
-        for k, a in enumerate(self.helix_deg):
-            _check_angle(f"fibres.helix_deg[{k}]", a)
+        _check_shell("fibres", self.endo, self.epi)
+        _check_angles("fibres", self.helix_deg)
 
     def wall_coordinate(self, x: np.ndarray) -> np.ndarray:
         rho2, z2 = x[:, 0] ** 2 + x[:, 1] ** 2, x[:, 2] ** 2
@@ -94,7 +123,13 @@ class LeftVentricle:
     fibres' helix angles ``helix_deg`` (endocardium, epicardium).
 
     Defaults: the ventricle of Land et al. 2015 (the mechanics benchmark; 7/17 mm and
-    10/20 mm, base 5 mm above the equator) in cm, with the ±60° rule."""
+    10/20 mm, base 5 mm above the equator) in cm, with the ±60° rule.
+
+    Refused, naming the field (GeometryError, one line): semi-axes that are not two
+    positive numbers, a wall of thickness ≤ 0 (``epi`` not enclosing ``endo``), a base plane
+    at or above the cavity's top or at or below its apex, h ≤ 0 or not smaller than the
+    ventricle (``epi``'s short semi-axis), an order other than 1 or 2, helix angles that
+    are not two numbers within ±180°."""
 
     endo: tuple[float, float] = (0.7, 1.7)
     epi: tuple[float, float] = (1.0, 2.0)
@@ -104,23 +139,24 @@ class LeftVentricle:
     helix_deg: tuple[float, float] = (60.0, -60.0)
 
     def __post_init__(self):
-        for name in ("endo", "epi"):
-            v = getattr(self, name)
-            if len(v) != 2 or not all(isinstance(a, (int, float)) and a > 0 for a in v):
-                raise GeometryError(f"ventricle.{name} must be two positive semi-axes (cm), "
-                                    f"got {v!r}")
-        if not (self.epi[0] > self.endo[0] and self.epi[1] > self.endo[1]):
-            raise GeometryError(f"ventricle.epi {self.epi} must enclose ventricle.endo "
-                                f"{self.endo} (both semi-axes larger)")
-        if not (-self.endo[1] < self.base_z < self.endo[1]):
+        _check_shell("ventricle", self.endo, self.epi)
+        rl = self.endo[1]
+        if not _real(self.base_z):
+            raise GeometryError(f"ventricle.base_z must be a height (cm), got {self.base_z!r}")
+        if self.base_z >= rl:
             raise GeometryError(f"ventricle.base_z ({self.base_z:g} cm) must cut the cavity: "
-                                f"within ±{self.endo[1]:g} cm")
-        if not (isinstance(self.h, (int, float)) and math.isfinite(self.h) and self.h > 0):
+                                f"it is at or above the cavity's top, z = {rl:g} cm")
+        if self.base_z <= -rl:
+            raise GeometryError(f"ventricle.base_z ({self.base_z:g} cm) must cut the cavity: "
+                                f"it is at or below the cavity's apex, z = {-rl:g} cm")
+        if not (_real(self.h) and self.h > 0):
             raise GeometryError(f"ventricle.h must be a positive cell size (cm), got {self.h!r}")
-        if self.order not in (1, 2):
+        if self.h >= self.epi[0]:
+            raise GeometryError(f"ventricle.h ({self.h:g} cm) must be smaller than the "
+                                f"ventricle: its short epicardial semi-axis is {self.epi[0]:g} cm")
+        if isinstance(self.order, bool) or self.order not in (1, 2):
             raise GeometryError(f"ventricle.order must be 1 or 2, got {self.order!r}")
-        for k, a in enumerate(self.helix_deg):
-            _check_angle(f"ventricle.helix_deg[{k}]", a)
+        _check_angles("ventricle", self.helix_deg)
 
     @property
     def name(self) -> str:
@@ -176,12 +212,23 @@ class LeftVentricle:
 
 
 def check_regions(domain: Domain, names=REGIONS) -> None:
-    """GeometryError naming the regions a ventricle needs that ``domain`` lacks."""
+    """GeometryError, one line, naming the regions a ventricle needs that ``domain`` lacks:
+    absent, or named but holding no entity on any rank (collective)."""
     missing = [n for n in names if n not in domain.regions]
+    for n in names:
+        if n not in missing:
+            dim, values = domain.regions[n]
+            tags = domain.tags.get(dim)
+            local = 0 if tags is None else int(np.isin(tags.values, values).sum())
+            count = domain.mesh.comm.allreduce(local, op=MPI.SUM)
+            if count == 0:
+                missing.append(f"{n} (named, but no entity carries its tags "
+                               f"{list(domain.regions[n][1])})")
     if missing:
         have = ", ".join(sorted(domain.regions)) or "none"
-        raise GeometryError(f"{domain.source}: a ventricle needs the regions "
-                            f"{', '.join(names)}; missing {', '.join(missing)} (it has {have})")
+        source = " ".join(str(domain.source).split())
+        raise GeometryError(f"{source}: a ventricle needs the regions {', '.join(names)}; "
+                            f"missing {', '.join(missing)} (it has {have})")
 
 
 class CavityVolume:
