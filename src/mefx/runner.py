@@ -40,7 +40,7 @@ def mechanics_setup(sc: Scenario) -> MechanicsSetup | None:
                           sc.mef.sac(), sc.mef.active_tension(), sc.mef.on_indefinite, m.scheme,
                           LoadPathSettings(**m.load_path.model_dump()), m.solid_coarsening,
                           m.z_faces, m.fibre, sc.potential_range(), bcs=m.build_bcs(),
-                          fibres=m.fibre_field())
+                          fibres=m.fibre_field(sc.mesh))
 
 
 def electro_setup(sc: Scenario) -> ElectroSetup:

@@ -157,7 +157,43 @@ class EllipsoidMesh(_Section):
         return TruncatedEllipsoid(tuple(self.endo), tuple(self.epi), self.base_z, self.h)
 
 
-ELLIPSOID_REGIONS = ("base", "endo", "epi", "wall")
+class LvEllipsoidMesh(_Section):
+    """The left ventricle (:class:`mefx.geometry.ventricle.LeftVentricle`), in cm: the wall
+    between the ellipsoids of semi-axes ``endo`` and ``epi`` (r_s, r_l), cut by the base plane
+    z = ``base_z``, tetrahedra of size ``h`` (gmsh), straight (``order`` 1) or curved (2)
+    cells. Regions: endocardium, epicardium, base (facets; also endo, epi), wall (cells).
+    Its fibres: ``[mechanics.fibres]`` or ``[tissue.fibres]`` with ``kind = "helix"``."""
+
+    kind: Literal["lv-ellipsoid"]
+    """``lv-ellipsoid``: the left ventricle."""
+    endo: tuple[float, float] = (0.7, 1.7)
+    """Endocardial semi-axes (r_s, r_l), cm (Land et al. 2015: 7, 17 mm)."""
+    epi: tuple[float, float] = (1.0, 2.0)
+    """Epicardial semi-axes (r_s, r_l), cm, both larger than ``endo``'s (Land: 10, 20 mm)."""
+    base_z: float = 0.5
+    """The base plane z, cm, within ±endo[1] (Land: 5 mm)."""
+    h: float = 0.25
+    """Cell size, cm (> 0)."""
+    order: int = 2
+    """Geometry order of the cells: 1 (straight) or 2 (curved, the surfaces to O(h³))."""
+
+    @model_validator(mode="after")
+    def _sizes(self):
+        try:
+            self.geometry()
+        except geo.GeometryError as e:                  # the ventricle's own rules, named as here
+            raise ValueError(str(e).replace("ventricle.", "")) from None
+        return self
+
+    def geometry(self):
+        from mefx.geometry.ventricle import LeftVentricle
+
+        return LeftVentricle(tuple(self.endo), tuple(self.epi), self.base_z, self.h, self.order)
+
+
+BOUNDARY_REGIONS = {"ellipsoid": ("base", "endo", "epi"),
+                    "lv-ellipsoid": ("endocardium", "epicardium", "base", "endo", "epi")}
+"""The facet regions of the meshes gmsh builds, where a boundary condition may act."""
 
 
 def _mesh_kind(v) -> str:
@@ -166,7 +202,9 @@ def _mesh_kind(v) -> str:
 
 MeshConfig = Annotated[Union[Annotated[SlabMesh, Tag("slab")], Annotated[BoxMesh, Tag("box")],
                              Annotated[FileMesh, Tag("file")],
-                             Annotated[EllipsoidMesh, Tag("ellipsoid")]], Discriminator(_mesh_kind)]
+                             Annotated[EllipsoidMesh, Tag("ellipsoid")],
+                             Annotated[LvEllipsoidMesh, Tag("lv-ellipsoid")]],
+                       Discriminator(_mesh_kind)]
 
 
 class TimeConfig(_Section):
@@ -292,7 +330,7 @@ class FibreRuleConfig(_Section):
             raise ValueError("bounds must be [low, high]")
         return self
 
-    def build(self):
+    def build(self, mesh=None):
         return RotatingFibres(self.axis, self.bounds, self.angle_deg)
 
 
@@ -319,7 +357,7 @@ class FibreFileConfig(_Section):
             raise ValueError(str(e)) from None
         return self
 
-    def build(self):
+    def build(self, mesh=None):
         return FibreFile(self.path, geo.meshfile.length_in_cm(self.unit), self.tolerance)
 
 
@@ -338,10 +376,47 @@ class EllipsoidFibreConfig(_Section):
     angle_deg: tuple[float, float] = (90.0, -90.0)
     """Fibre angle at the endocardium and the epicardium, degrees."""
 
-    def build(self):
+    def build(self, mesh=None):
         from mefx.geometry.fibres import EllipsoidFibres
 
         return EllipsoidFibres(tuple(self.endo), self.thickness, tuple(self.angle_deg))
+
+
+class HelixFibreConfig(_Section):
+    """The ventricle's helix rule (:class:`mefx.geometry.ventricle.HelixFibres`): on the
+    family of ellipsoids through the wall, f0 = cos α e_c + sin α e_l with the helix angle α
+    turning linearly from ``helix_deg[0]`` at the endocardium to ``helix_deg[1]`` at the
+    epicardium (e_c circumferential, e_l towards the base); the sheet s0 transmural."""
+
+    kind: Literal["helix"]
+    """``helix``: the ventricle's rule-based fibres."""
+    helix_deg: tuple[float, float] = (60.0, -60.0)
+    """Helix angle at the endocardium and the epicardium, degrees, each within ±180."""
+    endo: tuple[PositiveFloat, PositiveFloat] | None = None
+    """Endocardial semi-axes (r_s, r_l), cm; the mesh's on an ``lv-ellipsoid`` mesh."""
+    epi: tuple[PositiveFloat, PositiveFloat] | None = None
+    """Epicardial semi-axes (r_s, r_l), cm; the mesh's on an ``lv-ellipsoid`` mesh."""
+
+    @model_validator(mode="after")
+    def _angles(self):
+        try:
+            self.build()
+        except geo.GeometryError as e:
+            raise ValueError(str(e).replace("fibres.", "")) from None
+        return self
+
+    def build(self, mesh=None):
+        """The rule, its surfaces those of ``mesh`` (an :class:`LvEllipsoidMesh`) where not
+        given."""
+        from mefx.geometry.ventricle import HelixFibres
+
+        endo = self.endo or (mesh.endo if mesh is not None else HelixFibres.endo)
+        epi = self.epi or (mesh.epi if mesh is not None else HelixFibres.epi)
+        return HelixFibres(tuple(endo), tuple(epi), tuple(self.helix_deg))
+
+
+FibreConfig = Annotated[Union[FibreRuleConfig, FibreFileConfig, EllipsoidFibreConfig,
+                              HelixFibreConfig], Field(discriminator="kind")]
 
 
 class TissueConfig(_Section):
@@ -372,8 +447,9 @@ class TissueConfig(_Section):
     """Conductivity across the sheets (needs [tissue.fibres] with sheets)."""
     fibre: tuple[float, float] | tuple[float, float, float] = (1.0, 0.0)
     """A constant fibre direction (2 or 3 components; normalised)."""
-    fibres: Annotated[Union[FibreRuleConfig, FibreFileConfig], Field(discriminator="kind")] | None = None
-    """A fibre field: a ``rule`` or a ``file`` (replaces ``fibre``)."""
+    fibres: Annotated[Union[FibreRuleConfig, FibreFileConfig, HelixFibreConfig],
+                      Field(discriminator="kind")] | None = None
+    """A fibre field: a ``rule``, a ``file`` or the ventricle's ``helix`` (replaces ``fibre``)."""
 
     @field_validator("chi", "cm", "sigma_l", "sigma_t", "sigma_il", "sigma_el", "sigma_it",
                      "sigma_et", "sigma_n", mode="before")
@@ -409,8 +485,10 @@ class TissueConfig(_Section):
             raise ValueError("sigma_n (across the sheets) needs [tissue.fibres] with sheets")
         return self
 
-    def fibre_field(self):
-        return self.fibres.build() if self.fibres is not None else ConstantFibres(tuple(self.fibre))
+    def fibre_field(self, mesh=None):
+        """The fibres (``mesh``: the scenario's mesh section, whose surfaces a ``helix`` rule
+        takes where it gives none)."""
+        return self.fibres.build(mesh) if self.fibres is not None else ConstantFibres(tuple(self.fibre))
 
     def build(self) -> tissue.Tissue:
         q = tissue.quantity
@@ -850,11 +928,10 @@ class MechanicsConfig(_Section):
     transverse: float = Field(0.0, ge=0, le=1)
     """With ``active = "fibre"``: the fraction η of T_a across the fibres, S_a = T_a (f0⊗f0
     + η (I − f0⊗f0))."""
-    fibres: Annotated[Union[FibreRuleConfig, FibreFileConfig, EllipsoidFibreConfig],
-                      Field(discriminator="kind")] | None = None
-    """A fibre field for the solid (``[mechanics.fibres]``: a ``rule``, a ``file`` or the
-    Land ``ellipsoid`` rule), built on the solid's mesh and renormalised where it is
-    evaluated (replaces ``fibre``)."""
+    fibres: FibreConfig | None = None
+    """A fibre field for the solid (``[mechanics.fibres]``: a ``rule``, a ``file``, the
+    Land ``ellipsoid`` rule or the ventricle's ``helix``), built on the solid's mesh and
+    renormalised where it is evaluated (replaces ``fibre``)."""
     c1: PositiveFloat = 6.0
     """Mooney–Rivlin c1 (paper: 6)."""
     c2: NonNegFloat = 2.0
@@ -969,8 +1046,9 @@ class MechanicsConfig(_Section):
     def build_bcs(self) -> tuple | None:
         return None if self.bcs is None else tuple(b.build() for b in self.bcs)
 
-    def fibre_field(self):
-        return None if self.fibres is None else self.fibres.build()
+    def fibre_field(self, mesh=None):
+        """The solid's fibres (``mesh``: as :meth:`TissueConfig.fibre_field`)."""
+        return None if self.fibres is None else self.fibres.build(mesh)
 
     def model(self) -> CardiacModel:
         if self.material == "mooney-rivlin":
@@ -1050,7 +1128,7 @@ class Scenario(_Section):
     description: str = ""
     """Free text."""
     mesh: MeshConfig = SlabMesh()
-    """The geometry: ``slab``, ``box`` or ``file``."""
+    """The geometry: ``slab``, ``box``, ``file``, ``ellipsoid`` or ``lv-ellipsoid``."""
     time: TimeConfig = TimeConfig()
     """Time step and duration."""
     ionic: IonicConfig = IonicConfig()
@@ -1091,7 +1169,7 @@ class Scenario(_Section):
         """D0 or the constant tensor of [diffusion] (cm²/ms), or the tissue's tensor on
         its fibres (built on the mesh)."""
         if self.tissue is not None:
-            return tissue.FibreDiffusion(self.tissue.build(), self.tissue.fibre_field())
+            return tissue.FibreDiffusion(self.tissue.build(), self.tissue.fibre_field(self.mesh))
         return self.diffusion.value()
 
     @model_validator(mode="after")
@@ -1112,11 +1190,23 @@ class Scenario(_Section):
         if m is not None and self.mesh.kind not in ("slab", "box") and m.bcs is None:
             raise ValueError(f"mechanics.bcs: the {self.mesh.kind} mesh has no slab edges for a "
                              "loading; give the boundary conditions by region")
-        if m is not None and m.bcs is not None and self.mesh.kind == "ellipsoid":
+        regions = BOUNDARY_REGIONS.get(self.mesh.kind)
+        if m is not None and m.bcs is not None and regions is not None:
             for k, bc in enumerate(m.bcs):
-                if bc.region not in ELLIPSOID_REGIONS[:3]:
-                    raise ValueError(f"mechanics.bcs[{k}].region: the ellipsoid has no boundary "
-                                     f"region {bc.region!r}; it has base, endo, epi")
+                if bc.region not in regions:
+                    raise ValueError(f"mechanics.bcs[{k}].region: the {self.mesh.kind} has no "
+                                     f"boundary region {bc.region!r}; it has {', '.join(regions)}")
+        return self
+
+    @model_validator(mode="after")
+    def _helix_on_its_surfaces(self):
+        if self.mesh.kind == "lv-ellipsoid":
+            return self
+        for where, section in (("mechanics", self.mechanics), ("tissue", self.tissue)):
+            f = section.fibres if section is not None else None
+            if f is not None and f.kind == "helix" and (f.endo is None or f.epi is None):
+                raise ValueError(f"{where}.fibres: the helix rule takes its surfaces from an "
+                                 f"lv-ellipsoid mesh; on a {self.mesh.kind} mesh give endo and epi")
         return self
 
     @model_validator(mode="after")
@@ -1215,7 +1305,8 @@ def _location(loc) -> str:
     for part in loc:
         if isinstance(part, int):
             out += f"[{part}]"
-        elif part in _STIMULI and out.startswith("stimulus") or part in _MESHES and out == "mesh":
+        elif (part in _STIMULI and out.startswith("stimulus") or part in _MESHES and out == "mesh"
+              or part in _FIBRES and out.endswith(".fibres")):
             continue  # the union tag pydantic inserts; the user never wrote it
         else:
             out += ("." if out else "") + str(part)
@@ -1224,7 +1315,9 @@ def _location(loc) -> str:
 
 _STIMULI = {"strip": StripStimulus, "quadrant": QuadrantStimulus, "box": BoxStimulus,
             "disc": DiscStimulus, "ball": BallStimulus, "tagged": TaggedStimulus}
-_MESHES = {"slab": SlabMesh, "box": BoxMesh, "file": FileMesh}
+_FIBRES = ("rule", "file", "ellipsoid", "helix")
+_MESHES = {"slab": SlabMesh, "box": BoxMesh, "file": FileMesh, "ellipsoid": EllipsoidMesh,
+           "lv-ellipsoid": LvEllipsoidMesh}
 
 
 def _section_at(loc) -> type[BaseModel] | None:
@@ -1255,7 +1348,7 @@ def _message(err) -> str:
         return f"{where}: unknown field{allowed}"
     msg = err["msg"].removeprefix("Value error, ")
     if kind == "union_tag_invalid":
-        msg = ("kind must be one of 'slab', 'box', 'file'" if where == "mesh" else
+        msg = ("kind must be one of " + ", ".join(f"'{k}'" for k in _MESHES) if where == "mesh" else
                "region must be one of " + ", ".join(f"'{k}'" for k in _STIMULI))
     if "input" in err and kind not in ("missing",) and not isinstance(err["input"], dict):
         msg += f" (got {err['input']!r})"
