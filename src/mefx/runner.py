@@ -13,6 +13,7 @@ from mpi4py import MPI
 from mefx import __version__
 from mefx.analysis.activation import ActivationTimes
 from mefx.analysis.apd import ProbeTrace
+from mefx.analysis.base import Outputs, RunFolder
 from mefx.analysis.cv import centre_line_nodes, planar_cv
 from mefx.analysis.tips import SpiralTips
 from mefx.analysis.ecg import PseudoECG
@@ -224,10 +225,12 @@ def _run(sim: Simulation, sc: Scenario, out: Path | None, setup_s: float, show_p
     starts = sorted({s.start for s in sim.setup.stimuli}) or [0.0]
     starts[0] = 0.0
     maps = [ActivationTimes(sc.analysis.activation_threshold, a, b,
-                            "activation" if k == 0 else f"activation_{k}")
+                            "activation" if k == 0 else f"activation_{k}", draw=True,
+                            primary=k == 0)
             for k, (a, b) in enumerate(zip(starts, starts[1:] + [np.inf]))]
     activation = maps[0]
-    probe = ProbeTrace(sc.analysis.probe or tuple(0.5 * (lo + hi)), sc.analysis.apd_threshold)
+    probe = ProbeTrace(sc.analysis.probe or tuple(0.5 * (lo + hi)), sc.analysis.apd_threshold,
+                       figures.Potential.of(sim.setup.ionic, sc.mef.potential_range))
     extra = [*analysis_observers(sc), *extra_observers]
     observers = [*maps, probe, *extra]
     if out is not None:
@@ -270,7 +273,7 @@ def _run(sim: Simulation, sc: Scenario, out: Path | None, setup_s: float, show_p
 
     if out is not None:
         for obs in extra:                     # collective writers first, then rank 0's files
-            if hasattr(obs, "write_fields"):
+            if isinstance(obs, Outputs):
                 obs.write_fields(out)
     g = sim.gatherer
     deformed = sim.deformed_coords()
@@ -315,8 +318,6 @@ def _write_outputs(out: Path, sc: Scenario, sim: Simulation, result: dict, maps,
     warning in the summary, never a lost summary."""
     g = sim.gatherer
     activation = maps[0]
-    flat = g.coords.shape[1] == 2               # isochrones: triangles or quadrilaterals
-    ended = lambda m: "the run ended" if m.t_to >= sim.t else "the next wave's map began"  # noqa: E731
 
     def guarded(name, draw, *args, **kwargs):
         try:
@@ -324,32 +325,11 @@ def _write_outputs(out: Path, sc: Scenario, sim: Simulation, result: dict, maps,
         except Exception as e:                              # noqa: BLE001 (reported)
             result["warnings"].append(f"{name}: not written ({type(e).__name__}: {e})")
 
-    for k, m in enumerate(maps if flat else ()):
-        name = "activation.png" if k == 0 else f"activation_{k}.png"
-        guarded(name, figures.isochrones, out / name, g.coords, g.cells, m.map,
-                sc.output.isochrone_step, f"Activation from t = {m.t_from:g} ms",
-                t_end=min(m.t_to, sim.t), reason=ended(m))
-    if sim.feedback is not None and flat:
-        guarded("activation_deformed.png", figures.isochrones, out / "activation_deformed.png",
-                deformed, g.cells, activation.map, sc.output.isochrone_step,
-                "Activation on the deformed slab", frame="deformed",
-                t_end=min(activation.t_to, sim.t), reason=ended(activation))
-    if g.coords.shape[1] == 3 and not np.all(np.isnan(activation.map)):
-        guarded("activation.png", figures.surfaces, out / "activation.png", g.coords,
-                activation.map, "Activation on the surface", step_ms=sc.output.isochrone_step,
-                cells=g.cells, t_end=min(activation.t_to, sim.t), reason=ended(activation))
-        if sim.feedback is not None:
-            guarded("activation_deformed.png", figures.surfaces, out / "activation_deformed.png",
-                    g.coords, activation.map, "Activation on the deformed surface",
-                    positions=deformed, step_ms=sc.output.isochrone_step, cells=g.cells,
-                    t_end=min(activation.t_to, sim.t), reason=ended(activation))
-    for obs in extra:
-        if hasattr(obs, "write_outputs"):
-            guarded(type(obs).__name__, obs.write_outputs, out, lo, hi)
-    potential = figures.Potential.of(sim.setup.ionic, sc.mef.potential_range)
-    guarded("probe.png", figures.trace, out / "probe.png", probe.t, probe.u,
-            sc.analysis.apd_threshold, f"{potential.name} at the node nearest ("
-            + ", ".join(f"{c:.3f}" for c in probe.node) + ") cm", model=potential)
+    run = RunFolder(out, g.coords, g.cells, deformed if sim.feedback is not None else None,
+                    sim.t, lo, hi, sc.output.isochrone_step, guarded)
+    for obs in (*maps, *extra, probe):
+        if isinstance(obs, Outputs):
+            guarded(type(obs).__name__, obs.write_outputs, run)
     np.savez_compressed(out / "activation.npz", coords=g.coords, cells=g.cells,
                         activation_ms=activation.map, deformed_coords=deformed,
                         **{f"activation_{k}_ms": m.map for k, m in enumerate(maps) if k})

@@ -8,6 +8,8 @@ import numba
 import numpy as np
 from mpi4py import MPI
 
+from mefx.analysis.base import Outputs, RunFolder
+
 
 @numba.njit(cache=True, nogil=True)
 def _record_crossings(u_old, u_new, t_old, dt, threshold, times):
@@ -16,15 +18,21 @@ def _record_crossings(u_old, u_new, t_old, dt, threshold, times):
             times[i] = t_old + dt * (threshold - u_old[i]) / (u_new[i] - u_old[i])
 
 
-class ActivationTimes:
+class ActivationTimes(Outputs):
     """Observer; ``times`` (local nodal array, NaN = not activated) and, after the run,
     ``map`` (global, on rank 0). Only crossings in the time window [t_from, t_to) count,
-    so one observer per stimulus maps each wave it starts."""
+    so one observer per stimulus maps each wave it starts.
+
+    ``draw``: its figure in the run folder, ``LABEL.png`` (isochrones on a 2D mesh); the
+    ``primary`` map (the first wave's) is drawn on a 3D mesh's surface too, and on the
+    deformed mesh (``LABEL_deformed.png``) where a solid moved it. A map made only to
+    measure draws nothing."""
 
     def __init__(self, threshold: float = 0.5, t_from: float = 0.0, t_to: float = np.inf,
-                 label: str = "activation"):
+                 label: str = "activation", draw: bool = False, primary: bool = False):
         self.threshold, self.label = threshold, label
         self.t_from, self.t_to = t_from, t_to
+        self.draw, self.primary = draw, primary
         self.times: np.ndarray | None = None
         self.map: np.ndarray | None = None
 
@@ -73,6 +81,34 @@ class ActivationTimes:
                 "last_ms": float(np.max(self.map[ok])) if ok.any() else None,
             }
         }
+
+
+    def write_outputs(self, run: RunFolder) -> None:
+        if not self.draw:
+            return
+        from mefx.io import figures
+
+        t_end = min(self.t_to, run.t_end)
+        reason = "the run ended" if self.t_to >= run.t_end else "the next wave's map began"
+        name, deformed = f"{self.label}.png", f"{self.label}_deformed.png"
+        if run.coords.shape[1] == 2:                # isochrones: triangles or quadrilaterals
+            run.guarded(name, figures.isochrones, run.folder / name, run.coords, run.cells,
+                        self.map, run.isochrone_step, f"Activation from t = {self.t_from:g} ms",
+                        t_end=t_end, reason=reason)
+            if self.primary and run.deformed is not None:
+                run.guarded(deformed, figures.isochrones, run.folder / deformed, run.deformed,
+                            run.cells, self.map, run.isochrone_step,
+                            "Activation on the deformed slab", frame="deformed", t_end=t_end,
+                            reason=reason)
+        elif run.coords.shape[1] == 3 and self.primary and not np.all(np.isnan(self.map)):
+            run.guarded(name, figures.surfaces, run.folder / name, run.coords, self.map,
+                        "Activation on the surface", step_ms=run.isochrone_step,
+                        cells=run.cells, t_end=t_end, reason=reason)
+            if run.deformed is not None:
+                run.guarded(deformed, figures.surfaces, run.folder / deformed, run.coords,
+                            self.map, "Activation on the deformed surface",
+                            positions=run.deformed, step_ms=run.isochrone_step,
+                            cells=run.cells, t_end=t_end, reason=reason)
 
 
 def at_points(V, times: np.ndarray, points: np.ndarray) -> np.ndarray:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mefx.analysis.base import Outputs, RunFolder
 from mefx.geometry import nearest_node
 
 
@@ -27,12 +28,15 @@ def action_potential_durations(t, u, threshold: float = 0.1) -> list[float]:
     return out
 
 
-class ProbeTrace:
-    """Observer: u at the node nearest ``point``; reports the APDs seen there."""
+class ProbeTrace(Outputs):
+    """Observer: u at the node nearest ``point``; reports the APDs seen there. Given the
+    cell model's ``potential`` (:class:`mefx.io.figures.Potential`: its name, unit and
+    range), it draws its trace in the run folder (``probe.png``)."""
 
-    def __init__(self, point, threshold: float = 0.1):
+    def __init__(self, point, threshold: float = 0.1, potential=None):
         self.point = tuple(point)
         self.threshold = threshold
+        self.potential = potential
         self.t: list[float] = []
         self.u: list[float] = []
 
@@ -68,3 +72,13 @@ class ProbeTrace:
         return {"probe": {"point_cm": list(self.point), "node_cm": [float(c) for c in self.node],
                           "apd_threshold": self.threshold,
                           "apd_ms": apds[0] if apds else None, "apds_ms": apds}}
+
+    def write_outputs(self, run: RunFolder) -> None:
+        if self.potential is None:
+            return
+        from mefx.io import figures
+
+        pot = self.potential
+        run.guarded("probe.png", figures.trace, run.folder / "probe.png", self.t, self.u,
+                    self.threshold, f"{pot.name} at the node nearest ("
+                    + ", ".join(f"{c:.3f}" for c in self.node) + ") cm", model=pot)

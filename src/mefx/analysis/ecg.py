@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import csv
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import ufl
@@ -32,6 +31,8 @@ from mpi4py import MPI
 
 import dolfinx
 import dolfinx.fem.petsc  # noqa: F401
+
+from mefx.analysis.base import Outputs, RunFolder
 
 
 def twelve_leads(phi: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -67,7 +68,7 @@ class EcgSettings:
             raise ValueError("name at least one electrode")
 
 
-class PseudoECG:
+class PseudoECG(Outputs):
     """Observer: φ at each electrode every ``interval`` ms (and at the start). Without a
     solid each electrode's φ is a fixed linear functional of V, assembled once into a
     vector (a sample is a dot product); with one, the forms are assembled at each sample
@@ -140,8 +141,9 @@ class PseudoECG:
                         "samples": len(t), "interval_ms": self.settings.interval,
                         "signals": out, "rule": INTERVAL_RULE}}
 
-    def write_outputs(self, folder: Path, lo, hi) -> None:
+    def write_outputs(self, run: RunFolder) -> None:
         """ecg.csv (t_ms, one column per electrode and lead) and ecg.png."""
+        folder = run.folder
         sig = self.signals()
         with open(folder / "ecg.csv", "w", newline="") as fh:
             w = csv.writer(fh)

@@ -36,6 +36,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from mefx.analysis.base import Outputs, RunFolder
 from mefx.analysis.sampling import FrontSampler
 
 # the face opposite each vertex of a tetrahedron
@@ -247,7 +248,7 @@ def find_filaments(coords: np.ndarray, cells: np.ndarray, f: np.ndarray, g: np.n
     return sorted(out, key=lambda fl: -fl.length)
 
 
-class ScrollFilaments(FrontSampler):
+class ScrollFilaments(FrontSampler, Outputs):
     """Observer: the filaments of u every ``every`` steps from ``t_from`` on, the 3D
     counterpart of :class:`mefx.analysis.tips.SpiralTips`.
 
@@ -326,12 +327,12 @@ class ScrollFilaments(FrontSampler):
         self.frames = copy.deepcopy(out[self.label]["frames"])
         return out
 
-    def write_outputs(self, folder: Path, lo, hi) -> None:
+    def write_outputs(self, run: RunFolder) -> None:
         """filaments.csv and filaments.png in the run folder (rank 0)."""
         from mefx.io import figures
 
-        self.write_csv(folder / "filaments.csv")
-        figures.filaments(folder / "filaments.png", self.series, self.frames, lo, hi)
+        self.write_csv(run.folder / "filaments.csv")
+        figures.filaments(run.folder / "filaments.png", self.series, self.frames, run.lo, run.hi)
 
     def write_csv(self, path: Path) -> None:
         """One row per filament and sample: t (ms), filament_id (its rank by length within

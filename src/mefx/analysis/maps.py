@@ -21,6 +21,8 @@ from pathlib import Path
 import numba
 import numpy as np
 
+from mefx.analysis.base import Outputs, RunFolder
+
 MAPS = ("activation_ms", "repolarisation_ms", "apd90_ms", "apd_ms")
 
 
@@ -46,7 +48,7 @@ def _advance(u_old, u_new, t_old, dt, act, rest, thr, stage, peak, t_act, t_rep,
                 stage[i] = 2
 
 
-class RepolarisationMaps:
+class RepolarisationMaps(Outputs):
     """Observer: the maps of the module docstring (local nodal arrays during the run;
     ``maps``, global on rank 0, after it)."""
 
@@ -124,10 +126,11 @@ class RepolarisationMaps:
 
         write_static(folder / "maps.bp", self._functions)
 
-    def write_outputs(self, folder: Path, lo, hi) -> None:
+    def write_outputs(self, run: RunFolder) -> None:
         """maps.npz and a figure of each map (rank 0)."""
         from mefx.io import figures
 
+        folder = run.folder
         np.savez_compressed(folder / "maps.npz", coords=self._coords, cells=self._cells,
                             **self.maps)
         titles = {"repolarisation_ms": ("Repolarisation (90 %) time", "repolarisation time"),

@@ -23,6 +23,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from mefx.analysis.base import Outputs, RunFolder
 from mefx.analysis.sampling import FrontSampler
 
 
@@ -282,7 +283,7 @@ class TipTracker:
                 for k, tr in enumerate(self._tracks)]
 
 
-class SpiralTips(FrontSampler):
+class SpiralTips(FrontSampler, Outputs):
     """Observer: the tips of u every ``every`` steps from ``t_from`` on
     (docs: model, §Measurements).
 
@@ -315,12 +316,13 @@ class SpiralTips(FrontSampler):
             self.cluster = 2.0 * float(np.linalg.norm(p - np.roll(p, 1, axis=1), axis=2).max())
         self.cluster = sim.comm.bcast(self.cluster, root=0)
 
-    def write_outputs(self, folder: Path, lo, hi) -> None:
+    def write_outputs(self, run: RunFolder) -> None:
         """tips.csv and tips.png in the run folder (rank 0)."""
         from mefx.io import figures
 
-        write_tips_csv(folder / "tips.csv", self.trajectories)
-        figures.tip_trajectories(self.trajectories, folder / "tips.png", tuple((hi - lo)[:2]))
+        write_tips_csv(run.folder / "tips.csv", self.trajectories)
+        figures.tip_trajectories(self.trajectories, run.folder / "tips.png",
+                                 tuple((run.hi - run.lo)[:2]))
 
     def checkpoint_state(self) -> dict:
         """The last u (a field) and rank 0's frames, series and tracks."""
