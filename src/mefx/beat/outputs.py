@@ -166,10 +166,10 @@ class EpicardialActivation:
         t_es = float(self._es[0]) if self._ejected else float("nan")
         act = np.asarray(beat.maps.maps["activation_ms"], dtype=float)
         self.folder.mkdir(parents=True, exist_ok=True)
+        at_es = coords + es if es is not None else np.full_like(coords, np.nan)
         np.savez_compressed(self.folder / SURFACE_FILE, coords=coords, triangles=self._triangles,
-                            end=coords + end,
-                            end_systole=coords + es if es is not None else np.full_like(coords, np.nan),
-                            t_end_ms=t_end, t_end_systole_ms=t_es, activation_ms=act)
+                            end=coords + end, end_systole=at_es, t_end_ms=t_end,
+                            t_end_systole_ms=t_es, activation_ms=act)
         if self.at == "end-systole" and es is not None:
             where, when = coords + es, f"at end-systole (t = {t_es:g} ms)"
         else:
