@@ -78,6 +78,19 @@ def run(tmp_path_factory):
                               (60, "filling", 2.5)):
             es.after_mechanics(beat, _State(float(t), phase, vol))
         got["es"] = es.finish(beat)
+        # as if resumed from a checkpoint: the record holds the steps before
+        resumed = VTXOutput(folder / "fields.bp")
+        resumed.start(beat)
+        got["resumed_vtx"] = resumed.finish(beat)
+        record = beat.record
+        phases = [(0, "filling", 2.5), (10, "filling", 3.0), (20, "isovolumic contraction", 3.0),
+                  (30, "ejection", 2.6), (40, "ejection", 2.2), (50, "isovolumic relaxation", 2.2)]
+        for name, rows in (("before", phases), ("at", phases[:-1])):
+            beat.record = [{"t": float(t), "phase": ph, "V": v} for t, ph, v in rows]
+            obs = EpicardialActivation(folder / f"resumed-{name}")
+            obs.start(beat)
+            got[f"resumed_{name}"] = obs.finish(beat)
+        beat.record = record
     return got
 
 
@@ -170,3 +183,24 @@ def test_activation_difference_against_a_reference_shifted_by_a_known_field(run,
     np.savez_compressed(none / "maps.npz", activation_ms=b[:-1])
     with pytest.raises(ValueError, match="not on one mesh"):
         activation_difference(tmp_path / "x.png", sad, none)
+
+
+def test_a_resumed_beat_writes_a_vtx_file_of_its_own_and_keeps_the_first(run):
+    out = run["resumed_vtx"]
+    assert out["path"] == "fields.from-2ms.bp" and out["resumed_at_ms"] == 2.0
+    _, t, last, _ = frames(run["folder"] / out["path"])
+    assert t == pytest.approx([2.0]) and out["frames"] == 1
+    np.testing.assert_array_equal(last["lambda"].reshape(-1), run["lam"])
+    _, t, _, _ = frames(run["folder"] / "fields.bp")
+    assert len(t) == STEPS + 1
+
+
+def test_a_resumed_beat_reads_the_phases_before_it_from_the_record(run):
+    before, at = run["resumed_before"], run["resumed_at"]
+    assert before["t_end_systole_ms"] == 40.0                # from the record
+    assert "end-systole (t = 40 ms) came before the resume" in before["drawn"]
+    s = np.load(run["folder"] / "resumed-before" / SURFACE_FILE)
+    assert np.isnan(s["end_systole"]).all() and s["t_end_systole_ms"] == 40.0
+    assert at["drawn"] == "at end-systole (t = 40 ms)"        # the restored state is it
+    s = np.load(run["folder"] / "resumed-at" / SURFACE_FILE)
+    np.testing.assert_allclose(s["end_systole"], run["deformed"], atol=1e-10)

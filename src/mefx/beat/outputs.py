@@ -42,10 +42,18 @@ def _p1_vector(beat) -> dolfinx.fem.Function:
                                 name="u")
 
 
+def _resumed(beat) -> bool:
+    """Whether the beat starts from a restored state (its record holds steps already)."""
+    return len(beat.record) > 1
+
+
 class VTXOutput:
     """Observer: :data:`FIELDS` at the start (the filled state at t = 0) and after every
-    ``every``-th mechanics step, as VTX (BP4) at ``path``; the step value is the beat's
-    time (ms). ``finish`` closes the file and returns what it holds."""
+    ``every``-th mechanics step (counted from the beat's first), as VTX (BP4) at ``path``;
+    the step value is the beat's time (ms). ``finish`` closes the file and returns what it
+    holds. A beat resumed from a checkpoint at time t writes ``<stem>.from-<t>ms.bp``
+    beside ``path``, from the restored state on: a VTX file cannot be appended to, and the
+    frames before t stay where the first run wrote them."""
 
     def __init__(self, path: Path, every: int = 1, name: str = "fields"):
         if not (isinstance(every, int) and every >= 1):
@@ -62,11 +70,15 @@ class VTXOutput:
         self._f = {n: dolfinx.fem.Function(V, name=n) for n in FIELDS[1:]}
         self._project = LumpedProjection(V)
         self._sigma_ff = fibre_cauchy_stress(beat.solid)
+        self.resumed_at = float(beat.sim.t) if _resumed(beat) else None
+        if self.resumed_at is not None:
+            self.path = self.path.with_name(f"{self.path.stem}.from-{self.resumed_at:g}ms"
+                                            f"{self.path.suffix}")
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._writer = dolfinx.io.VTXWriter(beat.comm, self.path, [self._u, *self._f.values()],
                                             engine="BP4",
                                             mesh_policy=dolfinx.io.VTXMeshPolicy.reuse)
-        self._steps = 0
+        self._steps = len(beat.record) - 1
         self._write(beat, beat.sim.t)
 
     def _write(self, beat, t: float) -> None:
@@ -90,6 +102,7 @@ class VTXOutput:
             self._writer = None
         return {"path": self.path.name, "format": "VTX (ADIOS2 BP4)", "frames": self.frames,
                 "every_mechanics_steps": self.every, "names": list(FIELDS),
+                "resumed_at_ms": self.resumed_at,
                 "geometry": "reference mesh written once; warp by u (cm)",
                 "units": {"u": "cm", "V": "mV", "T_a": "kPa", "lambda": "1",
                           "sigma_ff": "kPa"}}
@@ -128,7 +141,9 @@ class EpicardialActivation:
     ``end``/``end_systole`` deformed positions, their times ``t_end_ms``/
     ``t_end_systole_ms`` (NaN when none), ``activation_ms`` — and draws the activation
     map on the deformed epicardium ``at`` end-systole (or at the end when the beat did not
-    eject, said in the title), or ``at="end"``."""
+    eject, said in the title), or ``at="end"``. In a beat resumed from a checkpoint the
+    phases before it come from the record; where end-systole fell before the resume its
+    positions are not known, and the map is drawn at the end, the title saying why."""
 
     def __init__(self, folder: Path, at: str = "end-systole", name: str = "activation_figure"):
         if at not in ("end-systole", "end"):
@@ -145,7 +160,14 @@ class EpicardialActivation:
         self._triangles = epicardial_triangles(beat)
         self._filled = False            # past end-diastole
         self._ejected = False
-        self._es = None                 # (t, V, local displacement at the vertices)
+        self._es = None                 # (t, V, local displacement at the vertices or None)
+        rows = beat.record[1:] if _resumed(beat) else []
+        for k, r in enumerate(rows):
+            self._filled |= r["phase"] != "filling"
+            self._ejected |= r["phase"] == "ejection"
+            if self._filled and (self._es is None or r["V"] < self._es[1]):
+                last = k == len(rows) - 1       # the restored state itself: its positions
+                self._es = (r["t"], r["V"], self._positions(beat) if last else None)
 
     def after_mechanics(self, beat, state) -> None:
         if state.phase != "filling":
@@ -158,7 +180,8 @@ class EpicardialActivation:
     def finish(self, beat) -> dict | None:
         g = beat.sim.gatherer
         end = g.gather(self._positions(beat))
-        es = g.gather(self._es[2]) if self._ejected else None
+        known = self._ejected and self._es[2] is not None
+        es = g.gather(self._es[2]) if known else None
         if not g.is_root:
             return None
         coords = g.coords
@@ -167,6 +190,7 @@ class EpicardialActivation:
         act = np.asarray(beat.maps.maps["activation_ms"], dtype=float)
         self.folder.mkdir(parents=True, exist_ok=True)
         at_es = coords + es if es is not None else np.full_like(coords, np.nan)
+        # t_end_systole_ms is kept where only the positions are unknown (a resume after it)
         np.savez_compressed(self.folder / SURFACE_FILE, coords=coords, triangles=self._triangles,
                             end=coords + end, end_systole=at_es, t_end_ms=t_end,
                             t_end_systole_ms=t_es, activation_ms=act)
@@ -175,8 +199,10 @@ class EpicardialActivation:
         else:
             where = coords + end
             when = f"at the end of the beat (t = {t_end:g} ms)"
-            if self.at == "end-systole":
+            if self.at == "end-systole" and not self._ejected:
                 when += ", which did not eject"
+            elif self.at == "end-systole":
+                when += f"; end-systole (t = {t_es:g} ms) came before the resume"
         activation_on_surface(self.folder / ACTIVATION_FIGURE, where, self._triangles, act,
                               f"Activation time on the epicardium, deformed {when}",
                               t_end=t_end)
@@ -241,9 +267,9 @@ def activation_difference(path: Path, run: Path, reference: Path,
     s = np.load(run / SURFACE_FILE)
     diff = a - b
     tri = s["triangles"]
-    ejected = bool(np.isfinite(s["t_end_systole_ms"]))
+    known = bool(np.isfinite(s["end_systole"]).all())       # it ejected, not before a resume
     key, when = (("end_systole", f"end-systole, t = {float(s['t_end_systole_ms']):g} ms")
-                 if at == "end-systole" and ejected else
+                 if at == "end-systole" and known else
                  ("end", f"the end, t = {float(s['t_end_ms']):g} ms"))
     epi = diff[np.unique(tri)]
 
