@@ -204,3 +204,11 @@ def test_a_resumed_beat_reads_the_phases_before_it_from_the_record(run):
     assert at["drawn"] == "at end-systole (t = 40 ms)"        # the restored state is it
     s = np.load(run["folder"] / "resumed-at" / SURFACE_FILE)
     np.testing.assert_allclose(s["end_systole"], run["deformed"], atol=1e-10)
+
+
+def test_nonsense_output_settings_are_refused_naming_the_field(tmp_path):
+    for every in (0, 1.5, -2):
+        with pytest.raises(ValueError, match="outputs.every"):
+            VTXOutput(tmp_path / "f.bp", every=every)
+    with pytest.raises(ValueError, match="outputs.at"):
+        EpicardialActivation(tmp_path, at="diastole")
