@@ -8,7 +8,11 @@ activation difference against a reference run shifted by a known field.
 One short beat (2 ms, the solid every 0.5 ms: 4 mechanics steps while the cavity fills, the
 whole wall excited within 0.5 ms) on h = 0.4 cm."""
 
+import os
 import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -36,13 +40,17 @@ class _State:
         self.t, self.phase, self.volume = t, phase, volume
 
 
+def short_setup() -> BeatSetup:
+    circ = Circulation(Windkessel().scaled(LV.cavity_volume() / 120), filling_ms=2.0,
+                       volume_rtol=5e-7)
+    return BeatSetup(LV, circulation=circ, duration=2.0, stimulus_ms=0.0, mech_every=10,
+                     excite="wall-apex-to-base", excite_speed=5.0)
+
+
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     folder = tmp_path_factory.mktemp("beat_outputs")
-    circ = Circulation(Windkessel().scaled(LV.cavity_volume() / 120), filling_ms=2.0,
-                       volume_rtol=5e-7)
-    setup = BeatSetup(LV, circulation=circ, duration=2.0, stimulus_ms=0.0, mech_every=10,
-                      excite="wall-apex-to-base", excite_speed=5.0)
+    setup = short_setup()
     observers = [VTXOutput(folder / "fields.bp"),
                  VTXOutput(folder / "every2.bp", every=2, name="every2"),
                  EpicardialActivation(folder / "case")]
@@ -212,3 +220,60 @@ def test_nonsense_output_settings_are_refused_naming_the_field(tmp_path):
             VTXOutput(tmp_path / "f.bp", every=every)
     with pytest.raises(ValueError, match="outputs.at"):
         EpicardialActivation(tmp_path, at="diastole")
+
+
+TWO_RANKS = """
+import sys
+from pathlib import Path
+
+import mefx  # noqa: F401  (MPI before dolfinx)
+sys.path.insert(0, {tests!r})
+from test_beat_outputs import EpicardialActivation, VTXOutput, short_setup
+from mefx.beat import Beat
+folder = Path(sys.argv[1])
+with Beat(short_setup(), observers=[VTXOutput(folder / "fields.bp"),
+                                    EpicardialActivation(folder)]) as beat:
+    assert beat.run()["stopped"] is None
+"""
+
+
+def _by_position(x):
+    return np.lexsort(np.round(x, 9).T)
+
+
+@pytest.mark.mpi
+@pytest.mark.slow
+def test_two_ranks_write_the_same_fields_and_epicardium_as_one(run, tmp_path):
+    """The same beat on 2 ranks: the VTX frames (blocks of both ranks, ghosts dropped) and
+    the epicardium (triangles gathered in global numbering) are those of the 1-rank run,
+    matched by node position (the partitioned mesh's coordinates differ by round-off)."""
+    from mefx.io.fields import read_fields
+
+    mpiexec = Path(sys.executable).parent / "mpiexec"
+    if not mpiexec.exists():
+        pytest.skip("no mpiexec beside the interpreter")
+    script = tmp_path / "two.py"
+    script.write_text(TWO_RANKS.format(tests=str(Path(__file__).parent)))
+    r = subprocess.run([str(mpiexec), "-n", "2", sys.executable, str(script), str(tmp_path)],
+                       capture_output=True, text=True, timeout=300,
+                       env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    assert r.returncode == 0, r.stderr[-3000:]
+    one, two = (read_fields(f / "fields.bp") for f in (run["folder"], tmp_path))
+    assert [f["t"] for f in two] == [f["t"] for f in one]
+    a, b = _by_position(one[-1]["coords"]), _by_position(two[-1]["coords"])
+    np.testing.assert_allclose(one[-1]["coords"][a], two[-1]["coords"][b], atol=1e-12)
+    for name in FIELDS:
+        x, y = one[-1][name][a], two[-1][name][b]
+        assert np.abs(x - y).max() <= 1e-8 * max(np.abs(x).max(), 1.0), name
+    s1, s2 = (np.load(f / SURFACE_FILE) for f in (run["folder"] / "case", tmp_path))
+    a, b = _by_position(s1["coords"]), _by_position(s2["coords"])
+    np.testing.assert_allclose(s1["coords"][a], s2["coords"][b], atol=1e-12)
+    np.testing.assert_allclose(s1["end"][a], s2["end"][b], atol=1e-10)
+    np.testing.assert_allclose(s1["activation_ms"][a], s2["activation_ms"][b], atol=1e-9)
+
+    def triangles(s, order):
+        rank = np.empty_like(order)
+        rank[order] = np.arange(len(order))
+        return set(map(tuple, np.sort(rank[s["triangles"]], axis=1)))
+
+    assert triangles(s1, a) == triangles(s2, b) and len(s2["triangles"]) == run["epi_facets"]
