@@ -10,10 +10,16 @@ default, see BeatSetup).
 
 Every N EP steps (Δt_mech = N Δt, Steps 2–3): the solid (one mesh with the EP: the P1 EP
 space is the solid's P1 space, so T_a and λ need no transfer) with the new T_a along
-the fibres, loaded by the cavity pressure p on the endocardium (a follower pressure);
-the circulation (:class:`mefx.circulation.Circulation`) finds p of its phase by solving
-the solid at trial pressures (``volume(p)``: solve, then the cavity volume closed by the
-base plane); then λ, dλ/dt and, where the feedback sees the solid, D.
+the fibres, loaded by the cavity pressure p on the endocardium (a follower pressure),
+p an unknown of the solid's own Newton system beside the circulation's equation of its
+phase (``coupling="monolithic"``, :mod:`mefx.circulation.monolithic`: one Newton solve per
+step; where it fails, the step again by the other way), or found by the circulation
+solving the solid at trial pressures (``"secant"``: ``volume(p)``, solve, then the cavity
+volume closed by the base plane; about 7 solves a step); then λ, dλ/dt and, where the
+feedback sees the solid, D.
+
+A beat between mechanics steps is its :meth:`Beat.state` (partition-free, see
+:mod:`mefx.io.checkpoint`): ``save``/``load`` resume it on any number of ranks.
 
 The feedback (``FEEDBACKS``), the paper's cases on the ventricle:
 
@@ -46,6 +52,8 @@ from mpi4py import MPI
 import dolfinx
 
 from mefx.circulation import MMHG, Circulation, CirculationError, Windkessel
+from mefx.circulation.phases import CirculationState
+from mefx.circulation.monolithic import MonolithicStep, NotConverged
 from mefx.contraction import Land2017
 from mefx.diffusion import IndefiniteDiffusion, StressAssistedDiffusion, check_positive_definite
 from mefx.geometry.ventricle import CavityVolume, LeftVentricle, check_regions
@@ -62,6 +70,7 @@ log = logging.getLogger(__name__)
 FEEDBACKS = ("none", "geometric", "sad", "sac", "sad+sac")
 SUPPORTS = ("fixed-base", "springs")
 EXCITATIONS = ("endocardium", "wall-apex-to-base")
+COUPLINGS = ("monolithic", "secant")
 TP06 = "tentusscher-panfilov-2006-epi"
 
 PAPER_TA_PEAK = 9.58
@@ -112,7 +121,9 @@ class BeatSetup:
     Land's dλ/dt (the last mechanics step's difference quotient); off by default: taken
     explicitly over Δt_mech = 2 ms it makes T_a oscillate between steps (measured max T_a
     3.0, 0.8, 31, 1.2, 55, 2.4, 68.5 kPa on consecutive steps at h = 0.4 cm), so λ enters and
-    its rate does not (the rate needs the solid and Land in one implicit solve)."""
+    its rate does not (the rate needs the solid and Land in one implicit solve).
+    ``coupling``: ``monolithic`` (the cavity pressure an unknown of the solid's Newton, one
+    solve per step) or ``secant`` (the circulation's secant over whole solid solves)."""
 
     ventricle: LeftVentricle = LeftVentricle(h=0.3)
     feedback: str = "none"
@@ -138,6 +149,7 @@ class BeatSetup:
     potential_range: tuple[float, float] = (-85.23, 40.0)
     contraction_parameters: tuple[tuple[str, float], ...] = ()
     stretch_rate: bool = False
+    coupling: str = "monolithic"
     policy: SolverPolicy = SolverPolicy(rtol=1e-8, reference_scale=True, modified_max_it=4,
                                         quadrature_degree=4, max_cuts=10)
     progress_every_ms: float = 50.0
@@ -149,6 +161,8 @@ class BeatSetup:
             raise ValueError(f"beat.supports must be one of {SUPPORTS}, got {self.supports!r}")
         if self.excite not in EXCITATIONS:
             raise ValueError(f"beat.excite must be one of {EXCITATIONS}, got {self.excite!r}")
+        if self.coupling not in COUPLINGS:
+            raise ValueError(f"beat.coupling must be one of {COUPLINGS}, got {self.coupling!r}")
         if not (isinstance(self.mech_every, int) and self.mech_every >= 1):
             raise ValueError(f"beat.mech_every must be an integer >= 1, got {self.mech_every!r}")
         for name in ("dt", "duration", "spring_kpa_per_cm", "stimulus_duration"):
@@ -206,6 +220,7 @@ class BeatSetup:
                 "excite": self.excite, "ionic_model": self.ionic_model,
                 "D_t": s.d0, "D_l": s.d_fibre, "D1": s.d1, "D2": s.d2,
                 "G_s": self.gs if self.has_sac else 0.0, "stretch_rate": self.stretch_rate,
+                "coupling": self.coupling,
                 "circulation": {**asdict(self.circ())}, "p_arterial0_kPa": self.p_arterial}
 
 
@@ -273,7 +288,13 @@ class Beat:
             bcs += [Spring("base", k), Spring("epicardium", k, normal_only=True)]
         model = CardiacModel(setup.material, ActiveStress("fibre"))
         self.solid = Solid(domain, model, bcs, setup.policy, fibres=fibres, V1=V)
+        # the tolerance's scale: the full pressure on the reference at T_a = 0, fixed here
+        # (computed lazily it would hold the T_a of a resumed beat's first solve)
+        self.solid.reference_residual()
         self.cavity = CavityVolume(domain, self.solid.u)
+        self.monolithic = (MonolithicStep(self.solid, self.cavity, self.circulation)
+                           if setup.coupling == "monolithic" else None)
+        self.fallbacks = 0
         self._project = LumpedProjection(V)
         sad = self.sad = setup.sad()
         I = ufl.Identity(3)
@@ -306,6 +327,13 @@ class Beat:
         self.newton_iterations = 0
         self.solves = 0
         self.cuts = 0
+        self.circ_state = None
+        self.stopped = None
+        self.wall_s = 0.0
+        self._next_say = 0.0
+        self._observing = False
+        self._spaces: dict = {}
+        self.maps.start(self.sim)
         self.timings = {"ep": 0.0, "contraction": 0.0, "solid": 0.0, "circulation": 0.0,
                         "feedback": 0.0}
         self.setup_s = time.perf_counter() - t0
@@ -327,32 +355,66 @@ class Beat:
         log.debug("solid at t = %g ms, p = %.6g kPa: %d Newton iterations, %d cuts, %d "
                   "Jacobians, %.2f s", t, p, report.iterations, report.cuts, report.jacobians,
                   report.wall_s)
-        J = self._average("J", self.solid.J)[: self._cells[2]]
-        jmin = self.comm.allreduce(float(J.min(initial=np.inf)), op=MPI.MIN)
-        if not jmin > 0.05:
-            raise BeatStopped(f"{phase} at t = {t:g} ms: the cavity pressure {p:.4g} kPa "
-                              f"inverts cells (min cell J = {jmin:.3g})")
+        self._check_cells(p, t, phase)
         return self.cavity()
+
+    def _initial_volume(self, p: float) -> float:
+        if self.monolithic is not None:
+            t0 = time.perf_counter()
+            try:
+                return self.monolithic.solve_at(p)
+            except NotConverged:
+                self.fallbacks += 1
+            finally:
+                self.timings["solid"] += time.perf_counter() - t0
+        return self._volume(p, 0.0, "filling")
 
     def _solve_at(self, p: float) -> None:
         """The solid at pressure p with the current T_a (the state the step accepted)."""
         if self.solid.factors[0] != p:
             self._volume(p, self.sim.t, "re-solve")
 
+    def _check_cells(self, p: float, t: float, phase: str) -> None:
+        J = self._average("J", self.solid.J)[: self._cells[2]]
+        jmin = self.comm.allreduce(float(J.min(initial=np.inf)), op=MPI.MIN)
+        if not jmin > 0.05:
+            raise BeatStopped(f"{phase} at t = {t:g} ms: the cavity pressure {p:.4g} kPa "
+                              f"inverts cells (min cell J = {jmin:.3g})")
+
+    def _monolithic(self, state):
+        """The step as one bordered Newton solve (None where it did not converge)."""
+        t0 = time.perf_counter()
+        try:
+            new, report = self.monolithic.step(state, self.setup.dt_mech)
+        except NotConverged as e:
+            log.info("%s; the step again by the solid's continuation", e)
+            self.fallbacks += 1
+            return None
+        finally:
+            self.timings["solid"] += time.perf_counter() - t0
+        self.solves += report.solves
+        self.newton_iterations += report.iterations
+        self._check_cells(new.pressure, new.t, new.phase)
+        return new
+
     # -- Steps 2-3 --------------------------------------------------------------------
     def _mechanics(self, state):
         s, sim = self.setup, self.sim
         self.solid.Ta.x.array[:] = self.Ta
-        t0 = time.perf_counter()
-        solid_before = self.timings["solid"]
+        new = None
         try:
-            new = self.circulation.step(state, s.dt_mech,
-                                        lambda p: self._volume(p, sim.t, state.phase))
+            if self.monolithic is not None:
+                new = self._monolithic(state)
+            if new is None:
+                t0 = time.perf_counter()
+                solid_before = self.timings["solid"]
+                new = self.circulation.step(state, s.dt_mech,
+                                            lambda p: self._volume(p, sim.t, state.phase))
+                self.timings["circulation"] += (time.perf_counter() - t0
+                                                - (self.timings["solid"] - solid_before))
+                self._solve_at(new.pressure)
         except CirculationError as e:
             raise BeatStopped(str(e)) from None
-        self.timings["circulation"] += (time.perf_counter() - t0
-                                        - (self.timings["solid"] - solid_before))
-        self._solve_at(new.pressure)
         t0 = time.perf_counter()
         old = self.lam.x.array.copy()
         self._project("lambda", self.solid.fibre_stretch, self.lam)
@@ -389,20 +451,38 @@ class Beat:
         if self.progress is not None and self.comm.rank == 0:
             self.progress(text)
 
-    def run(self) -> dict:
+    def _begin(self) -> None:
+        """The unloaded ventricle filled from p = 0 (the state before the first step)."""
+        self.circ_state = self.circulation.initial_state(self._initial_volume,
+                                                         self.setup.p_arterial)
+        self.record.append(self._row(self.circ_state))
+
+    @property
+    def done(self) -> bool:
+        """The beat has reached its duration or stopped."""
+        n_mech = int(round(self.setup.duration / self.setup.dt_mech))
+        return self.stopped is not None or len(self.record) - 1 >= n_mech
+
+    def run(self, until: float | None = None) -> dict:
+        """Run the beat to its duration, or (``until``, ms) to the first mechanics step at
+        or after that time: a beat to go on by another run() or to be saved
+        (:meth:`state`) and resumed in another Beat (:meth:`restore`). The maps and the
+        observers' results come with the call that ends the beat."""
         s, sim = self.setup, self.sim
         wall0 = time.perf_counter()
-        self.maps.start(sim)
-        state = self.circulation.initial_state(lambda p: self._volume(p, 0.0, "filling"),
-                                               s.p_arterial)
-        self.record.append(self._row(state))
-        for o in self.observers:
-            o.start(self)
+        if self.circ_state is None:
+            self._begin()
+        if not self._observing:
+            for o in self.observers:
+                o.start(self)
+            self._observing = True
         n_mech = int(round(s.duration / s.dt_mech))
-        next_say = 0.0
-        stopped = None
+        state = self.circ_state
         try:
-            for k in range(n_mech):
+            while self.stopped is None and len(self.record) - 1 < n_mech:
+                if until is not None and state.t >= until - 1e-9:
+                    break
+                k = len(self.record) - 1
                 t0 = time.perf_counter()
                 for _ in range(s.mech_every):
                     sim.step()                                      # Step 1
@@ -413,35 +493,100 @@ class Beat:
                     self.timings["contraction"] += time.perf_counter() - t1
                 sim.check_finite()
                 self.timings["ep"] += time.perf_counter() - t0
-                state = self._mechanics(state)                      # Steps 2-3
+                state = self.circ_state = self._mechanics(state)    # Steps 2-3
                 self.record.append(self._row(state))
                 for o in self.observers:
                     o.after_mechanics(self, state)
                 changed = state.phase != self.record[-2]["phase"]
-                if changed or state.t >= next_say - 1e-9 or k == n_mech - 1:
+                if changed or state.t >= self._next_say - 1e-9 or k == n_mech - 1:
                     r = self.record[-1]
                     self._say(f"lv-beat {s.feedback}: t = {state.t:6.1f} ms  {state.phase:<22} "
                               f"p = {state.pressure:6.2f} kPa ({state.pressure / MMHG:5.1f} mmHg)"
                               f"  V = {state.volume:.4f} mL  T_a max {r['Ta_max']:.1f} kPa")
-                    next_say = state.t + s.progress_every_ms
+                    self._next_say = state.t + s.progress_every_ms
         except BeatStopped as e:
-            stopped = {"t_ms": sim.t, "phase": state.phase, "message": str(e)}
+            self.stopped = {"t_ms": sim.t, "phase": state.phase, "message": str(e)}
             self._say(f"lv-beat {s.feedback}: stopped: {e}")
         except Exception as e:      # e.g. RunStopped (non-finite EP)
-            stopped = {"t_ms": sim.t, "phase": state.phase, "message": f"{type(e).__name__}: {e}"}
-            self._say(f"lv-beat {s.feedback}: stopped: {stopped['message']}")
-        summary = self.maps.finish(sim)
-        outputs = {o.name: o.finish(self) for o in self.observers}
-        wall = time.perf_counter() - wall0
+            self.stopped = {"t_ms": sim.t, "phase": state.phase,
+                            "message": f"{type(e).__name__}: {e}"}
+            self._say(f"lv-beat {s.feedback}: stopped: {self.stopped['message']}")
+        self.wall_s += time.perf_counter() - wall0
+        summary, outputs = {}, {}
+        if self.done:
+            summary = self.maps.finish(sim)
+            outputs = {o.name: o.finish(self) for o in self.observers}
+        wall = self.wall_s
         steps = max(sim.n, 1)
-        return {"setup": s.describe(), "record": self.record, "stopped": stopped,
+        return {"setup": s.describe(), "record": self.record, "stopped": self.stopped,
                 "wall_s": wall, "setup_s": self.setup_s, "ep_steps": sim.n,
                 "mechanics_steps": len(self.record) - 1, "solid_solves": self.solves,
                 "newton_iterations": self.newton_iterations,
-                "split_s": dict(self.timings),
+                "fallbacks": self.fallbacks, "split_s": dict(self.timings),
                 "ms_per_ep_step": 1e3 * wall / steps, "maps": summary.get("maps"),
                 "dofs": {"ep": sim.V.dofmap.index_map.size_global, "solid": self.solid.dofs},
                 "outputs": outputs}
+
+    # -- checkpoints ------------------------------------------------------------------
+    def state(self) -> dict:
+        """The beat's state between mechanics steps, for :func:`mefx.io.checkpoint.
+        write_state` (fields partition-free, the rest plain data): the EP (u, TP06's states,
+        the CG predictor, the SAC's λ), the maps, Land's states, T_a, λ and dλ/dt, the
+        solid (u, p, its load and last converged T_a), the circulation's state and the
+        record. Drops the solid's factorisation (:meth:`Solid.checkpoint_state`), so the
+        run that goes on and the one resumed from here take the same arithmetic path (the
+        tolerance's scale is fixed at construction for the same reason).
+        Collective."""
+        from mefx.io.checkpoint import Nodal
+
+        V = self.lam.function_space
+        return {"simulation": self.sim.checkpoint_state(),
+                "maps": self.maps.checkpoint_state(),
+                "land": [Nodal(V, x) for x in self.land_states],
+                "T_a": Nodal(V, self.Ta), "lambda": Nodal(self.lam),
+                "dlambda_dt": Nodal(V, self.dlam), "solid": self.solid.checkpoint_state(),
+                "circulation": asdict(self.circ_state) if self.circ_state else None, "record": list(self.record),
+                "counters": {"solves": self.solves, "newton_iterations": self.newton_iterations,
+                             "cuts": self.cuts, "fallbacks": self.fallbacks,
+                             "next_say": self._next_say}}
+
+    def restore(self, state: dict) -> None:
+        """Go on from ``state`` (:meth:`state`, maybe of a run on other ranks, read into
+        this beat's own :meth:`state` as the template). Collective."""
+        self.sim.restore_state(state["simulation"])
+        self.maps.restore_state(state["maps"])
+        for x, saved in zip(self.land_states, state["land"]):
+            x[:] = saved
+        self.Ta[:], self.dlam[:] = state["T_a"], state["dlambda_dt"]
+        self.lam.x.array[:] = state["lambda"]
+        self.solid.restore_state(state["solid"])
+        self.solid.Ta.x.array[:] = self.Ta
+        self.circ_state = CirculationState(**state["circulation"])
+        self.record = [dict(r) for r in state["record"]]
+        c = state["counters"]
+        self.solves, self.newton_iterations = c["solves"], c["newton_iterations"]
+        self.cuts, self.fallbacks, self._next_say = c["cuts"], c["fallbacks"], c["next_say"]
+        if self.setup.sees_solid:       # D is the solid's: the operator of the restored one
+            self.sim.monodomain.rebuild()
+
+    def save(self, folder) -> None:
+        """:meth:`state` written to ``folder`` (:func:`mefx.io.checkpoint.write_state`)."""
+        from pathlib import Path
+
+        from mefx.io.checkpoint import write_state
+
+        tdim = self.domain.mesh.topology.dim     # the dofs' names need vertex -> cell
+        self.domain.mesh.topology.create_connectivity(0, tdim)
+        write_state(Path(folder), self.state(), self.comm, self._spaces)
+
+    def load(self, folder) -> None:
+        """:meth:`restore` from a folder that :meth:`save` wrote (any number of ranks)."""
+        from pathlib import Path
+
+        from mefx.io.checkpoint import StateReader
+
+        self.domain.mesh.topology.create_connectivity(0, self.domain.mesh.topology.dim)
+        self.restore(StateReader(Path(folder), self.comm).fill("", self.state()))
 
     def close(self) -> None:
         self.sim.close()
