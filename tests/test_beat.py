@@ -8,7 +8,12 @@ solid's answer to that problem (and the published apex within the coarse mesh's 
 All on a coarse ventricle (h = 0.4 cm: 227 EP nodes, 4 187 solid dofs; at h = 0.5 cm
 Newton stalls near 2.7 kPa on problem 2: the curved cells are too poor there)."""
 
+import json
+import os
+import subprocess
+import sys
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -145,6 +150,120 @@ def test_a_pressure_that_inverts_cells_stops_the_beat_naming_phase_and_time():
     assert out["stopped"] is not None
     msg = out["stopped"]["message"]
     assert "filling at t = " in msg and ("inverts cells" in msg or "cannot carry" in msg), msg
+
+
+def test_a_beat_stopped_mid_ejection_resumes_to_the_same_loop(tmp_path):
+    """A beat saved mid-ejection (its state written to a folder as a checkpoint) and
+    continued in a new Beat from that folder gives the same loop as the run that went on,
+    bit for bit up to 1e-10 (both drop the solid's factorisation at the checkpoint: the
+    chord Newton's path is part of the arithmetic). ``sad+sac``: D of the solid's state
+    and the SAC in the EP, so every part of the state must come back."""
+    setup = short("sad+sac", duration=140.0, stimulus_ms=2.0, mech_every=200,
+                  excite="wall-apex-to-base")
+    with Beat(setup) as whole:
+        whole.run(until=120.0)
+        assert whole.record[-1]["phase"] == "ejection"
+        assert whole.record[-3]["phase"] == "ejection"           # well into it
+        whole.save(tmp_path / "cut")
+        out = whole.run()
+        u_whole, v_whole = whole.solid.state.x.array.copy(), whole.sim.u.x.array.copy()
+    with Beat(setup) as resumed:
+        resumed.load(tmp_path / "cut")
+        assert len(resumed.record) == 13 and resumed.sim.t == pytest.approx(120.0)
+        again = resumed.run()
+        u_again, v_again = resumed.solid.state.x.array, resumed.sim.u.x.array
+    assert again["stopped"] is None and out["stopped"] is None
+    a, b = out["record"], again["record"]
+    assert [r["t"] for r in a] == [r["t"] for r in b] and len(a) == 15
+    for key in ("p", "V", "p_arterial", "flow", "lambda_max", "Ta_max"):
+        x, y = np.array([r[key] for r in a]), np.array([r[key] for r in b])
+        assert np.abs(x - y).max() <= 1e-10 * np.abs(x).max(), key
+    assert b[-1]["V"] < b[-3]["V"]                               # still ejecting after it
+    assert np.abs(u_whole - u_again).max() <= 1e-10 * np.abs(u_whole).max()
+    assert np.abs(v_whole - v_again).max() <= 1e-10 * np.abs(v_whole).max()
+    assert again["maps"]["activation"] == out["maps"]["activation"]
+
+
+@pytest.mark.long
+def test_the_monolithic_step_equals_the_secant_over_whole_solid_solves():
+    """The cavity pressure as an unknown of the solid's Newton (the bordered system, dV/du
+    from the derivative of the cavity form) against the circulation's secant over whole
+    solid solves (V(p) by the plain solid): the same filling and isovolumic contraction,
+    p and V to 1e-6, both converged to volume_rtol 1e-10."""
+    circ = Circulation(Windkessel().scaled(LV.cavity_volume() / 120), filling_ms=2.0,
+                       volume_rtol=1e-10)
+    runs = {}
+    for coupling in ("monolithic", "secant"):
+        setup = short("none", duration=60.0, stimulus_ms=2.0, mech_every=200, circulation=circ,
+                      excite="wall-apex-to-base", coupling=coupling,
+                      policy=replace(BeatSetup().policy, rtol=1e-10))
+        with Beat(setup) as beat:
+            runs[coupling] = beat.run()
+    a, b = runs["monolithic"]["record"], runs["secant"]["record"]
+    assert [r["phase"] for r in a] == [r["phase"] for r in b]
+    assert a[-1]["phase"] == "isovolumic contraction" and a[-1]["p"] > 2 * a[2]["p"]
+    for key in ("p", "V"):
+        x, y = np.array([r[key] for r in a]), np.array([r[key] for r in b])
+        assert np.abs(x - y).max() <= 1e-6 * np.abs(x).max(), key
+    assert runs["monolithic"]["solid_solves"] < runs["secant"]["solid_solves"] / 2
+
+
+def parallel_setup() -> BeatSetup:
+    """Filling then isovolumic contraction, 4 mechanics steps, the solid and the volume
+    converged far below the default tolerances (so the two partitions' answers differ by
+    round-off, not by where Newton stopped)."""
+    policy = replace(BeatSetup().policy, rtol=1e-12)
+    circ = Circulation(Windkessel().scaled(LV.cavity_volume() / 120), filling_ms=2.0,
+                       volume_rtol=1e-12)
+    return BeatSetup(LV, feedback="sad+sac", duration=40.0, stimulus_ms=2.0, mech_every=200,
+                     excite="wall-apex-to-base", circulation=circ, policy=policy)
+
+
+TWO_RANKS = """
+import json, sys
+from pathlib import Path
+sys.path.insert(0, {tests!r})
+from mpi4py import MPI
+from mefx.beat import Beat
+from test_beat import parallel_setup
+root = Path(sys.argv[1])
+with Beat(parallel_setup()) as beat:
+    beat.run(until=20.0)
+    beat.save(root / "cut")
+    out = beat.run()
+if MPI.COMM_WORLD.rank == 0:
+    (root / "two.json").write_text(json.dumps(out["record"]))
+"""
+
+
+@pytest.mark.mpi
+def test_serial_and_two_ranks_give_the_same_pv_loop_and_resume_each_other(tmp_path):
+    """The same beat on 1 and 2 ranks (sad+sac through filling and isovolumic contraction):
+    p, V, the Windkessel and the stretch range agree to 1e-8; the 2-rank run's checkpoint
+    at 20 ms resumed on 1 rank ends where both did."""
+    mpiexec = Path(sys.executable).parent / "mpiexec"
+    if not mpiexec.exists():
+        pytest.skip("no mpiexec beside the interpreter")
+    script = tmp_path / "two.py"
+    script.write_text(TWO_RANKS.format(tests=str(Path(__file__).parent)))
+    r = subprocess.run([str(mpiexec), "-n", "2", sys.executable, str(script), str(tmp_path)],
+                       capture_output=True, text=True, timeout=600,
+                       env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    assert r.returncode == 0, r.stderr[-3000:]
+    two = json.loads((tmp_path / "two.json").read_text())
+    with Beat(parallel_setup()) as beat:
+        one = beat.run()["record"]
+    with Beat(parallel_setup()) as beat:
+        beat.load(tmp_path / "cut")
+        resumed = beat.run()["record"]
+    phases = [r["phase"] for r in one]
+    assert phases == [r["phase"] for r in two] == [r["phase"] for r in resumed]
+    assert phases[1] == "filling" and phases[-1] == "isovolumic contraction"
+    assert one[-1]["p"] > one[-2]["p"] > one[1]["p"]                # the contraction loads it
+    for other in (two, resumed):
+        for key in ("p", "V", "p_arterial", "lambda_min", "lambda_max", "Ta_max"):
+            x, y = np.array([r[key] for r in one]), np.array([r[key] for r in other])
+            assert np.abs(x - y).max() <= 1e-8 * np.abs(x).max(), key
 
 
 @pytest.mark.long
