@@ -11,10 +11,36 @@ Sizes (``SIZES``): ``full`` a beat of 800 ms on h = 0.35 cm, the solid every 5 m
 ``quick`` 400 ms on h = 0.4 cm, every 10 ms; any other mode (tests) 60 ms on h = 0.4 cm
 (h = 0.5 cm is too coarse: Newton stalls under 3 kPa on its curved cells).
 
-What it costs (measured on 2 shared cores): the ``quick`` beat without feedback took 578 s,
-564 of them in the solid (295 solves, 2 535 Newton iterations over 40 mechanics steps), so
-``--quick`` takes about half an hour for the five, not minutes; its numbers: EDV 3.144 mL,
-ESV 2.208 mL, EF 29.8 %, peak 118 mmHg, dP/dt max 1 618 mmHg/s, ejection 110–230 ms.
+What it costs: the cavity pressure is an unknown of the solid's Newton (the beat's
+``coupling="monolithic"``, one Newton solve per mechanics step), so the ``quick`` beat
+without feedback takes 43 s on one core (load about 3; it took 578 s when the
+circulation's secant re-solved the whole solid per trial pressure: 295 solid solves and
+2 535 Newton iterations then, 43 and 266 now, 40 mechanics steps). ``--quick`` for all five
+feedbacks on 2 workers: 127 s of CPU in all (user time), 9 min 23 s of wall while three
+other jobs loaded the same 2 cores (load 4 to 8); on 2 free cores that CPU time is
+about a minute of wall (an estimate: the 2 cores were never free to measure it).
+
+The ``quick`` numbers (400 ms, h 0.4 cm, the solid every 10 ms; ``mefx reproduce lv-beat
+--quick``; phases: isovolumic contraction from 20 ms, ejection 110–230 ms, relaxation to
+the end):
+
+=========  ======  ======  =====  =========  ======  ========  ==========  ===========
+feedback   EDV mL  ESV mL  EF %   peak mmHg  SW mJ   dP/dt     activation  APD90 − none
+                                                     mmHg/s    − none ms   mean (max) ms
+=========  ======  ======  =====  =========  ======  ========  ==========  ===========
+none       3.1437  2.2076  29.78  118.4      13.622  1618      —           —
+geometric  3.1437  2.2076  29.78  118.4      13.621  1618      +0.010      +0.006 (0.25)
+sad        3.1437  2.2076  29.78  118.4      13.621  1618      +0.010      +0.008 (0.26)
+sac        3.1437  2.1991  30.05  118.7      13.783  1624      −0.016      +0.59 (1.00)
+sad+sac    3.1437  2.1991  30.05  118.7      13.783  1624      −0.015      +0.59 (1.01)
+=========  ======  ======  =====  =========  ======  ========  ==========  ===========
+
+(SW: −∫p dV from end-diastole to 400 ms; the loop has not closed, the mitral valve still
+shut. Activation mean 48.0 ms, APD90 mean 290.1 ms without feedback; the differences are
+per node, their mean.) The SAC lengthens APD90 by 0.6 ms on average and ejects 8.5 µL
+more; the pulled-back and stress-assisted D change nothing visible here, for the reason
+below.
+
 On these meshes (wall 3 mm, cells 4–5 mm) the wave cannot cross the wall at the tissue's
 conductivities, so the wall is excited apex to base at 0.5 m/s (``wall-apex-to-base``):
 the activation is prescribed, and SAD or the pulled-back D can change it only through the
