@@ -241,8 +241,8 @@ def test_load_path_with_a_moving_active_term_is_refused_naming_the_field():
         MechanicsSetup(preset("cv-static"), model=CardiacModel(active=ActiveStress("Cinv")),
                        scheme="load-path")
     for active in ("Cinv", "fibre"):
-        with pytest.raises(scenario.ScenarioError, match=r"mechanics\.scheme.*load-path needs .*"
-                           + active):
+        with pytest.raises(scenario.ScenarioError, match=r"mechanics\.scheme: the load-path scheme "
+                           r"needs .*" + active + ".*use scheme = literal or auto"):
             scenario.from_dict({"mechanics": {"active": active, "scheme": "load-path"}})
 
 

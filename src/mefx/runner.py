@@ -21,7 +21,6 @@ from mefx.analysis.filaments import ScrollFilaments
 from mefx.analysis.maps import RepolarisationMaps
 from mefx.analysis.wavelength import WavelengthAt
 from mefx.coupling import ElectroSetup, MechanicsSetup, Simulation
-from mefx.feedback import LoadPathSettings
 from mefx.geometry import Block, Slab
 from mefx import preflight
 from mefx.io import checkpoint, figures
@@ -34,14 +33,8 @@ from mefx.tissue import Tissue
 
 
 def mechanics_setup(sc: Scenario) -> MechanicsSetup | None:
-    m = sc.mechanics
-    if m is None:
-        return None
-    return MechanicsSetup(m.build_loading(), m.model(), m.newton(), sc.mef.sad(sc.diffusion.d0),
-                          sc.mef.sac(), sc.mef.active_tension(), sc.mef.on_indefinite, m.scheme,
-                          LoadPathSettings(**m.load_path.model_dump()), m.solid_coarsening,
-                          m.z_faces, m.fibre, sc.potential_range(), bcs=m.build_bcs(),
-                          fibres=m.fibre_field(sc.mesh))
+    """The solid's setup, as the scenario's validation built it."""
+    return sc.mechanics_setup()
 
 
 def electro_setup(sc: Scenario) -> ElectroSetup:

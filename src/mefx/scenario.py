@@ -14,8 +14,8 @@ from pathlib import Path
 from typing import Annotated, Literal, Union
 
 import numpy as np
-from pydantic import (BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError,
-                      field_validator, model_validator)
+from pydantic import (BaseModel, ConfigDict, Discriminator, Field, PrivateAttr, Tag,
+                      ValidationError, field_validator, model_validator)
 
 from mefx import ionic, tissue
 from mefx import loading as ld
@@ -488,7 +488,9 @@ class TissueConfig(_Section):
     def fibre_field(self, mesh=None):
         """The fibres (``mesh``: the scenario's mesh section, whose surfaces a ``helix`` rule
         takes where it gives none)."""
-        return self.fibres.build(mesh) if self.fibres is not None else ConstantFibres(tuple(self.fibre))
+        if self.fibres is None:
+            return ConstantFibres(tuple(self.fibre))
+        return self.fibres.build(mesh)
 
     def build(self) -> tissue.Tissue:
         q = tissue.quantity
@@ -998,8 +1000,6 @@ class MechanicsConfig(_Section):
                              f"it has {', '.join(sorted(known))}")
         if self.transverse and self.active != "fibre":
             raise ValueError("transverse: a transverse part needs active = \"fibre\"")
-        if self.fibres is not None and self.fibre is not None:
-            raise ValueError("fibres: give fibre (a constant axis) or [mechanics.fibres], not both")
         needed = getattr(MATERIALS[self.material], "fibres_needed", 0)
         if needed > 1 and not (self.fibres is not None and self.fibres.kind != "ellipsoid"):
             raise ValueError(f"fibres: the {self.material} material needs the fibre and sheet "
@@ -1010,20 +1010,6 @@ class MechanicsConfig(_Section):
         except ValueError as e:
             raise ValueError(str(e)) from None
         return self
-
-    @field_validator("scheme")
-    @classmethod
-    def _scheme_fits_active(cls, v, info):
-        """The rule is the model's (CardiacModel.tension_moves_solid), as MechanicsSetup's."""
-        active, kappa = info.data.get("active", "J-Cinv"), info.data.get("kappa")
-        model = CardiacModel(active=ActiveStress(active),
-                             volumetric=Incompressible() if kappa is None else Penalty(kappa))
-        if v == "load-path" and model.tension_moves_solid:
-            what = f"active = {active!r}" + (f" with kappa = {kappa:g}" if kappa else "")
-            raise ValueError(f"load-path needs the hydrostatic active term J-Cinv on an "
-                             f"incompressible solid (T_a must not move the solid); {what} "
-                             "does: use literal or auto")
-        return v
 
     def build_loading(self) -> ld.Loading | None:
         """The slab's loading (None with ``bcs``)."""
@@ -1149,6 +1135,7 @@ class Scenario(_Section):
     """Mechano-electric feedback: SAD, SAC and active tension."""
     tissue: TissueConfig | None = None
     """Tissue in physical units (replaces [diffusion])."""
+    _mechanics_setup: object = PrivateAttr(None)
 
     @model_validator(mode="after")
     def _isotropic_with_mechanics(self):
@@ -1290,10 +1277,55 @@ class Scenario(_Section):
                              "(a box of tetrahedra or a mesh file)")
         return self
 
+    @model_validator(mode="after")
+    def _mechanics_builds(self):
+        """The solid's setup is built here, once, and the run uses it: its rules (those of
+        :class:`mefx.feedback.MechanicsSetup` and of what it holds: the scheme against the
+        active term, one fibre source, a held boundary under a fibre stress) refuse the
+        scenario before anything is built, named by the field they concern."""
+        if self.mechanics is None:
+            return self
+        try:
+            self._mechanics_setup = self._build_mechanics()
+        except ValueError as e:
+            raise ValueError(_named(str(e), _SETUP_FIELDS, "mechanics")) from None
+        return self
+
+    def _build_mechanics(self):
+        from mefx.feedback import LoadPathSettings, MechanicsSetup
+
+        m = self.mechanics
+        mef = self.mef
+        return MechanicsSetup(m.build_loading(), m.model(), m.newton(), mef.sad(self.diffusion.d0),
+                              mef.sac(), mef.active_tension(), mef.on_indefinite, m.scheme,
+                              LoadPathSettings(**m.load_path.model_dump()), m.solid_coarsening,
+                              m.z_faces, m.fibre, self.potential_range(),
+                              bcs=m.build_bcs(), fibres=m.fibre_field(self.mesh))
+
+    def mechanics_setup(self):
+        """The :class:`mefx.feedback.MechanicsSetup` of [mechanics] and [mef] (None without a
+        solid): the one validation built."""
+        return self._mechanics_setup
+
     def stimuli(self) -> tuple[stim.Stimulus, ...]:
         slab = self.mesh.geometry() if self.mesh.kind in ("slab", "box") else None
         t = self.tissue.build() if self.tissue is not None else None
         return tuple(s.build(slab, t) for s in self.stimulus)
+
+
+_SETUP_FIELDS = (("load-path scheme", "mechanics.scheme", "; use scheme = literal or auto"),
+                 ("fibre axis or a fibre field", "mechanics.fibres",
+                  " (mechanics.fibre or [mechanics.fibres])"),
+                 ("hold no boundary", "mechanics.bcs", ""),
+                 ("different time laws", "mechanics.bcs", ""))
+"""The field a MechanicsSetup refusal concerns (by the words that say it) and a hint."""
+
+
+def _named(message: str, fields, section: str) -> str:
+    for words, field, hint in fields:
+        if words in message:
+            return f"{field}: {message}{hint}"
+    return f"{section}: {message}"
 
 
 class ScenarioError(ValueError):
