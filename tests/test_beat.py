@@ -6,7 +6,9 @@ filled to Land et al. 2015 problem 2's pressure through the circulation equals t
 solid's answer to that problem (and the published apex within the coarse mesh's error).
 
 All on a coarse ventricle (h = 0.4 cm: 227 EP nodes, 4 187 solid dofs; at h = 0.5 cm
-Newton stalls near 2.7 kPa on problem 2: the curved cells are too poor there)."""
+Newton stalls near 2.7 kPa on problem 2: the curved cells are too poor there). A beat
+saved mid-ejection resumes to the same loop; serial and 2 ranks give the same one; the
+cavity pressure as an unknown of the solid's Newton (the default) gives the secant's."""
 
 import json
 import os
@@ -67,8 +69,8 @@ def test_feedback_none_EP_equals_the_EP_alone_on_the_fixed_ventricle():
 
 @pytest.fixture(scope="module")
 def contraction():
-    """50 ms, the wall excited at 2 ms (apex to base), the solid every 5 ms (about a
-    minute: T_a rises from 30 ms on)."""
+    """50 ms, the wall excited at 2 ms (apex to base), the solid every 5 ms (10 s: T_a
+    rises from 30 ms on)."""
     setup = short("none", duration=50.0, stimulus_ms=2.0, mech_every=100,
                   excite="wall-apex-to-base")
     with Beat(setup) as beat:
@@ -77,7 +79,6 @@ def contraction():
     return out
 
 
-@pytest.mark.long
 def test_isovolumic_contraction_holds_the_volume_while_the_pressure_rises(contraction):
     out = contraction
     assert out["stopped"] is None, out["stopped"]
@@ -96,7 +97,6 @@ def test_isovolumic_contraction_holds_the_volume_while_the_pressure_rises(contra
     assert m["EDV_mL"] == pytest.approx(held, rel=1e-6)
 
 
-@pytest.mark.long
 def test_unactivated_ventricle_filled_to_land_problem2_equals_the_plain_solid():
     """Land 2015 problem 2 (Guccione C = 10 kPa, b = 1, the base fixed, 10 kPa on the
     endocardium) through the beat: no tension (T_ref = 0), the circulation's filling ramp
