@@ -153,3 +153,13 @@ def test_two_ranks_match_one_on_the_ventricle(tmp_path):
     assert runs[2][1]["ranks"] == 2 and runs[1][1]["mechanics"]["solves"] == 4
     assert_final_fields_match(runs[1][0], runs[2][0])
     assert np.abs(runs[1][0]["deformed_coords"] - runs[1][0]["coords"]).max() > 1e-4
+
+
+def test_the_tissue_takes_the_helix_rule_on_the_mesh_it_is_on():
+    """[tissue.fibres] kind = "helix" (an EP run on the ventricle): the tissue's D follows the
+    helix of the mesh's surfaces, with the angles stated."""
+    mesh = {"kind": "lv-ellipsoid", "endo": [0.8, 1.6], "epi": [1.1, 1.9]}
+    tissue = {"sigma_l": "0.17 S/m", "sigma_t": "0.02 S/m",
+              "fibres": {"kind": "helix", "helix_deg": [70.0, -50.0]}}
+    sc = scenario.from_dict({"mesh": mesh, "tissue": tissue}, "s")
+    assert sc.diffusion_value().fibres == HelixFibres((0.8, 1.6), (1.1, 1.9), (70.0, -50.0))
