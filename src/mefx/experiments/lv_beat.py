@@ -16,9 +16,9 @@ What it costs: the cavity pressure is an unknown of the solid's Newton (the beat
 without feedback takes 43 s on one core (load about 3; it took 578 s when the
 circulation's secant re-solved the whole solid per trial pressure: 295 solid solves and
 2 535 Newton iterations then, 43 and 266 now, 40 mechanics steps). ``--quick`` for all five
-feedbacks on 2 workers: 127 s of CPU in all (user time), 9 min 23 s of wall while three
-other jobs loaded the same 2 cores (load 4 to 8); on 2 free cores that CPU time is
-about a minute of wall (an estimate: the 2 cores were never free to measure it).
+feedbacks on 2 workers: 3 min 10 s of wall and 95 s of CPU (user time) while other jobs
+loaded the same 2 cores (load 4.3 to 6.8); on 2 free cores that CPU time is about a
+minute of wall (an estimate: the 2 cores were never free to measure it).
 
 The ``quick`` numbers (400 ms, h 0.4 cm, the solid every 10 ms; ``mefx reproduce lv-beat
 --quick``; phases: isovolumic contraction from 20 ms, ejection 110–230 ms, relaxation to
