@@ -348,3 +348,46 @@ def test_a_contraction_too_weak_to_eject_never_ejects(after):
     else:
         assert phases == [FILLING, ISOVOLUMIC_CONTRACTION, FILLING]
         assert state.volume == pytest.approx(V0 + circ.p_ed / (after * E_MIN), rel=1e-9)
+
+
+@pytest.mark.parametrize("phase, p_arterial", [(EJECTION, 0.5), (ISOVOLUMIC_CONTRACTION, 20.0)])
+def test_the_bordered_newton_solves_the_phase_equation_of_the_plain_solid(phase, p_arterial):
+    """One step of the passive ventricle (Land 2015 problem 2's Guccione, the base fixed)
+    with the cavity pressure an unknown of the solid's Newton (mefx.circulation.monolithic):
+    a plain solid solved separately at the pressure it returns has its volume, and that
+    (p, V) solves the step's equation (ejection into a Windkessel; a held volume 2 % above
+    the start) to the tolerance, while p moved from the start."""
+    from mefx.circulation.monolithic import MonolithicStep
+    from mefx.feedback import solid_fibres
+    from mefx.geometry.ventricle import CavityVolume, LeftVentricle
+    from mefx.solid import CardiacModel, Fixed, Guccione, Pressure, Solid, SolverPolicy
+
+    lv = LeftVentricle(h=0.4)
+    domain = lv.domain()
+    policy = SolverPolicy(rtol=1e-10, modified_max_it=4, max_cuts=10)
+
+    def solid():
+        return Solid(domain, CardiacModel(Guccione(10.0, 1.0, 1.0, 1.0)),
+                     [Pressure("endocardium", 1.0), Fixed("base")], policy,
+                     fibres=solid_fibres(lv.fibres(), domain.mesh))
+
+    s = solid()
+    s.solve(1.0)                                             # filled to 1 kPa
+    s.accept_converged()
+    cavity = CavityVolume(domain, s.u)
+    V0 = cavity()
+    circ = Circulation(WK.scaled(V0 / 120.0), volume_rtol=1e-10)
+    start = CirculationState(0.0, phase, 1.0, V0, p_arterial, held_volume=1.02 * V0)
+    new, report = MonolithicStep(s, cavity, circ).step(start, 5.0)
+    assert new.phase == phase and report.solves == 1 and report.iterations <= 15
+    assert abs(new.pressure - 1.0) > 5e-3                    # the pressure is an unknown
+    plain = solid()
+    plain.solve(new.pressure)
+    V = CavityVolume(domain, plain.u)()
+    assert V == pytest.approx(new.volume, rel=1e-8)
+    target = circ.target(start, 5.0)
+    assert abs(target.residual(new.pressure, V)) <= 1e-7 * V0
+    if phase == EJECTION:
+        assert new.flow > 0 and new.p_arterial > start.p_arterial
+    s.close()
+    plain.close()
