@@ -237,6 +237,7 @@ if MPI.COMM_WORLD.rank == 0:
 
 
 @pytest.mark.mpi
+@pytest.mark.slow
 def test_serial_and_two_ranks_give_the_same_pv_loop_and_resume_each_other(tmp_path):
     """The same beat on 1 and 2 ranks (sad+sac through filling and isovolumic contraction):
     p, V, the Windkessel and the stretch range agree to 1e-8; the 2-rank run's checkpoint
