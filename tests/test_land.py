@@ -34,6 +34,7 @@ def tiny(tmp_path_factory):
     mp = pytest.MonkeyPatch()
     mp.setattr(land, "BEAM_N_QUICK", (1, 2))
     mp.setattr(land, "ELLIPSOID_H_QUICK", (4.0, 3.5))   # coarser curved cells invert
+    mp.setattr(land, "STRUCTURED_QUICK", (1, 2))        # problem 3's family (land.MESH_FAMILY)
     mp.setattr(land, "STEPS", {"problem1": 2, "problem2": 4, "problem3": 8})
     out = tmp_path_factory.mktemp("land")
     done = reproduce("land", out, quick=True, workers=1, progress=False)
@@ -46,7 +47,9 @@ def test_results_hold_every_run_and_the_keys_at_the_finest_mesh(tiny):
     saved = json.loads((out / "land" / "results.json").read_text())
     assert {(r["problem"], r["size"]) for r in saved["runs"]} == {
         ("problem1", 1.0), ("problem1", 2.0), ("problem2", 4.0), ("problem2", 3.5),
-        ("problem3", 4.0), ("problem3", 3.5)}
+        ("problem3", 1.0), ("problem3", 2.0)}
+    assert {(r["problem"], r["mesh"]) for r in saved["runs"] if r["problem"] != "problem1"} == {
+        ("problem2", "gmsh"), ("problem3", "structured")}
     for k in ("problem1.z_mm", "problem2.apex_endo_z_mm", "problem2.apex_epi_z_mm",
               "problem3.apex_endo_z_mm", "problem3.apex_epi_z_mm"):
         finest = max((r for r in saved["runs"] if k.startswith(r["problem"])), key=lambda r: r["dofs"])
@@ -60,6 +63,8 @@ def test_results_hold_every_run_and_the_keys_at_the_finest_mesh(tiny):
     report = (out / "report.md").read_text()
     assert "## Land et al. 2015 mechanics benchmark" in report
     assert "problem2.apex_endo_z_mm = " in report and "published about −26.61" in report
+    assert "problem3.apex_endo_z_mm = " in report and "the benchmark's codes −11.6 to −13.8" in report
+    assert "judged without 1×3×16 cells (t, u, v): one cell through the wall" in report
 
 
 def test_the_html_report_is_one_file_with_every_figure_inside(tiny):

@@ -124,3 +124,19 @@ def test_two_ranks_build_the_same_mesh():
     v1, c1, a1, q1, u1 = measures(StructuredEllipsoid(2, 8, 16), MPI.COMM_SELF)
     assert v == pytest.approx(v1, rel=1e-12) and c == pytest.approx(c1, rel=1e-12)
     assert a == pytest.approx(a1, rel=1e-12) and u == u1 == 0
+
+
+def test_a_graded_mesh_keeps_the_volume_and_shortens_the_cells_at_both_ends():
+    """g(s) = s − (γ/2π) sin 2πs moves nodes along the meridian only: the same wall, the
+    first and last rings (1 − γ) times as long in s as the uniform grid's."""
+    graded = StructuredEllipsoid(2, 8, 16, grading=0.5)
+    volume, cavity, *_ = measures(graded)
+    # measured 2.0e-4 (the uniform grid 1.0e-4: its longest cells are shorter)
+    assert volume == pytest.approx(graded.wall_volume(), rel=4e-4)
+    assert cavity == pytest.approx(graded.cavity_volume(), rel=4e-4)
+    x = graded.map(np.zeros(3), np.array([0.0, 1 / 8, 1.0]), np.zeros(3))
+    uniform = StructuredEllipsoid(2, 8, 16).map(np.zeros(3), np.array([0.0, 1 / 8, 1.0]), np.zeros(3))
+    assert np.linalg.norm(x[1] - x[0]) < 0.6 * np.linalg.norm(uniform[1] - uniform[0])
+    assert x[2] == pytest.approx(uniform[2], abs=1e-12)             # the base stays at z = 5
+    with pytest.raises(GeometryError, match="grading"):
+        StructuredEllipsoid(grading=1.0)

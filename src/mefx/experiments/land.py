@@ -19,12 +19,33 @@ TITLE = "Land et al. 2015 mechanics benchmark"
 PUBLISHED = {"problem1.z_mm": (4.17, "about 4.17 (11 codes 4.02–4.19; Taylor–Hood FEniCS 4.169)"),
              "problem2.apex_endo_z_mm": (-26.61, "about −26.61 (converged entries)"),
              "problem2.apex_epi_z_mm": (-28.28, "about −28.28 (converged entries)")}
+PUBLISHED_RANGE = {
+    "problem3.apex_endo_z_mm": ((-13.8, -11.6), "−11.6 to −13.8 (most −11.8 to −12.7)"),
+    "problem3.apex_epi_z_mm": ((-16.0, -15.2), "−15.2 to −16.0")}
+"""Problem 3 has no consensus value: the range of the benchmark's participating codes."""
 TOLERANCE = {"problem1.z_mm": 0.01, "problem2.apex_endo_z_mm": 0.005,
              "problem2.apex_epi_z_mm": 0.005}
 """The issue's acceptance bands (relative): 1 % for the beam, 0.5 % for the apices."""
 
 BEAM_N_FULL = (1, 2, 3, 4, 6)       # cells across the 1 mm section (10 n along)
 BEAM_N_QUICK = (1, 2, 3)
+MESH_FAMILY = {"problem2": "gmsh", "problem3": "structured"}
+"""Which ellipsoid meshes the report runs, per problem: ``structured``
+(:func:`mefx.geometry.structured.family`, a set number of cells through the wall, refined
+through it and along the meridian together) or ``gmsh`` (``TruncatedEllipsoid`` at sizes h,
+whose wall is one cell thick for h ≥ 2 mm and two from h = 1.5: refining h first refines
+along the wall only, so its series says nothing about convergence through it). Problem 3
+runs on the structured family. Problem 2 stays on gmsh: on the structured family its
+inflation (the apex moves 9.6 mm) fails from two cells through the wall on (levels 1 and 2
+stall at 5.75 and 2.9 of the 10 kPa whatever the cuts; det F 0.45–1.15 inside the flat,
+Kuhn-split cells next to the base, 1.5 × 4–5 mm; grading them shorter there moved the
+failure, not removed it): those cells are too anisotropic for that deformation, and
+isotropic ones through a wall of four cells would be ~10⁵ dofs. ``grid(quick, family)``
+takes one family for both or such a mapping."""
+STRUCTURED_FULL = (1, 2, 3, 4, 5)
+"""Levels of :func:`mefx.geometry.structured.family` (cells through the wall) for problem 3;
+level 1 (one cell) is shown and left out of the trend (:func:`resolves_wall`)."""
+STRUCTURED_QUICK = (1, 2)
 ELLIPSOID_H_FULL = (3.0, 2.5, 2.0, 1.75, 1.5)   # mm (1.25: ~74 000 dofs, estimated > 10 min for problem 3 alone)
 WALL_RESOLVED = 0.05
 """A mesh resolves the 3 mm wall when at most this fraction of its cells spans it (a vertex
@@ -60,24 +81,46 @@ def problem1(n: int, comm):
     return solid, {"problem1.z_mm": np.array([10.0, 0.5, 1.0])}
 
 
+NEWTON_RTOL = 1e-7
+"""Newton stops at ‖R‖ ≤ NEWTON_RTOL · max(‖R0‖, ‖R_ref‖), R_ref the residual of the full
+load on the reference state (the problem's own force scale, mN). Before, ‖R‖ ≤ 1e-10 mN
+absolute (or 1e-9 ‖R0‖): below the residual's round-off floor on fine meshes (5e-10 to 3e-9
+mN, 1e-8 of ‖R_ref‖, at 35 000 dofs), so a converged step was rejected and cut until Newton
+gave up (problem 2, gmsh h = 1.5). Newton converges quadratically here (‖R‖ 1 → 1e-3 → 1e-9),
+so both tests accept the same iterate wherever the old one could be met."""
+
+
 def policy(problem: str):
-    """Full Newton to a tight tolerance, the loads ramped in ``STEPS[problem]`` equal
-    increments (halved where Newton fails)."""
+    """Full Newton to :data:`NEWTON_RTOL` of the problem's force scale, the loads ramped in
+    ``STEPS[problem]`` equal increments (halved where Newton fails)."""
     from mefx.solid import SolverPolicy
 
-    return SolverPolicy(rtol=1e-9, atol=1e-10, reference_scale=False, jacobian="full",
+    return SolverPolicy(rtol=NEWTON_RTOL, atol=0.0, reference_scale=True, jacobian="full",
                         steps=STEPS[problem], max_cuts=12, quadrature_degree=QUADRATURE_DEGREE)
 
 
-def ellipsoid(problem: str, h: float, comm):
-    from mefx.geometry.fibres import EllipsoidFibres
+def shape(mesh: str, size: float):
+    """The ellipsoid of a mesh family at a size: ``gmsh`` (``TruncatedEllipsoid``, h = size
+    mm, curved cells of :data:`GEOMETRY_ORDER`) or ``structured``
+    (``structured.family(level = size)``: that many cells through the wall)."""
+    from mefx.geometry import structured
     from mefx.geometry.shapes import TruncatedEllipsoid
+
+    if mesh == "gmsh":
+        return TruncatedEllipsoid(h=size, order=GEOMETRY_ORDER)
+    if mesh == "structured":
+        return structured.family(int(size))
+    raise ValueError(f"land: mesh family must be 'gmsh' or 'structured', got {mesh!r}")
+
+
+def ellipsoid(problem: str, h: float, comm, mesh: str = "gmsh"):
+    from mefx.geometry.fibres import EllipsoidFibres
     from mefx.solid import ActiveStress, CardiacModel, Fixed, Guccione, Pressure, Solid
 
-    shape = TruncatedEllipsoid(h=h, order=GEOMETRY_ORDER)
-    domain = shape.domain(comm)
-    points = {f"{problem}.apex_endo_z_mm": shape.apex("endo"),
-              f"{problem}.apex_epi_z_mm": shape.apex("epi")}
+    shape_ = shape(mesh, h)
+    domain = shape_.domain(comm)
+    points = {f"{problem}.apex_endo_z_mm": shape_.apex("endo"),
+              f"{problem}.apex_epi_z_mm": shape_.apex("epi")}
     if problem == "problem2":
         return Solid(domain, CardiacModel(Guccione(10.0, 1.0, 1.0, 1.0), active=None),
                      [Fixed("base"), Pressure("endo", 10.0)], policy(problem)), points
@@ -89,7 +132,8 @@ def ellipsoid(problem: str, h: float, comm):
     return solid, points
 
 
-def run_one(problem: str, size: float, comm=None, cut_to: Path | None = None) -> dict:
+def run_one(problem: str, size: float, comm=None, cut_to: Path | None = None,
+            mesh: str = "gmsh") -> dict:
     """One problem at one mesh size: the reported positions, Newton iterations, dofs,
     wall time. ``cut_to``: write the mesh's vertices, reference and deformed, and its
     tetrahedra for the figures' sections (npz; serial runs only). Collective."""
@@ -97,18 +141,19 @@ def run_one(problem: str, size: float, comm=None, cut_to: Path | None = None) ->
 
     comm = comm or MPI.COMM_WORLD
     t0 = time.perf_counter()
-    solid, points = problem1(int(size), comm) if problem == "problem1" else ellipsoid(problem, size, comm)
+    solid, points = problem1(int(size), comm) if problem == "problem1" else ellipsoid(problem, size, comm, mesh)
     setup_s = time.perf_counter() - t0
     spanning = None
     if problem != "problem1":
         from mefx.geometry.shapes import TruncatedEllipsoid
 
-        spanning = TruncatedEllipsoid.cells_spanning_wall(solid.domain)
+        spanning = TruncatedEllipsoid.cells_spanning_wall(solid.domain)     # any mesh of it
     record = solid.solve(1.0)
     names = list(points)
     deformed = solid.deformed(np.array([points[k] for k in names]))
     out = {"problem": problem, "size": size,
-           "size_label": f"{int(size)} cells across" if problem == "problem1" else f"h {size:g} mm",
+           "mesh": None if problem == "problem1" else mesh,
+           "size_label": _label(problem, size, mesh),
            "dofs": solid.dofs, "cells": solid.domain.mesh.topology.index_map(3).size_global,
            "newton_iterations": record.iterations, "load_steps": len(record.fractions),
            "failed_steps": record.cuts, "setup_s": setup_s, "solve_s": record.wall_s,
@@ -120,6 +165,15 @@ def run_one(problem: str, size: float, comm=None, cut_to: Path | None = None) ->
         _write_cut(solid, problem, cut_to)
     solid.close()
     return out
+
+
+def _label(problem: str, size: float, mesh: str) -> str:
+    if problem == "problem1":
+        return f"{int(size)} cells across"
+    if mesh == "structured":
+        s = shape(mesh, size)
+        return f"{s.n_t}×{s.n_u}×{s.n_v} cells (t, u, v)"
+    return f"h {size:g} mm"
 
 
 def _write_cut(solid, problem: str, path: Path) -> None:
@@ -168,21 +222,37 @@ def case(params: dict, case_dir: Path) -> dict:
 
     case_dir = Path(case_dir)
     case_dir.mkdir(parents=True, exist_ok=True)
-    return run_one(params["problem"], params["size"], MPI.COMM_SELF,
-                   case_dir / "cut.npz") | {"machine": machine()}
+    return run_one(params["problem"], params["size"], MPI.COMM_SELF, case_dir / "cut.npz",
+                   params.get("mesh", "gmsh")) | {"machine": machine()}
 
 
-def grid(quick: bool) -> list[dict]:
+def grid(quick: bool, family: str | None = None) -> list[dict]:
+    """The runs: the beam, and problems 2 and 3 on the ellipsoids of ``family``
+    (:data:`MESH_FAMILY` if None), the costliest first."""
+    family = family or MESH_FAMILY
+    families = {p: family for p in ("problem2", "problem3")} if isinstance(family, str) else family
     beam = BEAM_N_QUICK if quick else BEAM_N_FULL
-    hs = ELLIPSOID_H_QUICK if quick else ELLIPSOID_H_FULL
     runs = [{"problem": "problem1", "size": float(n)} for n in beam]
-    runs += [{"problem": p, "size": h} for p in ("problem2", "problem3") for h in hs]
-    # the costliest first: finest ellipsoids, then the rest
-    return sorted(runs, key=lambda r: (r["problem"] == "problem1", r["size"]))
+    for problem in ("problem2", "problem3"):
+        mesh = families[problem]
+        if mesh == "structured":
+            sizes = STRUCTURED_QUICK if quick else STRUCTURED_FULL
+        elif mesh == "gmsh":
+            sizes = ELLIPSOID_H_QUICK if quick else ELLIPSOID_H_FULL
+        else:
+            raise ValueError(f"land: mesh family must be 'gmsh' or 'structured', got {mesh!r}")
+        runs += [{"problem": problem, "size": float(h), "mesh": mesh} for h in sizes]
+    # the costliest first: finest ellipsoids (small h, many cells through the wall)
+    cost = lambda r: -r["size"] if r.get("mesh") == "structured" else r["size"]  # noqa: E731
+    return sorted(runs, key=lambda r: (r["problem"] == "problem1", cost(r)))
 
 
 def key(p: dict) -> str:
-    return f"{p['problem']}_size={p['size']:g}"
+    """The run's folder name; the gmsh runs keep the names they had before the structured
+    family existed."""
+    if p.get("mesh") in (None, "gmsh"):
+        return f"{p['problem']}_size={p['size']:g}"
+    return f"{p['problem']}_{p['mesh']}={p['size']:g}"
 
 
 def run(ctx) -> dict:
@@ -215,12 +285,22 @@ def run(ctx) -> dict:
                              f"{best['dofs']} dofs); published {text}: {100 * rel:.2f} % off, "
                              + ("within" if within else "**outside**")
                              + f" the {100 * TOLERANCE[k]:g} % band.")
+            if k in PUBLISHED_RANGE:
+                (lo, hi), text = PUBLISHED_RANGE[k]
+                notes.append(f"{k} = {best[k]:.3f} mm at the finest mesh ({best['size_label']}, "
+                             f"{best['dofs']} dofs); the benchmark's codes {text} mm: "
+                             + ("inside" if lo <= best[k] <= hi else "**outside**")
+                             + " their range.")
     for problem in ("problem1", "problem2", "problem3"):
         series = sorted((r for r in runs if r["problem"] == problem), key=lambda r: r["dofs"])
         coarse = [r["size_label"] for r in series if not resolves_wall(r)]
         for k in (k for k in (series[0] if series else {}) if k.startswith(problem + ".")):
             values = [r[k] for r in series]
-            trend = _trend([r[k] for r in series if resolves_wall(r)])
+            resolved = [r[k] for r in series if resolves_wall(r)]
+            trend = _trend(resolved)
+            if len(resolved) >= 2:
+                trend += (f"; the two finest {100 * abs(resolved[-1] / resolved[-2] - 1):.2f} %"
+                          " apart")
             notes.append(f"{k} against refinement: " + ", ".join(f"{v:.3f}" for v in values)
                          + f" mm ({trend}"
                          + (f"; judged without {', '.join(coarse)}: one cell through the wall"

@@ -30,14 +30,17 @@ class StructuredEllipsoid:
 
         x = r_s(t) sin u cos v,  y = r_s(t) sin u sin v,  z = r_l(t) cos u,
         r_s = endo_s + (epi_s − endo_s) t,  r_l = endo_l + (epi_l − endo_l) t,
-        u = −π + s (π − arccos(base_z / r_l(t))),
+        u = −π + g(s) (π − arccos(base_z / r_l(t))),   g(s) = s − (γ / 2π) sin 2πs,
 
     t ∈ [0, 1] endocardium → epicardium (the ellipsoids of the fibre rule's family), s ∈ [0,
     1] apex → base (the plane z = base_z, reached at every t), v ∈ [0, 2π) around. A grid of
     ``n_t × n_u × n_v`` cells in (t, s, v), each split into six tetrahedra (Kuhn: one per order
     of the three steps from the cell's low corner to its high one, so neighbours share their
     faces' diagonals); the ring at the apex (s = 0 collapses onto the axis) keeps the three
-    that do not degenerate, a prism split into three. Second-order geometry: every edge's
+    that do not degenerate, a prism split into three. The grid is uniform in s; γ =
+    ``grading`` ∈ [0, 1) makes its cells (1 − γ) times as long at the apex and at the base
+    (where the fibre field is singular and the fixed base meets the loaded endocardium) and
+    (1 + γ) times mid-way (g' = 1 − γ cos 2πs). Second-order geometry: every edge's
     midpoint node placed by the exact map at the edge's parametric midpoint, so the surfaces
     are curved. Regions: base, endo, epi (facets) and wall (cells), the gmsh ellipsoid's."""
 
@@ -47,8 +50,11 @@ class StructuredEllipsoid:
     endo: tuple[float, float] = (7.0, 17.0)
     epi: tuple[float, float] = (10.0, 20.0)
     base_z: float = 5.0
+    grading: float = 0.0
 
     def __post_init__(self):
+        if not 0.0 <= self.grading < 1.0:
+            raise GeometryError(f"structured ellipsoid: grading must be in [0, 1), got {self.grading}")
         if self.n_t < 1 or self.n_u < 1 or self.n_v < 3:
             raise GeometryError(f"structured ellipsoid: need n_t, n_u >= 1 and n_v >= 3, got "
                                 f"{self.n_t}, {self.n_u}, {self.n_v}")
@@ -65,7 +71,8 @@ class StructuredEllipsoid:
         t, s, v = (np.asarray(a, float) for a in (t, s, v))
         rs = self.endo[0] + (self.epi[0] - self.endo[0]) * t
         rl = self.endo[1] + (self.epi[1] - self.endo[1]) * t
-        u = -np.pi + s * (np.pi - np.arccos(self.base_z / rl))
+        g = s - self.grading / (2 * np.pi) * np.sin(2 * np.pi * s)
+        u = -np.pi + g * (np.pi - np.arccos(self.base_z / rl))
         return np.column_stack([rs * np.sin(u) * np.cos(v), rs * np.sin(u) * np.sin(v),
                                 rl * np.cos(u)])
 
@@ -176,10 +183,15 @@ class StructuredEllipsoid:
         return np.array([0.0, 0.0, -(self.endo if which == "endo" else self.epi)[1]])
 
 
+FAMILY_N_V = 16
+"""Cells around in every mesh of :func:`family`: doubling it to 32 moved problem 3's apices
+by 0.001 mm (n_t 2, n_u 6), while n_t and n_u each moved them by 0.06–0.08 mm."""
+
+
 def family(level: int) -> StructuredEllipsoid:
-    """The mesh family refined in all three directions: ``level`` cells through the 3 mm
-    wall, 3 + 3·level along the meridian and 8 + 8·level around (cells about 1 to 3 times as
-    long along the wall as across it at every level)."""
+    """The mesh family refined through the wall and along the meridian together: ``level``
+    cells through the 3 mm wall, 3·level from the apex to the base, :data:`FAMILY_N_V`
+    around (the apices' answer does not depend on it at this count)."""
     if level < 1:
         raise GeometryError(f"structured ellipsoid level must be >= 1, got {level}")
-    return StructuredEllipsoid(n_t=level, n_u=3 + 3 * level, n_v=8 + 8 * level)
+    return StructuredEllipsoid(n_t=level, n_u=3 * level, n_v=FAMILY_N_V)
