@@ -13,7 +13,12 @@ from mefx.experiments import niederer, reproduce
 def tiny(tmp_path_factory, monkeypatch_module):
     monkeypatch_module.setattr(niederer, "QUICK", ((1.0, 0.1), (1.0, 0.05)))
     monkeypatch_module.setattr(niederer, "VARIANTS_QUICK", ((1.0, 0.1),))
-    assert len(niederer.grid(False)) == 7 + 4 + 3
+    monkeypatch_module.setattr(niederer, "FAST_QUICK", ((1.0, 0.025),))
+    full = niederer.grid(False)
+    assert len(full) == 7 + 2 + 4 + 3
+    assert {(p["dx_mm"], p["dt_ms"]) for p in full if p["fast"]} == {(0.1, 0.01), (0.1, 0.005)}
+    assert all(p["mass"] == "consistent" and p["ionic_current"] == "nodal"
+               for p in full if p["fast"])
     monkeypatch_module.setattr(niederer, "T_END_MS", 60.0)
     out = tmp_path_factory.mktemp("niederer")
     done = reproduce("niederer", out, quick=True, workers=1, progress=False)
@@ -33,7 +38,14 @@ def test_results_hold_every_run_with_the_benchmark_outputs(tiny):
     runs = saved["runs"]
     assert {(r["dx_mm"], r["dt_ms"], r["mass"], r["ionic_current"]) for r in runs} == {
         (1.0, 0.1, "consistent", "nodal"), (1.0, 0.05, "consistent", "nodal"),
+        (1.0, 0.025, "consistent", "nodal"),
         (1.0, 0.1, "lumped", "nodal"), (1.0, 0.1, "consistent", "quadrature")}
+    # the fast evaluation reached the run it was asked for, and only that one
+    fast = [(r["dx_mm"], r["dt_ms"]) for r in runs
+            if r["v_table"] == list(niederer.V_TABLE) and r["preconditioner"] == "icc"]
+    assert fast == [(1.0, 0.025)]
+    assert all(r["v_table"] is None and r["preconditioner"] == "jacobi"
+               for r in runs if r["dt_ms"] != 0.025)
     for r in runs:
         a = r["activation_ms"]
         assert list(a) == [f"P{k}" for k in range(1, 10)]
@@ -64,7 +76,9 @@ def test_figures_and_the_report_section(tiny):
     report = (out / "report.md").read_text()
     assert "## Niederer et al. 2011 EP benchmark" in report
     assert "37.8 and 48.7" in report and "QUICK" in report
-    assert "P8 never activated by 60 ms (conduction failed), **outside** the published" in report
+    assert ("mefx at its finest run here (Δx 1 mm, Δt 0.025 ms; tables over V, CG + ICC): "
+            "P8 never activated by 60 ms (conduction failed), **outside** the published") in report
+    assert "lookup tables over V and CG + ICC" in report and "Δx 1 mm, Δt 0.025 ms." in report
 
 
 def test_a_run_ends_once_the_block_has_activated_with_the_outputs_of_a_full_run(tiny):
@@ -89,8 +103,8 @@ def test_a_rerun_skips_the_finished_runs_and_reports_the_wall_time_of_both(tiny)
     again = reproduce("niederer", out, quick=True, workers=1, progress=False)["niederer"]
     assert again["wall_s"] < first["wall_s"] / 3
     assert again["runs"] == first["runs"]
-    assert [a["cases_run"] for a in again["attempts"]] == [4, 0]
-    assert [a["cases_skipped"] for a in again["attempts"]] == [0, 4]
+    assert [a["cases_run"] for a in again["attempts"]] == [5, 0]
+    assert [a["cases_skipped"] for a in again["attempts"]] == [0, 5]
     assert [a["wall_s"] for a in again["attempts"]] == [first["wall_s"], again["wall_s"]]
     assert again["wall_total_s"] == pytest.approx(first["wall_s"] + again["wall_s"])
     report = (out / "report.md").read_text()

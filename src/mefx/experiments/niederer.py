@@ -43,6 +43,13 @@ PUBLISHED_P8_MS = (37.8, 48.7)
 FULL = ((0.5, 0.05), (0.5, 0.01), (0.5, 0.005), (0.2, 0.05), (0.2, 0.01), (0.2, 0.005),
         (0.1, 0.05))
 QUICK = ((0.5, 0.05), (0.5, 0.01), (0.2, 0.05))
+# The finest Δx at the two finest Δt in the fast evaluation: TP06 through lookup tables over
+# V (V_TABLE) and CG with ICC, 2.4× less per step than the exact evaluation with Jacobi at
+# 0.1 mm (benchmarks/README.md; ~40 min exact to full activation at 0.005 ms on one quiet
+# core, so ~16 min). The tables move P1–P9 by < 5e-5 ms at 0.5 and 0.2 mm
+# (tests/test_cells_tables.py), ICC by < 1e-7 ms.
+FAST_FULL = ((0.1, 0.01), (0.1, 0.005))
+FAST_QUICK: tuple = ()
 LUMPED_FULL = ((0.5, 0.05), (0.5, 0.01), (0.5, 0.005), (0.2, 0.05))
 QUADRATURE_FULL = ((0.5, 0.05), (0.5, 0.01), (0.2, 0.05))
 VARIANTS_QUICK = ((0.5, 0.05),)
@@ -132,8 +139,19 @@ def run_one(dx_mm: float, dt: float, mass: str = "consistent", current: str = "n
             "t_end_ms": summary["t_end_ms"]}
 
 
-def key(dx_mm: float, dt: float, mass: str, current: str) -> str:
-    return f"dx={dx_mm:g}_dt={dt:g}_{mass}_{current}"
+def key(dx_mm: float, dt: float, mass: str, current: str, fast: bool = False) -> str:
+    return f"dx={dx_mm:g}_dt={dt:g}_{mass}_{current}" + ("_tables_icc" if fast else "")
+
+
+def fast_options(fast: bool) -> dict:
+    """run_one's arguments of the fast evaluation (tables over V, CG + ICC) or the exact one."""
+    return {"v_table": V_TABLE if fast else None, "preconditioner": "icc" if fast else "jacobi"}
+
+
+def evaluation(r: dict) -> str:
+    """How a run evaluated the cell model and preconditioned CG, in words."""
+    cell = "exact" if r.get("v_table") is None else "tables over V"
+    return f"{cell}, CG + {'ICC' if r.get('preconditioner') == 'icc' else 'Jacobi'}"
 
 
 def case(params: dict, case_dir: Path) -> dict:
@@ -151,7 +169,7 @@ def case(params: dict, case_dir: Path) -> dict:
     t_end = params.get("t_end_ms", T_END_MS)
     r = run_one(params["dx_mm"], params["dt_ms"], params["mass"], params["ionic_current"],
                 t_end, MPI.COMM_SELF, faces, [ProgressFile(case_dir / PROGRESS_FILE, t_end)],
-                until_activated=True)
+                until_activated=True, **fast_options(bool(params.get("fast"))))
     # a pool process runs several cases: its peak is that of every run it did so far
     r["process_memory_peak_mib"] = r.pop("memory_peak_mib")
     return r | {"machine": machine()}
@@ -159,22 +177,26 @@ def case(params: dict, case_dir: Path) -> dict:
 
 def grid(quick: bool) -> list[dict]:
     """The runs, the costliest first (so that a pool's last worker is not left with it)."""
-    runs = [(dx, dt, "consistent", "nodal") for dx, dt in (QUICK if quick else FULL)]
-    runs += [(dx, dt, "lumped", "nodal") for dx, dt in (VARIANTS_QUICK if quick else LUMPED_FULL)]
-    runs += [(dx, dt, "consistent", "quadrature")
+    runs = [(dx, dt, "consistent", "nodal", False) for dx, dt in (QUICK if quick else FULL)]
+    runs += [(dx, dt, "consistent", "nodal", True) for dx, dt in (FAST_QUICK if quick else FAST_FULL)]
+    runs += [(dx, dt, "lumped", "nodal", False)
+             for dx, dt in (VARIANTS_QUICK if quick else LUMPED_FULL)]
+    runs += [(dx, dt, "consistent", "quadrature", False)
              for dx, dt in (VARIANTS_QUICK if quick else QUADRATURE_FULL)]
-    runs.sort(key=lambda r: -(19 if r[3] == "quadrature" else 1) / (r[0] ** 3 * r[1]))
+    runs.sort(key=lambda r: -(19 if r[3] == "quadrature" else 0.4 if r[4] else 1)
+              / (r[0] ** 3 * r[1]))
     finest = min(dx for dx, *_ in runs)
-    return [{"dx_mm": dx, "dt_ms": dt, "mass": m, "ionic_current": c,
+    return [{"dx_mm": dx, "dt_ms": dt, "mass": m, "ionic_current": c, "fast": fast,
              "faces": dx == finest and m == "consistent" and c == "nodal"
              and dt == max(d for x, d, *_ in runs if x == finest)}
-            for dx, dt, m, c in runs]
+            for dx, dt, m, c, fast in runs]
 
 
 def findings(runs: list[dict]) -> list[str]:
     """What the runs say about Δx, Δt, mass and the ionic current, in words with numbers."""
+    # the exact evaluation where a (Δx, Δt) has both
     p8 = {(r["dx_mm"], r["dt_ms"], r["mass"], r["ionic_current"]): r["activation_ms"]["P8"]
-          for r in runs}
+          for r in sorted(runs, key=lambda r: r.get("v_table") is None)}
     out = []
     base = {k: v for k, v in p8.items() if k[2:] == ("consistent", "nodal")}
     for dt in sorted({k[1] for k in base}, reverse=True):
@@ -193,6 +215,17 @@ def findings(runs: list[dict]) -> list[str]:
             out.append(f"Δx {dx:g} mm: P8 moves by {spread:.2f} ms over Δt "
                        + ", ".join(f"{dt:g}" for dt, _ in series) + " ms ("
                        + ", ".join(f"{v:.2f}" for _, v in series) + ").")
+    known = sorted(((k[0], k[1]), v) for k, v in base.items() if v is not None)
+    if len(known) >= 2:
+        (fine, v_fine), (coarse, v_coarse) = known[0], max(known, key=lambda kv: kv[0])
+        out.append(f"P8 from the coarsest run to the finest: {v_coarse:.2f} ms (Δx {coarse[0]:g} "
+                   f"mm, Δt {coarse[1]:g} ms) → {v_fine:.2f} ms (Δx {fine[0]:g} mm, Δt "
+                   f"{fine[1]:g} ms), {v_fine - v_coarse:+.2f} ms.")
+    fast = sorted((r["dx_mm"], r["dt_ms"]) for r in runs if r.get("v_table") is not None)
+    if fast:
+        out.append("Run with TP06 through lookup tables over V and CG + ICC (the exact "
+                   "evaluation with CG + Jacobi elsewhere; within 5e-5 ms of it at Δx 0.5 and "
+                   "0.2 mm): " + ", ".join(f"Δx {dx:g} mm, Δt {dt:g} ms" for dx, dt in fast) + ".")
     for label, variant in (("lumped mass", ("lumped", "nodal")),
                            ("ionic current at the quadrature points", ("consistent", "quadrature"))):
         for k, v in sorted(p8.items(), reverse=True):
@@ -209,7 +242,8 @@ def run(ctx) -> dict:
 
     folder = ctx.folder(NAME)
     params = grid(ctx.mode.quick)
-    cases = [Case(key(p["dx_mm"], p["dt_ms"], p["mass"], p["ionic_current"]), p) for p in params]
+    cases = [Case(key(p["dx_mm"], p["dt_ms"], p["mass"], p["ionic_current"], p["fast"]), p)
+             for p in params]
     res = ctx.sweep(cases, folder / "runs", "Niederer runs", fn=case)
     runs = [res[c.key] for c in cases if "activation_ms" in res[c.key]]
     failed = [c.key for c in cases if "activation_ms" not in res[c.key]]
@@ -224,10 +258,10 @@ def run(ctx) -> dict:
         at = (f"P8 = {p8:.2f} ms" if p8 is not None
               else f"P8 never activated by {T_END_MS:g} ms (conduction failed)")
         notes.append(f"mefx at its finest run here (Δx {finest['dx_mm']:g} mm, Δt "
-                     f"{finest['dt_ms']:g} ms): {at}, "
-                     + ("inside" if inside else "**outside**") + " the published range.")
+                     f"{finest['dt_ms']:g} ms; {evaluation(finest)}): {at}, "
+                     + ("inside" if inside else "**outside**") + f" the published {lo}–{hi} ms.")
         rows.append({"dx_mm": finest["dx_mm"], "dt_ms": finest["dt_ms"], "P8_ms": p8,
-                     "published_ms": [lo, hi], "inside": inside})
+                     "published_ms": [lo, hi], "inside": inside, "evaluation": evaluation(finest)})
     notes += findings(runs)
     if failed:
         notes.append(f"FAILED runs: {', '.join(failed)} (see runs/KEY/error.txt)")
@@ -237,9 +271,10 @@ def run(ctx) -> dict:
                  "where some node never does); benchmarks/niederer.py times one run alone, "
                  f"to {T_END_MS:g} ms.")
     table = {"title": "Activation (ms) at P1–P9; wall time on one core",
-             "header": ["Δx mm", "Δt ms", "mass", "I_ion", "vertices", *POINTS_MM, "run to ms",
-                        "wall s"],
-             "rows": [[r["dx_mm"], r["dt_ms"], r["mass"], r["ionic_current"], r["vertices"],
+             "header": ["Δx mm", "Δt ms", "mass", "I_ion", "TP06, CG", "vertices", *POINTS_MM,
+                        "run to ms", "wall s"],
+             "rows": [[r["dx_mm"], r["dt_ms"], r["mass"], r["ionic_current"], evaluation(r),
+                       r["vertices"],
                        *(("—" if v is None else f"{v:.2f}") for v in r["activation_ms"].values()),
                        f"{r.get('t_end_ms', T_END_MS):.0f}", f"{r['wall_s']:.0f}"]
                       for r in sorted(runs, key=lambda r: (-r["dx_mm"], -r["dt_ms"], r["mass"],
