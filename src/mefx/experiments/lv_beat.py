@@ -18,7 +18,12 @@ circulation's secant re-solved the whole solid per trial pressure: 295 solid sol
 2 535 Newton iterations then, 43 and 266 now, 40 mechanics steps). ``--quick`` for all five
 feedbacks on 2 workers: 3 min 10 s of wall and 95 s of CPU (user time) while other jobs
 loaded the same 2 cores (load 4.3 to 6.8); on 2 free cores that CPU time is about a
-minute of wall (an estimate: the 2 cores were never free to measure it).
+minute of wall (an estimate: the 2 cores were never free to measure it). The ``full``
+beat without feedback (h 0.35 cm, 5 240 solid dofs, 800 ms, the solid every 5 ms): 217 s
+of wall at load about 5 (57 s of CPU), 160 mechanics steps, 164 solves, 864 Newton
+iterations; EDV 3.132 mL, ESV 2.162 mL, EF 31.0 %, peak 115.4 mmHg, and the loop closes
+(ejection 190–315 ms, the mitral valve open again from 550 ms; stroke work, now the loop's
+area, 12.96 mJ).
 
 The ``quick`` numbers (400 ms, h 0.4 cm, the solid every 10 ms; ``mefx reproduce lv-beat
 --quick``; phases: isovolumic contraction from 20 ms, ejection 110–230 ms, relaxation to
