@@ -35,7 +35,7 @@ The scalar equations are solved by the secant method, safeguarded by bisection o
 sign change is bracketed, to abs(V(p) − V_target) ≤ ``volume_rtol`` abs(V^n): each evaluation
 of ``volume`` is one solve of the solid. A coupled solver that treats p as an unknown of
 its own Newton system uses :meth:`Circulation.target` (the residual and its derivatives)
-and :meth:`Circulation.accept` instead.
+and :meth:`Circulation.accept` instead (:mod:`mefx.circulation.monolithic` for the solid).
 """
 
 from __future__ import annotations
