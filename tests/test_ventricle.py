@@ -234,3 +234,26 @@ def test_a_mesh_without_the_regions_is_refused_naming_them(domain):
     text = one_line_error(lambda: check_regions(empty), "missing base (named, but no entity")
     assert "endocardium (" not in text
     check_regions(domain)                                    # the real one has all three
+
+
+def test_an_unloaded_holzapfel_ogden_ventricle_stays_at_rest_and_its_fibres_unstretched():
+    """No pressure, no T_a: u = 0 solves the solid exactly, and λ = |F f0| = 1 everywhere.
+    Both fail where the fibre triad is only renormalised per vector (an interpolated sheet
+    with a part along f gives I_8fs ≠ 0: the wall moved 0.12 mm) or where the lumped mass
+    and the projection integrate with different rules on curved cells (λ = 1 ± 2e-4)."""
+    from mefx.feedback import solid_fibres
+    from mefx.projection import LumpedProjection
+    from mefx.solid import (ActiveStress, CardiacModel, Fixed, HolzapfelOgden, Pressure, Solid,
+                            SolverPolicy)
+
+    lv = LeftVentricle(h=0.4, order=2)
+    d = lv.domain(MPI.COMM_WORLD)
+    fibres = solid_fibres(lv.fibres(), d.mesh)
+    V = dolfinx.fem.functionspace(d.mesh, ("Lagrange", 1))
+    solid = Solid(d, CardiacModel(HolzapfelOgden(), ActiveStress("fibre")),
+                  [Pressure("endocardium", 1.0), Fixed("base")], SolverPolicy(), fibres=fibres,
+                  V1=V)
+    lam = LumpedProjection(V)("lambda", solid.fibre_stretch, dolfinx.fem.Function(V))
+    assert np.abs(lam.x.array - 1.0).max() < 1e-12
+    solid.solve(0.0, t=0.0)
+    assert np.abs(solid.displacement().x.array).max() < 1e-12

@@ -197,12 +197,20 @@ class MechanicsSetup:
 
 def solid_fibres(field, mesh):
     """A fibre field (:mod:`mefx.geometry.fibres`) on the solid's mesh: its vectors at the
-    P2 nodes, renormalised where a form evaluates them (f divided by its length), so unit at every quadrature
-    point of any form (the stress, λ, D)."""
+    P2 nodes, made orthonormal where a form evaluates them (Gram–Schmidt in the order f, s,
+    n), so a unit f at every quadrature point of any form (the stress, λ, D) and, where the
+    field has them, s and n unit and perpendicular to f and each other there. Interpolated
+    vectors are neither unit nor perpendicular inside a cell; a sheet with a part along f
+    would put an I_8fs = f·Cs ≠ 0 into an unloaded Holzapfel–Ogden wall."""
     import ufl
 
     V2 = dolfinx.fem.functionspace(mesh, ("Lagrange", 2))
-    return tuple(f / ufl.sqrt(ufl.inner(f, f)) for f in field.build(V2))
+    basis = []
+    for v in field.build(V2):
+        for e in basis:
+            v = v - ufl.inner(v, e) * e
+        basis.append(v / ufl.sqrt(ufl.inner(v, v)))
+    return tuple(basis)
 
 
 class MechanicalFeedback:

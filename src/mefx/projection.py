@@ -48,7 +48,10 @@ class LumpedProjection:
         phi = ufl.TestFunction(V)
         shape = V.value_shape
         ones = ufl.as_tensor(np.ones(shape).tolist()) if shape else 1.0
-        lumped = dolfinx.fem.petsc.assemble_vector(dolfinx.fem.form(ufl.inner(ones, phi) * ufl.dx))
+        # the same quadrature as the projection's: on curved cells det J is not constant, and
+        # two rules would make the projection of 1 differ from 1
+        lumped = dolfinx.fem.petsc.assemble_vector(dolfinx.fem.form(ufl.inner(ones, phi)
+                                                                    * self._dx))
         lumped.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         self._inv_mass = 1.0 / lumped.array_r.copy()
         lumped.destroy()
