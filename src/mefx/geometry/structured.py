@@ -86,14 +86,12 @@ class StructuredEllipsoid:
     def arrays(self) -> tuple[np.ndarray, np.ndarray]:
         """(nodes (N, 3) mm, cells (M, 10) in basix's order for a second-order tetrahedron)."""
         nt, nu, nv = self.n_t, self.n_u, self.n_v
-        corners = np.array([[a, b, c] for a in (0, 1) for b in (0, 1) for c in (0, 1)])
         kuhn = []
         for p in permutations(range(3)):
             path = [np.zeros(3, int)]
             for axis in p:
                 path.append(path[-1] + np.eye(3, dtype=int)[axis])
             kuhn.append((p, np.array(path)))
-        del corners
         n_vertices = nt + 1 + (nt + 1) * nu * nv
         params = np.zeros((n_vertices, 3))
         tets, tet_params = [], []
@@ -185,7 +183,8 @@ class StructuredEllipsoid:
 
 FAMILY_N_V = 16
 """Cells around in every mesh of :func:`family`: doubling it to 32 moved problem 3's apices
-by 0.001 mm (n_t 2, n_u 6), while n_t and n_u each moved them by 0.06–0.08 mm."""
+by ≤ 0.002 mm (at (n_t, n_u) = (2, 6) and (3, 9)), while n_t and n_u each moved them by
+0.05–0.23 mm."""
 
 
 def family(level: int) -> StructuredEllipsoid:
