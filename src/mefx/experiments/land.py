@@ -86,8 +86,10 @@ NEWTON_RTOL = 1e-7
 load on the reference state (the problem's own force scale, mN). Before, ‖R‖ ≤ 1e-10 mN
 absolute (or 1e-9 ‖R0‖): below the residual's round-off floor on fine meshes (5e-10 to 3e-9
 mN, 1e-8 of ‖R_ref‖, at 35 000 dofs), so a converged step was rejected and cut until Newton
-gave up (problem 2, gmsh h = 1.5). Newton converges quadratically here (‖R‖ 1 → 1e-3 → 1e-9),
-so both tests accept the same iterate wherever the old one could be met."""
+gave up (problem 2, gmsh h = 1.5: now 138 iterations, 2 cuts). Newton converges
+quadratically here (‖R‖ 1 → 1e-3 → 1e-9), so the new test stops at most one iterate earlier:
+problem 2 at h 4 and 3 takes 40 iterations instead of 44 and 46, its apices the same to
+1e-3 mm, problem 1 the same to 1e-3 mm at 1–3 cells across."""
 
 
 def policy(problem: str):
