@@ -92,6 +92,25 @@ def test_the_tables_cover_the_gates_of_v_alone():
     assert {f"_E_{g}" for g in k.tabulated_gates} <= set(k.table_columns)
 
 
+def test_i_k1_is_tabulated_over_v_minus_e_k_as_the_paper_writes_it():
+    """I_K1 is a function of V − E_K alone (its 4 exps): the second table holds it over
+    W = V − E_K. Its values against the formula of ten Tusscher & Panfilov 2006 (their
+    appendix, with the model's own G_K1 and K_o), written here independently, at W where
+    the rectification bends."""
+    model = OdeModel.load(TP06)
+    k = model.kernel
+    assert k.shifted_columns == (("i_K1", "E_K"),)
+    step = model.with_tables(TABLE).reaction_step()
+    w = np.array([-60.0, -10.0, -1.0, 0.0, 2.5, 10.0, 40.0, 120.0])
+    got = np.empty((len(w), 1))
+    k.tabulate_shifted(w, 0.05, step.parameters, got)
+    p = dict(zip(k.parameter_names, step.parameters))
+    alpha = 0.1 / (1 + np.exp(0.06 * (w - 200)))
+    beta = (3 * np.exp(0.0002 * (w + 100)) + np.exp(0.1 * (w - 10))) / (1 + np.exp(-0.5 * w))
+    paper = p["g_K1"] * np.sqrt(p["K_o"] / 5.4) * alpha / (alpha + beta) * w
+    np.testing.assert_allclose(got[:, 0], paper, rtol=1e-12, atol=1e-14)
+
+
 class _Generic:
     """The cell model's step without its fused quadrature kernel: QuadratureCurrent then
     steps the whole model at every point (the path every hand-written model takes)."""
@@ -129,7 +148,8 @@ def test_the_fused_quadrature_current_is_the_generic_one(v_table):
 def test_p8_at_05_mm_with_tables_is_the_exact_evaluations(pc):
     """The benchmark at Δx 0.5 mm, Δt 0.05 ms with TABLE: P1–P9 within 0.05 ms of the
     exact evaluation's, the run test_niederer pins (measured 2026-12-17: P8 differs by
-    2e-5 ms, every point by < 5e-5), with CG + Jacobi as pinned or + ICC(0), which
+    2e-5 ms, every point by < 5e-5; with I_K1 tabulated over V − E_K too, 1.1e-5 and
+    < 4e-5), with CG + Jacobi as pinned or + ICC(0), which
     benchmarks/niederer.py --pc icc offers (alone: within 8e-8 ms of the pin)."""
     from test_niederer import RECORDED_05 as exact
 

@@ -19,9 +19,12 @@ in the way of openCARP's LIMPET. A table column is
   guarded removable singularity is never tabulated without its guard).
 
 The columns are evaluated exactly on V0, V0 + ΔV, … (parameters and Δt included) and
-interpolated linearly; a V outside the table takes the exact expressions. Everything
-else (concentrations, the reversal potentials, I_K1's dependence on E_K) is evaluated as
-in ``step``.
+interpolated linearly; a V outside the table takes the exact expressions. A second table
+holds the costly assignments that are functions of W = V − X alone, X one other assignment
+(``_shifted``; TP06: I_K1 of V − E_K, whose 4 exps were a sixth of the step), over a W range
+three times the V range and ΔV / ``ode.SHIFT_REFINE``; a W outside it takes the exact
+expressions. Everything else (concentrations, the reversal potentials) is evaluated as in
+``step``.
 """
 
 from __future__ import annotations
@@ -126,6 +129,49 @@ class _Tables:
         return e.func(*[self.rewrite(a, in_piecewise) for a in e.args])
 
 
+def _shifted(m: _Model, body: list) -> list:
+    """The step's costly assignments that are functions of W = V − X alone, X one other
+    assignment (TP06: I_K1 of V − E_K, its 4 exps): (symbol, X, expression of the symbol
+    ``_W``, the assignments its exact evaluation needs), the largest ones only (those that
+    something not of V − X reads)."""
+    W = sympy.Symbol("_W")
+    in_body = set(body)
+    full: dict = {}                       # symbol → (X, its expression in V and X alone)
+    for s, e in m.assignments:
+        if s not in in_body or s in m.vonly:
+            continue
+        fs = e.free_symbols - m.params - {m.V}
+        xs = {full[f][0] for f in fs if f in full} | {f for f in fs if f not in full}
+        xs -= {f for f in fs if f in m.vonly and not m.of_v(m.expr[f])}
+        if len(xs) != 1:
+            continue
+        (x,) = xs
+        if x in m.state_symbols or x not in m.expr or x in full or m.V not in (
+                e.free_symbols | set().union(*(full[f][1].free_symbols for f in fs if f in full))):
+            continue
+        known = {f: full[f][1] for f in fs if f in full}
+        known.update({f: m.expr[f] for f in fs if f in m.vonly and not m.of_v(m.expr[f])})
+        e_vx = e.xreplace(known)
+        e_w = e_vx.subs(m.V, W + x)
+        if x in e_w.free_symbols or not (e_w.free_symbols <= m.params | {W}):
+            continue
+        full[s] = (x, e_vx, e_w)
+    users: dict = {}
+    for s, e in m.assignments:
+        for f in e.free_symbols:
+            users.setdefault(f, set()).add(s)
+    out = []
+    for s, (x, _, e_w) in full.items():
+        if not any(_is_expensive_node(n) for n in sympy.preorder_traversal(e_w)):
+            continue                      # X may be costly, the function of W is not
+        readers = users.get(s, set()) & in_body
+        if readers and all(r in full and full[r][0] == x for r in readers):
+            continue                      # a part of a larger one
+        inner = [t for t in m.closure([m.expr[s]]) if t in full and full[t][0] == x] + [s]
+        out.append((s, x, e_w, inner))
+    return out
+
+
 def _header(printer, params) -> list[str]:
     return [f"    {p} = parameters[{i}]" for i, p in enumerate(params)]
 
@@ -209,6 +255,37 @@ def generate(ode, potential: str, rush_larsen: tuple[str, ...], printer, arg) ->
 
     pre = [s for s in body if s in m.vonly]                 # cheap V-only ones the body reads
     fallback = [s for s in exact_need if s not in set(pre)]
+    shifted = _shifted(m, body)
+    w_columns = [s for s, *_ in shifted]
+
+    def body_lines(names: list, indent: str) -> list[str]:
+        """``names``' assignments, a function of V − X from its table (the exact ones it
+        needs only where W is outside it, unless something else reads them too)."""
+        hidden = {t for s, _, _, inner in shifted if s in names for t in inner}
+        while True:
+            read = set().union(*(m.expr[s].free_symbols for s in names
+                                 if s not in hidden)) - set(w_columns)
+            if not read & hidden:
+                break
+            hidden -= read
+        lines = []
+        for s in names:
+            if s in m.vonly:
+                continue
+            if s in w_columns:
+                k = w_columns.index(s)
+                x, inner = shifted[k][1], shifted[k][3]
+                lines += [f"{indent}_y = ({V} - {p(x)} - _w0) * _inv_dw",
+                          f"{indent}if _y >= 0.0 and _y < _wtop:",
+                          f"{indent}    _kw = int(_y)",
+                          f"{indent}    {p(s)} = _wtab[_kw, {k}] + (_y - _kw) * (_wtab[_kw + 1, {k}]"
+                          f" - _wtab[_kw, {k}])",
+                          f"{indent}else:",
+                          *[f"{indent}    {p(t)} = {p(rewritten[t])}" for t in inner]]
+            elif s not in hidden:
+                lines.append(f"{indent}{p(s)} = {p(rewritten[s])}")
+        return lines
+
     out += ["", "", _decorator(), "def tabulate(_v, dt, parameters, _out):",
             *_header(printer, params),
             "    for _i in range(_v.shape[0]):",
@@ -216,11 +293,19 @@ def generate(ode, potential: str, rush_larsen: tuple[str, ...], printer, arg) ->
             *[f"        {p(s)} = {p(m.expr[s])}" for s in exact_need],
             *exact_lines("        "),
             *[f"        _out[_i, {k}] = {c}" for k, c in enumerate(columns)], ""]
+    out += ["", "", _decorator(), "def tabulate_shifted(_wv, dt, parameters, _out):",
+            *_header(printer, params),
+            "    for _i in range(_wv.shape[0]):",
+            "        _W = _wv[_i]",
+            *[f"        _out[_i, {k}] = {p(e_w)}" for k, (_, _, e_w, _) in enumerate(shifted)],
+            "        pass", ""]
     out += ["", "", _decorator(),
             "def step_tables(" + ", ".join([arg(V), *map(arg, others), "i_extra", "t", "dt",
-                                           "parameters", "rhs", "_tab", "_v0", "_inv_dv"]) + "):",
+                                           "parameters", "rhs", "_tab", "_v0", "_inv_dv",
+                                           "_wtab", "_w0", "_inv_dw"]) + "):",
             *_header(printer, params),
             "    _top = _tab.shape[0] - 1.0",
+            "    _wtop = _wtab.shape[0] - 1.0",
             f"    for _i in range({arg(V)}.shape[0]):",
             *[f"        {s} = {arg(s)}[_i]" for s in m.states],
             *[f"        {p(s)} = {p(m.expr[s])}" for s in pre],
@@ -234,7 +319,7 @@ def generate(ode, potential: str, rush_larsen: tuple[str, ...], printer, arg) ->
             *[f"            {p(s)} = {p(m.expr[s])}" for s in fallback],
             *exact_lines("            "),
             "            pass",                 # a model with nothing to tabulate
-            *[f"        {p(s)} = {p(rewritten[s])}" for s in body if s not in m.vonly]]
+            *body_lines(body, "        ")]
     for y in others:
         d = p(m.derivative[y])
         if y in gate_blocks:
@@ -255,9 +340,10 @@ def generate(ode, potential: str, rush_larsen: tuple[str, ...], printer, arg) ->
     q_pre = [s for s in q_need if s in m.vonly]
     out += ["", "", _decorator(),
             "def quadrature_load_tables(dofs, phi, w, t, dt, parameters, out, _tab, _v0, _inv_dv, "
-            + ", ".join(arg(s) for s in at_points) + "):",
+            "_wtab, _w0, _inv_dw, " + ", ".join(arg(s) for s in at_points) + "):",
             *_header(printer, params),
             "    _top = _tab.shape[0] - 1.0",
+            "    _wtop = _wtab.shape[0] - 1.0",
             "    for _c in range(dofs.shape[0]):",
             "        for _q in range(phi.shape[0]):",
             *[f"            {s} = 0.0" for s in at_points],
@@ -276,10 +362,11 @@ def generate(ode, potential: str, rush_larsen: tuple[str, ...], printer, arg) ->
             *[f"                {p(s)} = {p(m.expr[s])}" for s in q_exact if s not in set(q_pre)],
             *[f"                {c} = {p(e)}" for c, e in tables.columns if c in q_cols],
             "                pass",
-            *[f"            {p(s)} = {p(rewritten[s])}" for s in q_need if s not in m.vonly],
+            *body_lines(q_need, "            "),
             f"            _val = w[_c, _q] * (dt * {p(dV)})",
             "            for _k in range(phi.shape[1]):",
             "                out[dofs[_c, _k]] += _val * phi[_q, _k]", ""]
     meta = {"table_columns": columns, "quadrature_states": at_points,
-            "tabulated_gates": list(gate_blocks)}
+            "tabulated_gates": list(gate_blocks),
+            "shifted_columns": [[str(s), str(x)] for s, x, _, _ in shifted]}
     return "\n".join(out), meta

@@ -32,7 +32,12 @@ from pathlib import Path
 import numpy as np
 
 MODELS = Path(__file__).parent / "models"
-GENERATOR_VERSION = "5"
+GENERATOR_VERSION = "8"
+
+
+SHIFT_REFINE = 4
+"""The table of functions of V − X (TP06's I_K1) is 4× finer than ΔV: at ΔV it moved the
+Niederer activation times at 0.5 mm by up to 1.3e-4 ms, 3× the V table's own error."""
 
 
 class CellModelError(ValueError):
@@ -164,6 +169,8 @@ class CompiledKernel:
     quadrature_load_tables: object = None
     table_columns: tuple[str, ...] = ()
     tabulated_gates: tuple[str, ...] = ()
+    tabulate_shifted: object = None       # mefx.cells.fast: functions of V − X (TP06: I_K1)
+    shifted_columns: tuple[tuple[str, str], ...] = ()
 
 
 class OdeReactionStep:
@@ -187,7 +194,23 @@ class OdeReactionStep:
                 raise CellModelError(f"the lookup table is not finite at V = {v[bad[0]]:g} "
                                      f"({len(bad)} rows): narrow v_table or use exact evaluation")
             self._table, self._table_dt = table, dt
+            self._shifted = self.shifted_table(dt)
         return self._table
+
+    def shifted_table(self, dt: float) -> np.ndarray:
+        """The columns of functions of W = V − X alone (``CompiledKernel.shifted_columns``)
+        on W = W_low + k ΔV / SHIFT_REFINE, W_low = V_low − (V_high − V_low), up to V_high +
+        (V_high − V_low): X is a reversal potential or the like, inside the V range."""
+        lo, hi, dv = self.v_table
+        w = (lo - (hi - lo)) + (dv / SHIFT_REFINE) * np.arange(
+            3 * SHIFT_REFINE * int(round((hi - lo) / dv)) + 1)
+        table = np.empty((len(w), max(len(self.kernel.shifted_columns), 1)))
+        self.kernel.tabulate_shifted(w, dt, self.parameters, table)
+        if self.kernel.shifted_columns and not np.isfinite(table).all():
+            bad = np.flatnonzero(~np.isfinite(table).all(axis=1))
+            raise CellModelError(f"the lookup table of V − X is not finite at {w[bad[0]]:g} "
+                                 f"({len(bad)} rows): narrow v_table or use exact evaluation")
+        return table
 
     def __call__(self, u: np.ndarray, states: list[np.ndarray], i_extra: np.ndarray,
                  t: float, dt: float, rhs: np.ndarray) -> None:
@@ -195,8 +218,10 @@ class OdeReactionStep:
             self.kernel.step(u, *states, i_extra, t, dt, self.parameters, rhs)
         else:
             table = self.table(dt)
+            lo, hi, dv = self.v_table
             self.kernel.step_tables(u, *states, i_extra, t, dt, self.parameters, rhs, table,
-                                    self.v_table[0], 1.0 / self.v_table[2])
+                                    lo, 1.0 / dv, self._shifted, lo - (hi - lo),
+                                    SHIFT_REFINE / dv)
 
     def quadrature_load(self, dofs: np.ndarray, phi: np.ndarray, w: np.ndarray, u: np.ndarray,
                         states: list[np.ndarray], t: float, dt: float, out: np.ndarray) -> None:
@@ -208,8 +233,11 @@ class OdeReactionStep:
         if self.v_table is None:
             k.quadrature_load(dofs, phi, w, t, dt, self.parameters, out, *at_points)
         else:
-            k.quadrature_load_tables(dofs, phi, w, t, dt, self.parameters, out, self.table(dt),
-                                     self.v_table[0], 1.0 / self.v_table[2], *at_points)
+            lo, hi, dv = self.v_table
+            table = self.table(dt)
+            k.quadrature_load_tables(dofs, phi, w, t, dt, self.parameters, out, table, lo,
+                                     1.0 / dv, self._shifted, lo - (hi - lo), SHIFT_REFINE / dv,
+                                     *at_points)
 
 
 # -- generation -------------------------------------------------------------------------
@@ -392,7 +420,8 @@ def compile_model(path: Path, potential: str, rush_larsen, overridden: tuple[str
         quadrature_states=tuple(meta["quadrature_states"]), step_tables=module.step_tables,
         tabulate=module.tabulate, quadrature_load_tables=module.quadrature_load_tables,
         table_columns=tuple(meta["table_columns"]),
-        tabulated_gates=tuple(meta["tabulated_gates"]))
+        tabulated_gates=tuple(meta["tabulated_gates"]), tabulate_shifted=module.tabulate_shifted,
+        shifted_columns=tuple(map(tuple, meta["shifted_columns"])))
     return kernel
 
 
