@@ -278,8 +278,8 @@ def generate(ode, potential: str, rush_larsen: tuple[str, ...], printer, arg) ->
                 lines += [f"{indent}_y = ({V} - {p(x)} - _w0) * _inv_dw",
                           f"{indent}if _y >= 0.0 and _y < _wtop:",
                           f"{indent}    _kw = int(_y)",
-                          f"{indent}    {p(s)} = _wtab[_kw, {k}] + (_y - _kw) * (_wtab[_kw + 1, {k}]"
-                          f" - _wtab[_kw, {k}])",
+                          f"{indent}    {p(s)} = _wtab[_kw, {k}] + (_y - _kw) * "
+                          f"(_wtab[_kw + 1, {k}] - _wtab[_kw, {k}])",
                           f"{indent}else:",
                           *[f"{indent}    {p(t)} = {p(rewritten[t])}" for t in inner]]
             elif s not in hidden:

@@ -178,7 +178,8 @@ def case(params: dict, case_dir: Path) -> dict:
 def grid(quick: bool) -> list[dict]:
     """The runs, the costliest first (so that a pool's last worker is not left with it)."""
     runs = [(dx, dt, "consistent", "nodal", False) for dx, dt in (QUICK if quick else FULL)]
-    runs += [(dx, dt, "consistent", "nodal", True) for dx, dt in (FAST_QUICK if quick else FAST_FULL)]
+    runs += [(dx, dt, "consistent", "nodal", True)
+             for dx, dt in (FAST_QUICK if quick else FAST_FULL)]
     runs += [(dx, dt, "lumped", "nodal", False)
              for dx, dt in (VARIANTS_QUICK if quick else LUMPED_FULL)]
     runs += [(dx, dt, "consistent", "quadrature", False)
@@ -225,7 +226,8 @@ def findings(runs: list[dict]) -> list[str]:
     if fast:
         out.append("Run with TP06 through lookup tables over V and CG + ICC (the exact "
                    "evaluation with CG + Jacobi elsewhere; within 5e-5 ms of it at Δx 0.5 and "
-                   "0.2 mm): " + ", ".join(f"Δx {dx:g} mm, Δt {dt:g} ms" for dx, dt in fast) + ".")
+                   "0.2 mm): " + ", ".join(f"Δx {dx:g} mm, Δt {dt:g} ms" for dx, dt in fast)
+                   + ".")
     for label, variant in (("lumped mass", ("lumped", "nodal")),
                            ("ionic current at the quadrature points", ("consistent", "quadrature"))):
         for k, v in sorted(p8.items(), reverse=True):
