@@ -13,31 +13,28 @@ Sizes (``SIZES``): ``full`` a beat of 800 ms on h = 0.35 cm, the solid every 5 m
 
 What it costs: the cavity pressure is an unknown of the solid's Newton (the beat's
 ``coupling="monolithic"``, one Newton solve per mechanics step), so the ``quick`` beat
-without feedback takes 43 s on one core (load about 3; it took 578 s when the
+without feedback takes about 40 s on one core (43 s at load 3; it took 578 s when the
 circulation's secant re-solved the whole solid per trial pressure: 295 solid solves and
 2 535 Newton iterations then, 43 and 266 now, 40 mechanics steps). ``--quick`` for all five
 feedbacks on 2 workers: 3 min 10 s of wall and 95 s of CPU (user time) while other jobs
-loaded the same 2 cores (load 4.3 to 6.8); on 2 free cores that CPU time is about a
-minute of wall (an estimate: the 2 cores were never free to measure it). The ``full``
-beat without feedback (h 0.35 cm, 5 240 solid dofs, 800 ms, the solid every 5 ms): 217 s
-of wall at load about 5 (57 s of CPU), 160 mechanics steps, 164 solves, 864 Newton
-iterations; EDV 3.132 mL, ESV 2.162 mL, EF 31.0 %, peak 115.4 mmHg, and the loop closes
-(ejection 190–315 ms, the mitral valve open again from 550 ms; stroke work, now the loop's
-area, 12.96 mJ).
+loaded the same 2 cores (load 4.3 to 6.8); 4 min 28 s and 134 s of CPU when the cell
+model's numba cache was cold (33 s of EP compilation in each of the first two beats);
+the last beat alone, at load about 4, took 37 s.
 
 The ``quick`` numbers (400 ms, h 0.4 cm, the solid every 10 ms; ``mefx reproduce lv-beat
---quick``; phases: isovolumic contraction from 20 ms, ejection 110–230 ms, relaxation to
-the end):
+--quick`` at 65211e8, after the fibres were made orthonormal where the forms evaluate
+them; phases: isovolumic contraction from 20 ms, ejection 110–230 ms, relaxation to the
+end):
 
 =========  ======  ======  =====  =========  ======  ========  ==========  ===========
 feedback   EDV mL  ESV mL  EF %   peak mmHg  SW mJ   dP/dt     activation  APD90 − none
                                                      mmHg/s    − none ms   mean (max) ms
 =========  ======  ======  =====  =========  ======  ========  ==========  ===========
-none       3.1437  2.2076  29.78  118.4      13.622  1618      —           —
-geometric  3.1437  2.2076  29.78  118.4      13.621  1618      +0.010      +0.006 (0.25)
-sad        3.1437  2.2076  29.78  118.4      13.621  1618      +0.010      +0.008 (0.26)
-sac        3.1437  2.1991  30.05  118.7      13.783  1624      −0.016      +0.59 (1.00)
-sad+sac    3.1437  2.1991  30.05  118.7      13.783  1624      −0.015      +0.59 (1.01)
+none       3.1433  2.2079  29.76  118.3      13.610  1617      —           —
+geometric  3.1433  2.2079  29.76  118.3      13.610  1617      +0.010      +0.006 (0.25)
+sad        3.1433  2.2079  29.76  118.3      13.610  1617      +0.010      +0.008 (0.26)
+sac        3.1433  2.1994  30.03  118.7      13.772  1623      −0.016      +0.59 (1.00)
+sad+sac    3.1433  2.1994  30.03  118.7      13.772  1623      −0.015      +0.59 (1.01)
 =========  ======  ======  =====  =========  ======  ========  ==========  ===========
 
 (SW: −∫p dV from end-diastole to 400 ms; the loop has not closed, the mitral valve still
@@ -45,6 +42,14 @@ shut. Activation mean 48.0 ms, APD90 mean 290.1 ms without feedback; the differe
 per node, their mean.) The SAC lengthens APD90 by 0.6 ms on average and ejects 8.5 µL
 more; the pulled-back and stress-assisted D change nothing visible here, for the reason
 below.
+
+The ``full`` beat without feedback (h 0.35 cm, 5 240 solid dofs, 800 ms, the solid every
+5 ms; measured before the fibre change, so its numbers are a few 1e-4 off): 217 s of wall
+at load about 5 (57 s of CPU), 160 mechanics steps, 164 solves, 864 Newton iterations;
+EDV 3.132 mL, ESV 2.162 mL, EF 31.0 %, peak 115.4 mmHg, and the loop closes (ejection
+190–315 ms, the mitral valve open again from 550 ms; stroke work, now the loop's area,
+12.96 mJ). All five ``full`` beats on one worker: 12 min of wall, 5.4 min of CPU; the SAC
+there lengthens APD90 by 0.89 ms and raises EF to 31.25 %.
 
 On these meshes (wall 3 mm, cells 4–5 mm) the wave cannot cross the wall at the tissue's
 conductivities, so the wall is excited apex to base at 0.5 m/s (``wall-apex-to-base``):
