@@ -168,20 +168,20 @@ def test_a_trend_is_judged_only_on_meshes_two_cells_through_the_wall():
         == "1 mesh resolving the wall: no trend"
 
 
-STRUCTURED_FINEST = {"problem3.apex_endo_z_mm": -12.244, "problem3.apex_epi_z_mm": -15.491}
-"""Problem 3 on the finest structured mesh measured (``land.run_one("problem3", 5,
-mesh="structured")``: 5 × 15 × 16 cells, 32 631 dofs, 2 ranks). The series over levels 2, 3,
-4, 5 (two to five cells through the wall): endo −11.828, −11.941, −12.109, −12.244, epi
-−15.619, −15.501, −15.497, −15.491 mm, each monotone; the epicardium's two finest 0.04 %
-apart, the endocardium's 1.1 % (not yet converged: each refinement still moves it
-0.11–0.17 mm)."""
+STRUCTURED_FINEST = {"problem3.apex_endo_z_mm": -12.336, "problem3.apex_epi_z_mm": -15.486}
+"""Problem 3 on the finest structured mesh measured (``land.run_one("problem3", 6,
+mesh="structured")``: 6 × 18 × 16 cells, 46 366 dofs, 2 ranks). The series over levels 2–6
+(two to six cells through the wall): endo −11.828, −11.941, −12.109, −12.244, −12.336, epi
+−15.619, −15.501, −15.497, −15.491, −15.486 mm, each monotone; the epicardium's two finest
+0.03 % apart, the endocardium's 0.75 % (not yet converged: the singular apex point; 1.4 mm
+from it the wall moves 0.004 mm from level 5 to 6)."""
 
 
 @pytest.mark.long
 def test_problem_3_on_the_coarse_structured_mesh_is_within_its_band_of_the_finest():
     """Level 2 (two cells through the wall, 5 826 dofs, ~40 s) against the finest measured:
-    the band is level 2's distance to level 5 (endo 3.4 %, epi 0.8 %) plus level 5's own last
-    step (1.1 %, 0.04 %), rounded up: 5 % and 1.5 %. It also holds the side the error lies
+    the band is level 2's distance to level 6 (endo 4.1 %, epi 0.86 %) plus level 6's own last
+    step (0.75 %, 0.03 %), rounded up: 5 % and 1.5 %. It also holds the side the error lies
     on: the coarse endocardial apex is higher (less negative), the epicardial one lower.
     The nodal (interpolated) fibres put the apex near −18 mm: far outside."""
     r = land.run_one("problem3", 2, MPI.COMM_WORLD, mesh="structured")

@@ -42,9 +42,10 @@ Kuhn-split cells next to the base, 1.5 × 4–5 mm; grading them shorter there m
 failure, not removed it): those cells are too anisotropic for that deformation, and
 isotropic ones through a wall of four cells would be ~10⁵ dofs. ``grid(quick, family)``
 takes one family for both or such a mapping."""
-STRUCTURED_FULL = (1, 2, 3, 4, 5)
+STRUCTURED_FULL = (1, 2, 3, 4, 5, 6)
 """Levels of :func:`mefx.geometry.structured.family` (cells through the wall) for problem 3;
-level 1 (one cell) is shown and left out of the trend (:func:`resolves_wall`)."""
+level 1 (one cell) is shown and left out of the trend (:func:`resolves_wall`). Level 6 is
+46 366 dofs, 466 s on 2 shared ranks (level 5: 32 631, 360 s)."""
 STRUCTURED_QUICK = (1, 2)
 ELLIPSOID_H_FULL = (3.0, 2.5, 2.0, 1.75, 1.5)   # mm (1.25: ~74 000 dofs, estimated > 10 min for problem 3 alone)
 WALL_RESOLVED = 0.05
