@@ -13,13 +13,13 @@ Sizes (``SIZES``): ``full`` a beat of 800 ms on h = 0.35 cm, the solid every 5 m
 
 What it costs: the cavity pressure is an unknown of the solid's Newton (the beat's
 ``coupling="monolithic"``, one Newton solve per mechanics step), so the ``quick`` beat
-without feedback takes about 40 s on one core (43 s at load 3; it took 578 s when the
-circulation's secant re-solved the whole solid per trial pressure: 295 solid solves and
-2 535 Newton iterations then, 43 and 266 now, 40 mechanics steps). ``--quick`` for all five
-feedbacks on 2 workers: 3 min 10 s of wall and 95 s of CPU (user time) while other jobs
-loaded the same 2 cores (load 4.3 to 6.8); 4 min 28 s and 134 s of CPU when the cell
-model's numba cache was cold (33 s of EP compilation in each of the first two beats);
-the last beat alone, at load about 4, took 37 s.
+without feedback takes 19.4 s on one core at load 1.4 (16.2 s of it the solid; it took
+578 s when the circulation's secant re-solved the whole solid per trial pressure: 295
+solid solves and 2 535 Newton iterations then, 43 and 266 now, 40 mechanics steps).
+``--quick`` for all five feedbacks on 2 workers: 3 min 4 s of wall and 99 s of CPU (user
+time) while other jobs came onto the same 2 cores (load 1.5 rising to 5.3); 4 min 28 s
+when the cell model's numba cache was cold (33 s of EP compilation in each of the first
+two beats).
 
 The ``quick`` numbers (400 ms, h 0.4 cm, the solid every 10 ms; ``mefx reproduce lv-beat
 --quick`` at 65211e8, after the fibres were made orthonormal where the forms evaluate
