@@ -286,6 +286,13 @@ def test_reproduce_lv_beat_writes_every_feedback_with_its_numbers_and_figures(tm
         assert r["EDV_mL"] > LV.cavity_volume()            # filled from the unloaded cavity
         assert r["maps"]["activation"]["fraction"] == 1.0   # the whole wall excited
     assert set(res["map_differences"]) == {"geometric", "sad", "sac", "sad-sac"}
-    for f in ("pv_loops.png", "pressure_volume_time.png"):
+    for f in ("pv_loops.png", "pressure_volume_time.png", "activation_none.png",
+              "activation_sad_minus_none.png"):
         assert (tmp_path / "lv-beat" / f).stat().st_size > 1000
+    sad = next(r for r in res["runs"] if r["feedback"] == "sad")
+    assert sad["outputs"]["fields"]["frames"] == sad["mechanics_steps"] + 1   # and t = 0
+    assert (tmp_path / "lv-beat" / "runs" / "sad" / "beat.bp").is_dir()
+    diff = res["activation_sad_minus_none"]      # the epicardium is a part of every node
+    assert diff["epicardium"]["nodes"] < diff["all_nodes"]["nodes"]
+    assert diff["epicardium"]["max_abs_ms"] <= diff["all_nodes"]["max_abs_ms"]
     assert "lv-beat" in (tmp_path / "report.md").read_text()

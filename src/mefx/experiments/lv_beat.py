@@ -91,6 +91,7 @@ def case(params: dict, case_dir: Path) -> dict:
     from mpi4py import MPI
 
     from mefx.beat import Beat, pv_metrics
+    from mefx.beat.outputs import EpicardialActivation, VTXOutput
 
     case_dir = Path(case_dir)
     case_dir.mkdir(parents=True, exist_ok=True)
@@ -99,7 +100,8 @@ def case(params: dict, case_dir: Path) -> dict:
     def say(line: str) -> None:
         print(line, file=sys.stderr, flush=True)
 
-    with Beat(setup_for(params), MPI.COMM_SELF, progress=say) as beat:
+    observers = [VTXOutput(case_dir / "beat.bp"), EpicardialActivation(case_dir)]
+    with Beat(setup_for(params), MPI.COMM_SELF, progress=say, observers=observers) as beat:
         out = beat.run()
         maps = beat.maps.maps
     np.savez_compressed(case_dir / "maps.npz", **{k: v for k, v in maps.items()})
@@ -112,7 +114,7 @@ def case(params: dict, case_dir: Path) -> dict:
             "solid_solves": out["solid_solves"], "mechanics_steps": out["mechanics_steps"],
             "ep_steps": out["ep_steps"], "ms_per_ep_step": out["ms_per_ep_step"],
             "split_s": out["split_s"], "dofs": out["dofs"], "maps": out["maps"],
-            "setup": out["setup"]}
+            "setup": out["setup"], "outputs": out["outputs"]}
 
 
 def _map_differences(folder: Path, feedbacks) -> dict:
@@ -188,6 +190,26 @@ def _figures(folder: Path, runs: list[dict]) -> list[dict]:
     return figs
 
 
+def _activation_figures(folder: Path, out: dict) -> list[dict]:
+    """The activation map of the run without feedback on its deformed epicardium, and the
+    activation time of SAD minus none on SAD's (each run's files from mefx.beat.outputs)."""
+    import shutil
+
+    from mefx.beat.outputs import ACTIVATION_FIGURE, SURFACE_FILE, activation_difference
+
+    runs, figs = folder / "runs", []
+    if (runs / "none" / ACTIVATION_FIGURE).exists():
+        shutil.copyfile(runs / "none" / ACTIVATION_FIGURE, folder / "activation_none.png")
+        figs.append({"file": "activation_none.png",
+                     "caption": "Activation time on the deformed epicardium, no feedback"})
+    if (runs / "sad" / SURFACE_FILE).exists() and (runs / "none" / "maps.npz").exists():
+        out["activation_sad_minus_none"] = activation_difference(
+            folder / "activation_sad_minus_none.png", runs / "sad", runs / "none")
+        figs.append({"file": "activation_sad_minus_none.png",
+                     "caption": "Activation time, SAD minus none, on SAD's deformed epicardium"})
+    return figs
+
+
 def run(ctx) -> dict:
     from mefx.beat import FEEDBACKS
     from mefx.experiments.results import row
@@ -246,4 +268,5 @@ def run(ctx) -> dict:
                "feedback", "EDV mL", "ESV mL", "EF %", "peak mmHg", "stroke work mJ",
                "dP/dt max mmHg/s", "Newton", "wall s", "stopped"], "rows": table}]}
     out["figures"] = _figures(folder, runs) if runs else []
+    out["figures"] += _activation_figures(folder, out)
     return out
