@@ -74,7 +74,7 @@ def run(tmp_path_factory):
         dx2 = ufl.dx(domain=V.mesh, metadata={"quadrature_degree": 2})
         got["int_sigma_ff"] = dolfinx.fem.assemble_scalar(dolfinx.fem.form(s_ff * dx2))
         got["mass"] = dolfinx.fem.assemble_vector(
-            dolfinx.fem.form(ufl.TestFunction(V) * ufl.dx)).array.copy()
+            dolfinx.fem.form(ufl.TestFunction(V) * dx2)).array.copy()     # the projection's rule
         _, facets = beat.domain.region("epicardium")
         got["epi_facets"] = len(facets)
         # end-systole read from a sequence of phases (the real beat is too short to eject)
