@@ -48,6 +48,8 @@ def test_each_experiment_writes_its_numbers_beside_the_paper_and_its_figures(rep
     res = json.loads((out / name / "results.json").read_text())
     assert set(res) == set(done[name])
     assert res["experiment"] == name and res["quick"] and res["mode"]["name"] == "tiny"
+    failed = {k: s["failed"] for k, s in res.get("sweeps", {}).items() if s.get("failed")}
+    assert not failed and not res.get("failed"), (failed, res.get("notes"))   # no case raised
     assert res["rows"] or res["claims"]
     for r in res["rows"]:
         assert {"what", "ours", "paper", "verdict", "tolerance"} <= set(r)

@@ -242,3 +242,22 @@ def test_holzapfel_ogden_takes_its_sheets_and_stretches_as_its_closed_form():
     assert stretch_of(s) == pytest.approx(brentq(lambda l: P11(l) - t, 1, 2), abs=1e-9)
     with pytest.raises(ValueError, match="needs 2 fibre direction"):
         Solid(domain, CardiacModel(m, active=None), SYMMETRY, tight(1), fibres=(e[0],))
+
+
+def test_an_unloaded_state_restores_into_a_solid_with_other_loads_and_a_loaded_one_does_not():
+    """A state shared by runs that differ only in loading (the spirals' unloaded prefix):
+    with every factor zero it means the same for a solid with other loads; with a load on,
+    it does not, and restoring refuses in one line."""
+    from mefx.io.checkpoint import CannotResume
+
+    one = cube([Traction("x1", (2.0, 0.0, 0.0))])
+    two = cube([Traction("x1", (2.0, 0.0, 0.0)), Traction("y1", (0.0, 1.0, 0.0))])
+    state = one.checkpoint_state()
+    state["state"] = one.state.x.array.copy()
+    two.restore_state(state)
+    assert list(two.factors) == [0.0, 0.0]
+    one.solve(1.0)
+    loaded = one.checkpoint_state()
+    loaded["state"] = one.state.x.array.copy()
+    with pytest.raises(CannotResume, match="1 loaded conditions and this one 2"):
+        two.restore_state(loaded)

@@ -126,6 +126,10 @@ def run(ctx: Context) -> dict:
                 "(S2 timed so the tip forms at the slab's centre: mefx.experiments.sized).")]
     lives = [s["lifetime_ms"] for s in stats.values() if s.get("lifetime_ms") is not None]
     gone = sum(bool(s.get("gone")) for s in stats.values())
+    failed = [k for k, s in stats.items() if s.get("failed")]
+    if failed:
+        notes.append(f"FAILED runs: {', '.join(failed)} (see cases/KEY/error.json); the "
+                     "claims below are tested without them")
     if lives:
         notes.append(f"{gone} of {len(stats)} spirals were gone before the end; tips lived "
                      f"{min(lives):.0f}–{max(lives):.0f} ms after t2, so the claims below are "

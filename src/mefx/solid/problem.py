@@ -268,8 +268,20 @@ class Solid:
     def restore_state(self, state: dict) -> None:
         self.state.x.array[:] = state["state"]
         self.state.x.scatter_forward()
-        self.set_factors(np.asarray(state["load"], dtype=float))
-        self.converged_factors = np.asarray(state["converged_load"], dtype=float)
+        load = np.asarray(state["load"], dtype=float)
+        converged = np.asarray(state["converged_load"], dtype=float)
+        n = len(self._loads)
+        if load.size != n:
+            # a state shared by runs that differ in loading (an unloaded prefix): only an
+            # unloaded one means the same for both
+            if load.any() or converged.any():
+                from mefx.io.checkpoint import CannotResume
+
+                raise CannotResume(f"the checkpoint's solid has {load.size} loaded conditions "
+                                   f"and this one {n}, and its loads are not all zero")
+            load, converged = np.zeros(n), np.zeros(n)
+        self.set_factors(load)
+        self.converged_factors = converged
         self.converged_Ta = (np.array(state["converged_T_a"]) if state["has_converged_T_a"]
                              else None)
         self.drop_factorisation()
