@@ -184,6 +184,42 @@ def test_a_beat_stopped_mid_ejection_resumes_to_the_same_loop(tmp_path):
     assert again["maps"]["activation"] == out["maps"]["activation"]
 
 
+@pytest.mark.slow
+def test_a_reproduction_case_killed_mid_beat_goes_on_from_its_checkpoint(tmp_path,
+                                                                         monkeypatch):
+    """``lv_beat.case`` saves the beat every ``checkpoint_ms``; killed after a save (here:
+    the save raises KeyboardInterrupt once it is written), the case's rerun — its folder
+    emptied by the sweep but for ``resume/`` — loads it and ends with the record of the run
+    never killed (which saved at the same times), to 1e-10."""
+    from mefx.experiments import lv_beat
+    from mefx.experiments.sweep import _empty
+
+    params = {"feedback": "sac", "h": 0.4, "mech_every": 200, "duration": 40.0,
+              "stimulus_ms": 2.0, "checkpoint_ms": 20.0}
+    whole = lv_beat.case(params, tmp_path / "whole")
+    assert whole["resumed_at_ms"] is None
+
+    save = lv_beat._checkpoint
+
+    def save_then_die(beat, folder):
+        save(beat, folder)
+        raise KeyboardInterrupt
+    monkeypatch.setattr(lv_beat, "_checkpoint", save_then_die)
+    with pytest.raises(KeyboardInterrupt):
+        lv_beat.case(params, tmp_path / "killed")
+    monkeypatch.setattr(lv_beat, "_checkpoint", save)
+    _empty(tmp_path / "killed")                  # what the sweep does before the rerun
+    assert [p.name for p in (tmp_path / "killed").iterdir()] == ["resume"]
+    again = lv_beat.case(params, tmp_path / "killed")
+    assert again["resumed_at_ms"] == pytest.approx(20.0)
+    assert len(again["record"]) == len(whole["record"]) == 5
+    for a, b in zip(again["record"], whole["record"]):
+        assert a["phase"] == b["phase"]
+        for k in ("t", "p", "V", "p_arterial", "lambda_max", "Ta_max"):
+            assert a[k] == pytest.approx(b[k], rel=1e-10, abs=1e-14), k
+    assert again["maps"] == whole["maps"]
+
+
 @pytest.mark.long
 def test_the_monolithic_step_equals_the_secant_over_whole_solid_solves():
     """The cavity pressure as an unknown of the solid's Newton (the bordered system, dV/du

@@ -65,6 +65,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mefx.experiments.sweep import RESUME
+
 NAME = "lv-beat"
 TITLE = "A beating left ventricle with mechano-electric feedback"
 ITEM = "issue 23"
@@ -101,8 +103,17 @@ def case(params: dict, case_dir: Path) -> dict:
         print(line, file=sys.stderr, flush=True)
 
     observers = [VTXOutput(case_dir / "beat.bp"), EpicardialActivation(case_dir)]
+    saved = case_dir / RESUME
     with Beat(setup_for(params), MPI.COMM_SELF, progress=say, observers=observers) as beat:
-        out = beat.run()
+        resumed_at = _resume(beat, saved)
+        if resumed_at is not None:
+            say(f"lv-beat {label}: resumed at t = {resumed_at:g} ms")
+        every = params.get("checkpoint_ms", CHECKPOINT_MS)
+        while True:
+            out = beat.run(until=beat.sim.t + every)
+            if beat.done:
+                break
+            _checkpoint(beat, saved)
         maps = beat.maps.maps
     np.savez_compressed(case_dir / "maps.npz", **{k: v for k, v in maps.items()})
     rec = out["record"]
@@ -114,7 +125,36 @@ def case(params: dict, case_dir: Path) -> dict:
             "solid_solves": out["solid_solves"], "mechanics_steps": out["mechanics_steps"],
             "ep_steps": out["ep_steps"], "ms_per_ep_step": out["ms_per_ep_step"],
             "split_s": out["split_s"], "dofs": out["dofs"], "maps": out["maps"],
-            "setup": out["setup"], "outputs": out["outputs"]}
+            "setup": out["setup"], "outputs": out["outputs"], "resumed_at_ms": resumed_at}
+
+
+CHECKPOINT_MS = 50.0
+"""Beat time between checkpoints of a case (each a few hundred kB at these sizes): a
+reproduction killed mid-beat goes on from the last one when it is run again."""
+
+
+def _checkpoint(beat, folder: Path) -> None:
+    """The beat's state in ``folder/t=<ms>`` (each appears complete or not at all), the
+    older ones removed once the new one is there."""
+    import shutil
+
+    folder.mkdir(parents=True, exist_ok=True)
+    new = folder / f"t={beat.sim.t:.6g}"
+    beat.save(new)
+    for old in folder.glob("t=*"):
+        if old != new and old.is_dir():
+            shutil.rmtree(old, ignore_errors=True)
+
+
+def _resume(beat, folder: Path) -> float | None:
+    """Load the latest complete checkpoint in ``folder`` (None where there is none)."""
+    done = sorted((float(p.name[2:]), p) for p in folder.glob("t=*")
+                  if p.is_dir() and (p / "state.json").exists())
+    if not done:
+        return None
+    t, path = done[-1]
+    beat.load(path)
+    return t
 
 
 def _map_differences(folder: Path, feedbacks) -> dict:

@@ -11,7 +11,9 @@ file is complete or absent), together with the params it was run with:
   canonical JSON) and reads its result back; one whose params differ is recomputed, with a
   warning on the ``mefx.experiments.sweep`` logger;
 * a case that was killed (no ``result.json``) starts over: its folder is emptied before
-  ``fn`` runs, so ``fn`` always starts from an empty ``case_dir``;
+  ``fn`` runs, so ``fn`` always starts from an empty ``case_dir`` — but for its
+  ``resume/`` folder (``RESUME``), where a long case keeps what lets it go on from where
+  it was killed (a checkpoint);
 * a case that raises is kept as ``{"error", "traceback", ...}`` in
   ``<folder>/<key>/error.json``, does not stop the others, and appears in the results as
   ``{"failed": True, "error": ..., "traceback": ...}``; a rerun retries it.
@@ -34,7 +36,7 @@ Where the cases run:
 What this asks of ``fn``: a top-level function of an importable module (it is pickled by
 name; a script's own functions work when the script guards its body with
 ``if __name__ == "__main__":``), taking the params (a JSON copy) and the case folder
-(it exists and is empty), writing only inside that folder, and returning a dict that JSON
+(it exists and is empty but for ``resume/``), writing only inside that folder, and returning a dict that JSON
 can hold (numpy scalars and arrays are turned into numbers and lists). It must build its
 meshes and solvers on ``MPI.COMM_SELF``: on a worker rank of an ``mpiexec`` run,
 ``COMM_WORLD`` also holds the scheduler and the other workers, and a collective on it
@@ -269,9 +271,15 @@ def _write_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
+RESUME = "resume"
+"""The one folder of a case that survives its rerun (what the case keeps to go on)."""
+
+
 def _empty(folder: Path) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     for p in folder.iterdir():
+        if p.name == RESUME and p.is_dir():
+            continue
         if p.is_dir() and not p.is_symlink():
             shutil.rmtree(p)
         else:
