@@ -103,6 +103,20 @@ def assert_final_fields_match(a, b, names=("u", "v", "w", "T_a", "lambda"), atol
     np.testing.assert_allclose(a["deformed_coords"], b["deformed_coords"][idx], atol=atol)
 
 
+def script_on_ranks(script_text: str, folder: Path, ranks: int = 2, timeout: float = 600) -> None:
+    """Run a script under ``mpiexec -n ranks`` with ``folder`` as its argument (skipped where
+    there is no mpiexec); it must end with status 0."""
+    mpiexec = BIN / "mpiexec"
+    if not mpiexec.exists():
+        pytest.skip("no mpiexec beside the interpreter")
+    script = folder / "script_on_ranks.py"
+    script.write_text(script_text)
+    r = subprocess.run([str(mpiexec), "-n", str(ranks), sys.executable, str(script), str(folder)],
+                       capture_output=True, text=True, timeout=timeout,
+                       env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    assert r.returncode == 0, r.stderr[-3000:]
+
+
 def json_from_ranks(tmp_path, script_text: str, name: str) -> dict:
     """Run a script (which writes ``{argv[1]}.{rank}.json``) on 1 and 2 ranks:
     {ranks: [each rank's JSON]}."""

@@ -11,9 +11,6 @@ saved mid-ejection resumes to the same loop; serial and 2 ranks give the same on
 cavity pressure as an unknown of the solid's Newton (the default) gives the secant's."""
 
 import json
-import os
-import subprocess
-import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -278,15 +275,9 @@ def test_serial_and_two_ranks_give_the_same_pv_loop_and_resume_each_other(tmp_pa
     """The same beat on 1 and 2 ranks (sad+sac through filling and isovolumic contraction):
     p, V, the Windkessel and the stretch range agree to 1e-8; the 2-rank run's checkpoint
     at 20 ms resumed on 1 rank ends where both did."""
-    mpiexec = Path(sys.executable).parent / "mpiexec"
-    if not mpiexec.exists():
-        pytest.skip("no mpiexec beside the interpreter")
-    script = tmp_path / "two.py"
-    script.write_text(TWO_RANKS.format(tests=str(Path(__file__).parent)))
-    r = subprocess.run([str(mpiexec), "-n", "2", sys.executable, str(script), str(tmp_path)],
-                       capture_output=True, text=True, timeout=600,
-                       env={**os.environ, "PYTHONUNBUFFERED": "1"})
-    assert r.returncode == 0, r.stderr[-3000:]
+    from conftest import script_on_ranks
+
+    script_on_ranks(TWO_RANKS.format(tests=str(Path(__file__).parent)), tmp_path, 2, 600)
     two = json.loads((tmp_path / "two.json").read_text())
     with Beat(parallel_setup()) as beat:
         one = beat.run()["record"]

@@ -8,10 +8,7 @@ activation difference against a reference run shifted by a known field.
 One short beat (2 ms, the solid every 0.5 ms: 4 mechanics steps while the cavity fills, the
 whole wall excited within 0.5 ms) on h = 0.4 cm."""
 
-import os
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -249,15 +246,9 @@ def test_two_ranks_write_the_same_fields_and_epicardium_as_one(run, tmp_path):
     matched by node position (the partitioned mesh's coordinates differ by round-off)."""
     from mefx.io.fields import read_fields
 
-    mpiexec = Path(sys.executable).parent / "mpiexec"
-    if not mpiexec.exists():
-        pytest.skip("no mpiexec beside the interpreter")
-    script = tmp_path / "two.py"
-    script.write_text(TWO_RANKS.format(tests=str(Path(__file__).parent)))
-    r = subprocess.run([str(mpiexec), "-n", "2", sys.executable, str(script), str(tmp_path)],
-                       capture_output=True, text=True, timeout=300,
-                       env={**os.environ, "PYTHONUNBUFFERED": "1"})
-    assert r.returncode == 0, r.stderr[-3000:]
+    from conftest import script_on_ranks
+
+    script_on_ranks(TWO_RANKS.format(tests=str(Path(__file__).parent)), tmp_path, 2, 300)
     one, two = (read_fields(f / "fields.bp") for f in (run["folder"], tmp_path))
     assert [f["t"] for f in two] == [f["t"] for f in one]
     a, b = _by_position(one[-1]["coords"]), _by_position(two[-1]["coords"])
