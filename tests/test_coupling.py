@@ -125,15 +125,20 @@ def test_indefinite_diffusion_stops_with_where_and_when():
 
 
 def test_a_non_finite_field_stops_the_run_and_says_where():
+    """u is checked every step, every field each FULL_CHECK_EVERY-th: a NaN gate that does
+    not reach u (FK's v below u_c) stops the run at the next full check, still named."""
+    from mefx.coupling import FULL_CHECK_EVERY
+
     slab = Slab.square(1.0, 8)
     sim = Simulation(ElectroSetup(geometry=slab, stimuli=_s1(slab)))
     sim.states["v"].x.array[17] = np.nan
-    summary = sim.run(1.0)
+    summary = sim.run(3.0)
     stop = summary["stopped"]
-    assert stop["kind"] == "non-finite" and stop["t_ms"] == pytest.approx(0.1)
+    assert stop["kind"] == "non-finite"
+    assert stop["t_ms"] == pytest.approx(FULL_CHECK_EVERY * 0.1)
     assert stop["message"].startswith("v is not finite")
     np.testing.assert_allclose(stop["where_cm"], sim.coords[17])
-    assert summary["steps"] == 1
+    assert summary["steps"] == FULL_CHECK_EVERY
 
 
 @pytest.mark.parametrize("scheme", ["literal", "load-path"])

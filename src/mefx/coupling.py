@@ -81,6 +81,10 @@ class RunStopped(RuntimeError):
         return out
 
 
+FULL_CHECK_EVERY = 20
+"""Every field's finiteness is checked each this many steps, u's every step (_agree)."""
+
+
 class Simulation:
     def __init__(self, setup: ElectroSetup, comm: MPI.Comm = MPI.COMM_WORLD):
         self.setup = setup
@@ -254,8 +258,14 @@ class Simulation:
         (SIGINT/SIGTERM): returns that signal, or 0, the same on every rank."""
         fields = (*self.states.values(), self.Ta, self.lam, self.u)   # local ODE fields first: they say where
         owned = self.gatherer.n_owned
-        # a NaN or inf anywhere makes the sum non-finite: one pass per field, then one reduction
-        finite = all(np.isfinite(np.add.reduce(f.x.array[:owned])) for f in fields)
+        # a NaN or inf anywhere makes the sum non-finite: one pass per field, then one
+        # reduction. Every state feeds the current, so a non-finite state makes u non-finite
+        # within a step: u alone is checked each step, every field each FULL_CHECK_EVERY-th
+        # (the 22 passes were 7 % of a Niederer step) and whenever u has failed, so the
+        # field named is still the one that went first.
+        finite = bool(np.isfinite(np.add.reduce(self.u.x.array[:owned])))
+        if not finite or self.n % FULL_CHECK_EVERY == 0:
+            finite = finite and all(np.isfinite(np.add.reduce(f.x.array[:owned])) for f in fields)
         bits = (0 if finite else 1) | (2 if signals.requested() else 0)
         if self.comm.size > 1:
             bits = self.comm.allreduce(bits, op=MPI.BOR)
