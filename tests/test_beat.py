@@ -11,6 +11,7 @@ saved mid-ejection resumes to the same loop; serial and 2 ranks give the same on
 cavity pressure as an unknown of the solid's Newton (the default) gives the secant's."""
 
 import json
+import math
 from dataclasses import replace
 from pathlib import Path
 
@@ -86,7 +87,9 @@ def test_isovolumic_contraction_holds_the_volume_while_the_pressure_rises(contra
     V = np.array([r["V"] for r in ivc])
     p = np.array([r["p"] for r in ivc])
     assert np.abs(V / held - 1).max() <= 1e-6
-    assert p.max() - p.min() > 0.3                   # kPa: the pressure moves
+    # kPa: the pressure moves (by 0.27 with the rate in the solid, the default; by 0.61
+    # with λ alone: the distortions resist the fibres' shortening, T_a max 3.7 vs 8.6 kPa)
+    assert p.max() - p.min() > 0.2
     assert np.all(np.diff(p) > -1e-9)                # and only up while T_a rises
     if rec[-1]["phase"] == "isovolumic contraction":  # recomputed from the state itself
         assert abs(out["final_volume"] / held - 1) <= 1e-6
@@ -154,11 +157,13 @@ def test_a_beat_stopped_mid_ejection_resumes_to_the_same_loop(tmp_path):
     continued in a new Beat from that folder gives the same loop as the run that went on,
     bit for bit up to 1e-10 (both drop the solid's factorisation at the checkpoint: the
     chord Newton's path is part of the arithmetic). ``sad+sac``: D of the solid's state
-    and the SAC in the EP, so every part of the state must come back."""
-    setup = short("sad+sac", duration=140.0, stimulus_ms=2.0, mech_every=200,
+    and the SAC in the EP, so every part of the state must come back (with the rate in the
+    solid: the distortions and the inputs of the last step's T_a(F), which D reads). The
+    aortic valve opens at 110 ms (by 100 ms with λ alone)."""
+    setup = short("sad+sac", duration=160.0, stimulus_ms=2.0, mech_every=200,
                   excite="wall-apex-to-base")
     with Beat(setup) as whole:
-        whole.run(until=120.0)
+        whole.run(until=140.0)
         assert whole.record[-1]["phase"] == "ejection"
         assert whole.record[-3]["phase"] == "ejection"           # well into it
         whole.save(tmp_path / "cut")
@@ -166,12 +171,12 @@ def test_a_beat_stopped_mid_ejection_resumes_to_the_same_loop(tmp_path):
         u_whole, v_whole = whole.solid.state.x.array.copy(), whole.sim.u.x.array.copy()
     with Beat(setup) as resumed:
         resumed.load(tmp_path / "cut")
-        assert len(resumed.record) == 13 and resumed.sim.t == pytest.approx(120.0)
+        assert len(resumed.record) == 15 and resumed.sim.t == pytest.approx(140.0)
         again = resumed.run()
         u_again, v_again = resumed.solid.state.x.array, resumed.sim.u.x.array
     assert again["stopped"] is None and out["stopped"] is None
     a, b = out["record"], again["record"]
-    assert [r["t"] for r in a] == [r["t"] for r in b] and len(a) == 15
+    assert [r["t"] for r in a] == [r["t"] for r in b] and len(a) == 17
     for key in ("p", "V", "p_arterial", "flow", "lambda_max", "Ta_max"):
         x, y = np.array([r[key] for r in a]), np.array([r[key] for r in b])
         assert np.abs(x - y).max() <= 1e-10 * np.abs(x).max(), key
@@ -323,3 +328,128 @@ def test_reproduce_lv_beat_writes_every_feedback_with_its_numbers_and_figures(tm
     assert diff["epicardium"]["nodes"] < diff["all_nodes"]["nodes"]
     assert diff["epicardium"]["max_abs_ms"] <= diff["all_nodes"]["max_abs_ms"]
     assert "lv-beat" in (tmp_path / "report.md").read_text()
+
+
+# -- the stretch rate inside the solid's Newton (land-implicit, the default) ---------------
+
+def second_difference(x) -> float:
+    """max |x_{k+1} − 2 x_k + x_{k−1}| over the record, relative to max |x|."""
+    x = np.asarray(x, float)
+    return float(np.abs(x[2:] - 2 * x[1:-1] + x[:-2]).max() / np.abs(x).max())
+
+
+@pytest.fixture(scope="module")
+def rate_beats():
+    """The same 160 ms (the wall excited at 2 ms, the solid every 4 ms, through the
+    twitch's rise into ejection) with the rate implicit and with λ alone."""
+    runs = {}
+    for contraction in ("land-implicit", "land-no-rate"):
+        setup = short("none", duration=160.0, stimulus_ms=2.0, mech_every=80,
+                      excite="wall-apex-to-base", contraction=contraction)
+        with Beat(setup) as beat:
+            runs[contraction] = beat.run()
+    return runs
+
+
+def test_the_implicit_rate_gives_a_smooth_tension_and_resists_shortening(rate_beats):
+    """With the rate in the solid's Newton, T_a has no step-to-step oscillation: the
+    largest second difference of max T_a over the mechanics steps is below 5 % of its peak
+    (measured 1.6 %; λ alone 0.9 %; the explicit quotient at 2 ms gave 3.0, 0.8, 31, 1.2,
+    55 kPa on consecutive steps, a second difference above the peak) and its steps change
+    sign at most twice (rise, fall). The distortions resist shortening: the fibres shorten
+    less than with λ alone and the beat ejects less."""
+    imp, only = rate_beats["land-implicit"], rate_beats["land-no-rate"]
+    for out in (imp, only):
+        assert out["stopped"] is None, out["stopped"]
+    a, b = imp["record"], only["record"]
+    Ta_imp, Ta_only = [r["Ta_max"] for r in a], [r["Ta_max"] for r in b]
+    d2 = second_difference(Ta_imp), second_difference(Ta_only)
+    m = pv_metrics(a), pv_metrics(b)
+    print(f"\nmax T_a second difference / peak: implicit {d2[0]:.4f}, λ only {d2[1]:.4f}; "
+          f"peak T_a {max(Ta_imp):.2f} / {max(Ta_only):.2f} kPa; "
+          + "; ".join(f"{k} EDV {x['EDV_mL']:.4f} ESV {x['ESV_mL']:.4f} EF {x['EF']:.4f}"
+                      for k, x in zip(("implicit", "λ only"), m)))
+    assert max(Ta_imp) > 10.0                                   # kPa: it contracted
+    assert d2[0] < 0.05 and d2[1] < 0.05, d2
+    steps = np.diff(Ta_imp)
+    steps = steps[np.abs(steps) > 1e-3 * max(Ta_imp)]
+    assert np.count_nonzero(np.diff(np.sign(steps))) <= 2, np.round(Ta_imp, 3)
+    assert min(r["lambda_min"] for r in a) > min(r["lambda_min"] for r in b)
+    # the same filling (T_a = 0 before the excitation; the EDV is fixed when T_a starts)
+    assert m[0]["EDV_mL"] == pytest.approx(m[1]["EDV_mL"], rel=1e-3)
+    assert m[0]["ESV_mL"] > m[1]["ESV_mL"]
+    assert imp["setup"]["contraction"] == "land-implicit"
+
+
+def test_a_beat_on_springs_moves_its_base_and_closes_the_cavity_on_the_bases_centroid():
+    """``supports="springs"`` (10 kPa/cm on the base, all components, and normal-only on
+    the epicardium): the beat fills and contracts with the base moving out of its plane.
+    CavityVolume closes the endocardium's rim by the cone from the deformed base's
+    centroid c (on that cone (x − c)·n = 0, so it adds nothing): the record's V equals that
+    volume written out again here (1e-12), the isovolumic phase holds it to 1e-6 (the
+    bordered Newton's dV/du leaves out c's motion, yet converges), and closing on the rim's
+    own centroid instead changes V by less than 0.5 %."""
+    import dolfinx
+    from mpi4py import MPI
+
+    setup = short("none", duration=50.0, stimulus_ms=2.0, mech_every=100,
+                  excite="wall-apex-to-base", supports="springs")
+    with Beat(setup) as beat:
+        out = beat.run()
+        assert out["stopped"] is None, out["stopped"]
+        domain, mesh = beat.domain, beat.domain.mesh
+        u = beat.solid.displacement()
+        tags = domain.tags[mesh.topology.dim - 1]
+        ds = ufl.Measure("ds", domain=mesh, subdomain_data=tags)
+        base, endo = (tuple(domain.regions[k][1]) for k in ("base", "endocardium"))
+        X = ufl.SpatialCoordinate(mesh)
+        F = ufl.Identity(3) + ufl.grad(u)
+        x, nda = X + u, ufl.det(F) * ufl.inv(F).T * ufl.FacetNormal(mesh)
+
+        def integral(e, region):
+            return mesh.comm.allreduce(dolfinx.fem.assemble_scalar(dolfinx.fem.form(
+                e * ds(region))), op=MPI.SUM)
+        area = integral(1.0, base)
+        c = np.array([integral(x[i], base) for i in range(3)]) / area
+        cavity = -sum(integral((x[i] - c[i]) * nda[i], endo) for i in range(3)) / 3
+        assert out["record"][-1]["V"] == pytest.approx(cavity, rel=1e-12)
+        # the base moved and is no longer planar: u_z minus its best-fit plane in (X, Y)
+        basis = [1.0, X[0], X[1]]
+        G = np.array([[integral(a * b, base) for b in basis] for a in basis])
+        coef = np.linalg.solve(G, [integral(a * u[2], base) for a in basis])
+        plane = coef[0] + coef[1] * X[0] + coef[2] * X[1]
+        off_plane = math.sqrt(integral((u[2] - plane) ** 2, base) / area)
+        moved = math.sqrt(integral(ufl.dot(u, u), base) / area)
+        # the rim's centroid: the endocardial facets' vertices on the base plane
+        rim = _rim_centroid(beat, u)
+        flux = np.array([integral(nda[i], endo) for i in range(3)])
+        other = cavity - float(np.dot(c - rim, flux)) / 3      # (x − c') = (x − c) + (c − c')
+        print(f"\nsprings: base rms |u| {moved * 1e4:.1f} µm, out of plane {off_plane * 1e4:.2f} "
+              f"µm; V {cavity:.6f} mL, closed on the rim's centroid {other:.6f} mL")
+    assert moved > 1e-3 and off_plane > 1e-5                    # cm
+    assert abs(other / cavity - 1) < 5e-3
+    rec = out["record"]
+    ivc = [r["V"] for r in rec if r["phase"] == "isovolumic contraction"]
+    assert len(ivc) >= 2 and np.abs(np.array(ivc) / ivc[0] - 1).max() <= 1e-6
+
+
+def _rim_centroid(beat, u) -> np.ndarray:
+    """The mean deformed position of the endocardium's nodes on the base plane (the rim),
+    from the solid's point evaluation (collective)."""
+    from mpi4py import MPI
+
+    import dolfinx
+
+    lv = beat.setup.ventricle
+    mesh = beat.domain.mesh
+    fdim = mesh.topology.dim - 1
+    endo = beat.domain.region("endocardium")[1]
+    mesh.topology.create_connectivity(fdim, 0)
+    mesh.topology.create_connectivity(0, mesh.topology.dim)
+    verts = dolfinx.mesh.compute_incident_entities(mesh.topology, endo, fdim, 0)
+    nodes = dolfinx.mesh.entities_to_geometry(mesh, 0, verts).reshape(-1)
+    X = mesh.geometry.x[nodes]
+    owned = verts < mesh.topology.index_map(0).size_local
+    X = X[owned & (np.abs(X[:, 2] - lv.base_z) < 1e-8)]
+    allX = np.concatenate(mesh.comm.allgather(X))
+    return beat.solid.deformed(allX).mean(axis=0)

@@ -201,3 +201,228 @@ def test_the_contraction_model_is_not_offered_as_a_cell_model():
 
     assert LAND2017.is_file() and LAND2017.stem not in builtin_models()
     assert LAND2017.parent not in {p.parent for p in builtin_models().values()}
+
+
+# -- the stretch rate implicitly: the distortions advanced with the solid ------------------
+
+def test_only_the_distortions_see_the_rate_and_their_constants_are_the_models(land):
+    """dλ/dt enters only dζ_s/dt and dζ_w/dt, both of the form A dλ/dt − c ζ; A, c_s, c_w
+    (from the .ode's expressions at its parameters) against the paper's formulas typed
+    here; T_a's states are XS, XW, ζ_s, ζ_w."""
+    rs, rw = P["rs"], P["rw"]
+    assert land.rate_states == ("Zetas", "Zetaw")
+    d = {x.state: x for x in land.distortions}
+    A = P["Tot_A"] * rs / ((1.0 - rs) * rw + rs)
+    assert d["Zetas"].A == pytest.approx(A, rel=1e-14) and d["Zetaw"].A == pytest.approx(A)
+    assert d["Zetas"].c == pytest.approx(P["phi"] * P["kws"] * (1 - rs) * rw / rs, rel=1e-14)
+    assert d["Zetaw"].c == pytest.approx(P["phi"] * P["kuw"] * (1 - rw) / rw, rel=1e-14)
+    assert set(land.tension_states) == {"XS", "XW", "Zetas", "Zetaw"}
+    # an overridden parameter reaches them (and T_a's expression)
+    other = Land2017.load({"phi": 1.0, "Tref": 60.0})
+    assert {x.state: x.c for x in other.distortions}["Zetaw"] == pytest.approx(
+        P["kuw"] * (1 - rw) / rw)
+    y = dict(XS=0.1, XW=0.05, Zetas=-0.2, Zetaw=0.1)
+    for lam in (0.8, 0.95, 1.1, 1.3):
+        expect = h_of(lam) * P["Tref"] / rs * ((1 + y["Zetas"]) * y["XS"] + y["Zetaw"] * y["XW"])
+        assert land.tension(np.array([lam]), y)[0] == pytest.approx(expect, rel=1e-14)
+        assert other.tension(np.array([lam]), y)[0] == pytest.approx(expect / 2, rel=1e-14)
+
+
+def test_the_held_kernel_leaves_the_distortions_and_advances_the_rest(land):
+    states = land.initial_states(1)
+    index = {k: i for i, k in enumerate(land.state_names)}
+    states[index["Zetas"]][:], states[index["Zetaw"]][:] = -0.1, 0.05
+    Ta = np.empty(1)
+    for n in range(200):
+        land.step(states, 1.0, 1.05, 0.001, n * 0.05, 0.05, Ta, hold_distortions=True)
+    assert states[index["Zetas"]][0] == -0.1 and states[index["Zetaw"]][0] == 0.05
+    assert states[index["XS"]][0] > 1e-4 and states[index["CaTrpn"]][0] > 0.1
+
+
+def split_run(land, lam, dt_mech, t_end, dt=0.05):
+    """The beat's split scheme at one node, λ(t) prescribed: per mechanics step, N EP-rate
+    kernel steps with ζ held, λ of the last mechanics step held and dλ/dt its last
+    difference quotient; then ζ of the new λ (Distortion.after: the exact solution at the
+    constant rate over Δt_mech) and T_a of the model's expression. Returns (t, T_a) at the
+    mechanics steps."""
+    states = land.initial_states(1)
+    index = {k: i for i, k in enumerate(land.state_names)}
+    every = int(round(dt_mech / dt))
+    Ta = np.empty(1)
+    lam_n, rate, n = lam(0.0), 0.0, 0
+    times, out = [], []
+    for _ in range(int(round(t_end / dt_mech))):
+        for _ in range(every):
+            land.step(states, calcium(n * dt), lam_n, rate, n * dt, dt, Ta,
+                      hold_distortions=True)
+            n += 1
+        t = n * dt
+        lam_new = lam(t)
+        for d in land.distortions:
+            z = states[index[d.state]]
+            z[:] = d.after(z, lam_new, lam_n, dt_mech)
+        rate = (lam_new - lam_n) / dt_mech
+        lam_n = lam_new
+        times.append(t)
+        out.append(land.tension(np.array([lam_new]), {k: states[i] for k, i in index.items()})[0])
+    return np.array(times), np.array(out)
+
+
+SHORTENING = (lambda t: 1.05 - 0.12 * math.sin(math.pi * min(max(t - 20.0, 0.0), 300.0) / 300.0)
+              ** 2)
+"""λ(t): held at 1.05, then shortening by 12 % and back over 20–320 ms (a twitch's fibre
+strain), the rate up to 1.3e-3 /ms."""
+
+
+def shortening_rate(t):
+    if not 20.0 < t < 320.0:
+        return 0.0
+    a = math.pi * (t - 20.0) / 300.0
+    return -0.12 * 2 * math.sin(a) * math.cos(a) * math.pi / 300.0
+
+
+def test_the_split_scheme_converges_to_lsoda_with_the_mechanics_step(land):
+    """λ(t) prescribed (SHORTENING, no solid), T_a at every 10 ms over 500 ms. The split
+    scheme (split_run, EP-rate Δt = 0.05 ms) at Δt_mech = 10, 5, 2.5 ms against LSODA
+    (rtol 1e-10) on the independent right-hand side with dλ/dt given: within 1.1 %, 0.6 %,
+    0.35 % of the peak (measured 0.98, 0.53, 0.31 %; the EP-rate kernel's own error at
+    Δt = 0.05 ms with the exact rate, 0.14 %, is the floor). Against that kernel (the same
+    Δt, the exact rate: the splitting alone) the error is first order in Δt_mech (measured
+    1.05, 0.54, 0.28 %: ratio 1.95 per halving; asserted 1.8-2.2). λ alone misses by more
+    than 10 %: the rate matters."""
+    t_eval = np.arange(1, 51) * 10.0
+    ref, y = reference(500.0, SHORTENING, shortening_rate, t_eval)
+    assert np.abs(y[5]).max() > 0.1                            # ζ_s did move
+    exact_rate = kernel_run(land, 0.05, 500.0, SHORTENING, shortening_rate, 50)
+    floor = np.abs(exact_rate - ref).max() / ref.max()
+    assert floor < 2e-3
+    errors, splitting = {}, {}
+    for dt_mech in (10.0, 5.0, 2.5):
+        t, got = split_run(land, SHORTENING, dt_mech, 500.0)
+        keep = np.isin(np.round(t, 6), np.round(t_eval, 6))
+        assert keep.sum() == len(t_eval)
+        errors[dt_mech] = np.abs(got[keep] - ref).max() / ref.max()
+        splitting[dt_mech] = np.abs(got[keep] - exact_rate).max() / ref.max()
+    print(f"split scheme, max |T_a - LSODA| / peak by Δt_mech (ms): {errors}; against the "
+          f"EP-rate kernel with the exact rate: {splitting}; that kernel's own {floor:.2e}")
+    for dt_mech, bound in ((10.0, 1.1e-2), (5.0, 6e-3), (2.5, 3.5e-3)):
+        assert errors[dt_mech] < bound, errors
+    for coarse, fine in ((10.0, 5.0), (5.0, 2.5)):
+        assert 1.8 < splitting[coarse] / splitting[fine] < 2.2, splitting
+    still = kernel_run(land, 0.05, 500.0, SHORTENING, lambda t: 0.0, 50)
+    assert np.abs(still - ref).max() / ref.max() > 0.1
+
+
+# -- the solid carrying T_a(λ(F)) ---------------------------------------------------------
+
+MU = 3.0
+XS0, XW0, DT_MECH = 0.05, 0.025, 10.0
+
+
+def zeta_of(lam, lam_n, c, dt=DT_MECH):
+    """ζ(λ) from ζⁿ = 0, λⁿ at the constant rate (λ − λⁿ)/Δt, written out again."""
+    rs, rw = P["rs"], P["rw"]
+    A = P["Tot_A"] * rs / ((1.0 - rs) * rw + rs)
+    return A * (lam - lam_n) * (1.0 - math.exp(-c * dt)) / (c * dt)
+
+
+def land_tension_cube(land, tension=True, n=1):
+    """A unit cube of neo-Hookean (μ = 3 kPa) incompressible tissue, fibres along x, the
+    three symmetry planes on rollers, the other faces free; T_a Land's of λ(F) over one
+    mechanics step from rest (λⁿ = 1, ζⁿ = 0) with XS, XW held."""
+    import ufl
+
+    from mefx.geometry import Block
+    from mefx.solid import ActiveStress, CardiacModel, Fixed, NeoHookean, Solid, SolverPolicy
+    from mefx.solid.problem import fibre_stretch
+
+    f0 = ufl.as_vector([1.0, 0.0, 0.0])
+
+    def of_F(F):
+        lam = fibre_stretch(F, f0)
+        z = {d.state: d.after(0.0, lam, 1.0, DT_MECH) for d in land.distortions}
+        return land.tension(lam, {"XS": XS0, "XW": XW0, **z}, backend="ufl")
+    policy = SolverPolicy(rtol=1e-10, atol=1e-11, reference_scale=False, jacobian="full",
+                          steps=4, max_cuts=12)
+    return Solid(Block(1.0, 1.0, 1.0, n, n, n).domain(),
+                 CardiacModel(NeoHookean(MU), ActiveStress("fibre")),
+                 [Fixed("x0", (0,)), Fixed("y0", (1,)), Fixed("z0", (2,))], policy,
+                 fibres=(f0,), tension=of_F if tension else None)
+
+
+def test_the_solid_with_lands_tension_of_F_contracts_to_the_closed_form(land):
+    """Homogeneous uniaxial contraction: σ22 = 0 gives p = μ/λ, σ11 = 0 then
+    μ (λ⁻³ − 1) = T_a(λ) with T_a(λ) = h(λ) T_ref/r_s ((1 + ζ_s(λ)) XS + ζ_w(λ) XW): the
+    solid's λ equals the root (brentq on the formulas typed here) to 1e-9, and the last
+    Newton increment converges quadratically (each residual below 10 r²/r₀ of the one
+    before, where not at round-off)."""
+    from scipy.optimize import brentq
+
+    d = {x.state: x.c for x in land.distortions}
+
+    def balance(lam):
+        T = h_of(lam) * P["Tref"] / P["rs"] * ((1 + zeta_of(lam, 1.0, d["Zetas"])) * XS0
+                                               + zeta_of(lam, 1.0, d["Zetaw"]) * XW0)
+        return MU * (lam ** -3 - 1.0) - T
+    exact = brentq(balance, 0.7, 1.0, xtol=1e-14)
+    solid = land_tension_cube(land)
+    report = solid.solve(1.0)
+    x = solid.deformed(np.array([[1.0, 1.0, 1.0], [1.0, 0.3, 0.6]]))
+    lam = x[0, 0]
+    np.testing.assert_allclose(x, [[lam, lam ** -0.5, lam ** -0.5],
+                                   [lam, 0.3 * lam ** -0.5, 0.6 * lam ** -0.5]], atol=1e-9)
+    assert lam == pytest.approx(exact, abs=1e-9)
+    assert 0.8 < exact < 0.97                                   # it contracted, the rate resists
+    last = report.residuals[-1]
+    pairs = [(a, b) for a, b in zip(last, last[1:]) if b > 1e-10 * last[0]]
+    assert pairs and all(b <= 10 * a * a / last[0] for a, b in pairs), last
+    # the T_a it carries at the nodes: the model's value at the solution
+    expect = MU * (exact ** -3 - 1.0)
+    assert solid.Ta.x.array == pytest.approx(expect, rel=1e-6)
+    solid.close()
+
+
+def test_the_jacobian_holds_the_tensions_derivative(land):
+    """At a deformed, unbalanced state the assembled Jacobian's action on a direction
+    equals the central difference of the residual (1e-7 relative); a Jacobian that takes
+    T_a as a field (its value at the state, no dT_a/dF) misses by more than 1 %."""
+    import dolfinx
+    import dolfinx.fem.petsc
+    from petsc4py import PETSc
+
+    rng = np.random.default_rng(4)
+    solids = [land_tension_cube(land, n=2), land_tension_cube(land, tension=False, n=2)]
+    state = 0.02 * rng.standard_normal(len(solids[0].state.x.array))
+    direction = rng.standard_normal(len(state))
+    # a smooth shortening along x on top of the noise
+    Vx, ux = solids[0].W.sub(0).sub(0).collapse()
+    state[ux] += -0.1 * Vx.tabulate_dof_coordinates()[:, 0]
+
+    def residual(solid, x):
+        solid.state.x.array[:] = x
+        solid.state.x.scatter_forward()
+        b = dolfinx.fem.petsc.assemble_vector(solid.problem.F)
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        return b.array.copy()
+
+    def jacobian_action(solid, x):
+        solid.state.x.array[:] = x
+        solid.state.x.scatter_forward()
+        A = dolfinx.fem.petsc.assemble_matrix(solid.problem.J)
+        A.assemble()
+        v, out = A.createVecRight(), A.createVecLeft()
+        v.array[:] = direction
+        A.mult(v, out)
+        return out.array.copy()
+    eps = 1e-6
+    a, b = solids
+    fd = (residual(a, state + eps * direction) - residual(a, state - eps * direction)) / (2 * eps)
+    exact = jacobian_action(a, state)
+    assert np.linalg.norm(exact - fd) <= 1e-7 * np.linalg.norm(fd)
+    # the same residual with T_a frozen at its nodal value: its Jacobian lacks dT_a/dF
+    residual(a, state)
+    b.Ta.x.array[:] = a._nodal_tension()
+    frozen = jacobian_action(b, state)
+    assert np.linalg.norm(frozen - fd) > 1e-2 * np.linalg.norm(fd)
+    for s in solids:
+        s.close()

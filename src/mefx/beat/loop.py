@@ -5,8 +5,26 @@ Per EP step Δt (Step 1): the monodomain with TP06 (:class:`mefx.coupling.Simula
 its stimulus on the endocardium's nodes, the tissue's D in physical units along the
 helix fibres), the SAC from the fibre stretch λ of the last mechanics step where it is
 on, then the Land 2017 model at every node with the new Ca_i (TP06's mM × 1000 = µM) and
-λ of the last mechanics step held (and its rate dλ/dt where ``stretch_rate`` is on: off by
-default, see BeatSetup).
+λ of the last mechanics step held.
+
+The stretch rate (``contraction="land-implicit"``, the default): Land's distortions ζ_s,
+ζ_w (dζ/dt = A dλ/dt − c ζ) are advanced with the solid, not by the EP-rate steps. Over
+a mechanics step, λ going from λⁿ to the solid's unknown λ = |F f0| at the constant rate
+(λ − λⁿ)/Δt_mech, their exact solution is
+
+    ζ(λ) = ζⁿ e^(−cΔt_mech) + A (λ − λⁿ) (1 − e^(−cΔt_mech))/(cΔt_mech)
+
+(:class:`mefx.contraction.Distortion`), and the solid's active tension is the model's own
+
+    T_a(λ) = h(λ) T_ref/r_s ((1 + ζ_s(λ)) XS + ζ_w(λ) XW),
+
+XS, XW of the EP-rate steps held over the step, λⁿ of the displacement at the step's start
+at the same quadrature points: a UFL expression of F in the solid's residual (the
+``tension`` of :class:`mefx.solid.Solid`), so Newton — the solid's and the bordered one —
+sees ∂T_a/∂F. After the step, ζ of the new nodal λ is stored at the nodes (P1, with the
+other Land states) and the EP-rate steps between hold it, with dλ/dt = (λ^(n+1) − λⁿ)/
+Δt_mech where other equations hold the rate (Land 2017: none). ``"land-no-rate"``: λ only,
+the rate never enters (ζ stays 0); T_a the nodal field of the EP-rate steps.
 
 Every N EP steps (Δt_mech = N Δt, Steps 2–3): the solid (one mesh with the EP: the P1 EP
 space is the solid's P1 space, so T_a and λ need no transfer) with the new T_a along
@@ -15,8 +33,10 @@ p an unknown of the solid's own Newton system beside the circulation's equation 
 phase (``coupling="monolithic"``, :mod:`mefx.circulation.monolithic`: one Newton solve per
 step; where it fails, the step again by the other way), or found by the circulation
 solving the solid at trial pressures (``"secant"``: ``volume(p)``, solve, then the cavity
-volume closed by the base plane; about 7 solves a step); then λ, dλ/dt and, where the
-feedback sees the solid, D.
+volume closed by the base plane; about 7 solves a step); then λ, dλ/dt, ζ and, where the
+feedback sees the solid, D. Between mechanics steps the solid's stress is the accepted
+step's (its T_a inputs are copies made at the step's start), so D and the outputs read
+the state the step accepted.
 
 A beat between mechanics steps is its :meth:`Beat.state` (partition-free, see
 :mod:`mefx.io.checkpoint`): ``save``/``load`` resume it on any number of ranks.
@@ -71,6 +91,7 @@ FEEDBACKS = ("none", "geometric", "sad", "sac", "sad+sac")
 SUPPORTS = ("fixed-base", "springs")
 EXCITATIONS = ("endocardium", "wall-apex-to-base")
 COUPLINGS = ("monolithic", "secant")
+CONTRACTIONS = ("land-implicit", "land-no-rate")
 TP06 = "tentusscher-panfilov-2006-epi"
 
 PAPER_TA_PEAK = 9.58
@@ -117,11 +138,14 @@ class BeatSetup:
     0.01 per paper stress unit, one unit taken as ``TA_REFERENCE_KPA``/``PAPER_TA_PEAK``
     kPa, with D0 the tissue's cross-fibre D. ``gs``: the SAC's G_s (the paper's case C/D
     0.125 /ms) on TP06's potential mapped onto [0, 1] by ``potential_range`` (mV).
-    ``p_arterial``: the Windkessel's pressure at the start (kPa). ``stretch_rate``: feed
-    Land's dλ/dt (the last mechanics step's difference quotient); off by default: taken
-    explicitly over Δt_mech = 2 ms it makes T_a oscillate between steps (measured max T_a
-    3.0, 0.8, 31, 1.2, 55, 2.4, 68.5 kPa on consecutive steps at h = 0.4 cm), so λ enters and
-    its rate does not (the rate needs the solid and Land in one implicit solve).
+    ``p_arterial``: the Windkessel's pressure at the start (kPa). ``contraction``:
+    ``land-implicit`` (λ and its rate: the distortions ζ_s, ζ_w of Land 2017 solved with the
+    solid, ζ(λ) = ζⁿ e^(−cΔt_mech) + A (λ − λⁿ)(1 − e^(−cΔt_mech))/(cΔt_mech) inside
+    T_a(λ) = h(λ) T_ref/r_s ((1 + ζ_s) XS + ζ_w XW) in the solid's residual; module
+    docstring) or ``land-no-rate`` (λ only). The rate taken explicitly instead (the last
+    step's difference quotient fed to the EP-rate steps) made T_a oscillate between
+    mechanics steps (max T_a 3.0, 0.8, 31, 1.2, 55, 2.4, 68.5 kPa on consecutive steps at
+    Δt_mech = 2 ms, h = 0.4 cm) and is gone.
     ``coupling``: ``monolithic`` (the cavity pressure an unknown of the solid's Newton, one
     solve per step) or ``secant`` (the circulation's secant over whole solid solves)."""
 
@@ -148,7 +172,7 @@ class BeatSetup:
     gs: float = 0.125
     potential_range: tuple[float, float] = (-85.23, 40.0)
     contraction_parameters: tuple[tuple[str, float], ...] = ()
-    stretch_rate: bool = False
+    contraction: str = "land-implicit"
     coupling: str = "monolithic"
     policy: SolverPolicy = SolverPolicy(rtol=1e-8, reference_scale=True, modified_max_it=4,
                                         quadrature_degree=4, max_cuts=10)
@@ -163,6 +187,9 @@ class BeatSetup:
             raise ValueError(f"beat.excite must be one of {EXCITATIONS}, got {self.excite!r}")
         if self.coupling not in COUPLINGS:
             raise ValueError(f"beat.coupling must be one of {COUPLINGS}, got {self.coupling!r}")
+        if self.contraction not in CONTRACTIONS:
+            raise ValueError(f"beat.contraction must be one of {CONTRACTIONS}, "
+                             f"got {self.contraction!r}")
         if not (isinstance(self.mech_every, int) and self.mech_every >= 1):
             raise ValueError(f"beat.mech_every must be an integer >= 1, got {self.mech_every!r}")
         for name in ("dt", "duration", "spring_kpa_per_cm", "stimulus_duration"):
@@ -180,6 +207,10 @@ class BeatSetup:
     @property
     def dt_mech(self) -> float:
         return self.dt * self.mech_every
+
+    @property
+    def implicit_rate(self) -> bool:
+        return self.contraction == "land-implicit"
 
     @property
     def sees_solid(self) -> bool:
@@ -219,7 +250,7 @@ class BeatSetup:
                 "duration_ms": self.duration, "stimulus_ms": self.stimulus_ms,
                 "excite": self.excite, "ionic_model": self.ionic_model,
                 "D_t": s.d0, "D_l": s.d_fibre, "D1": s.d1, "D2": s.d2,
-                "G_s": self.gs if self.has_sac else 0.0, "stretch_rate": self.stretch_rate,
+                "G_s": self.gs if self.has_sac else 0.0, "contraction": self.contraction,
                 "coupling": self.coupling,
                 "circulation": {**asdict(self.circ())}, "p_arterial0_kPa": self.p_arterial}
 
@@ -287,7 +318,12 @@ class Beat:
             k = setup.spring_kpa_per_cm
             bcs += [Spring("base", k), Spring("epicardium", k, normal_only=True)]
         model = CardiacModel(setup.material, ActiveStress("fibre"))
-        self.solid = Solid(domain, model, bcs, setup.policy, fibres=fibres, V1=V)
+        self.land = Land2017.load(dict(setup.contraction_parameters))
+        n = V.dofmap.index_map.size_local + V.dofmap.index_map.num_ghosts
+        self.land_states = self.land.initial_states(n)
+        tension = self._implicit_tension(V, model, fibres[0]) if setup.implicit_rate else None
+        self.solid = Solid(domain, model, bcs, setup.policy, fibres=fibres, V1=V,
+                           tension=tension)
         # the tolerance's scale: the full pressure on the reference at T_a = 0, fixed here
         # (computed lazily it would hold the T_a of a resumed beat's first solve)
         self.solid.reference_residual()
@@ -312,9 +348,7 @@ class Beat:
         if setup.has_sac:       # the SAC of Step 1 from λ^n (FeedbackStep; its T_a unused)
             self.sim.mef = FeedbackStep(StretchActivatedCurrent(setup.gs), ActiveTension(),
                                         setup.potential_range)
-        self.land = Land2017.load(dict(setup.contraction_parameters))
-        n = len(self.sim.u.x.array)
-        self.land_states = self.land.initial_states(n)
+        assert len(self.sim.u.x.array) == n
         self.Ta = np.zeros(n)
         self.lam = dolfinx.fem.Function(V, name="lambda")
         self.lam.x.array[:] = 1.0
@@ -337,6 +371,50 @@ class Beat:
         self.timings = {"ep": 0.0, "contraction": 0.0, "solid": 0.0, "circulation": 0.0,
                         "feedback": 0.0}
         self.setup_s = time.perf_counter() - t0
+
+    # -- the stretch rate implicitly ------------------------------------------------------
+    def _implicit_tension(self, V, model, f0):
+        """T_a(F) of the step (module docstring): Land's own expression of λ = |F f0|, the
+        held XS, XW, and ζ(λ) from ζⁿ and λⁿ = |Fⁿ f0| of ``_u_step``, the displacement
+        at the step's start. The fields it reads (``_step_inputs``: T_a's states at the
+        step's start, and ``_u_step``) are set by :meth:`_start_step`."""
+        from mefx.solid.problem import fibre_stretch
+
+        mesh = V.mesh
+        gdim = mesh.geometry.dim
+        self._u_step = dolfinx.fem.Function(dolfinx.fem.functionspace(
+            mesh, ("Lagrange", model.volumetric.degree, (gdim,))), name="u_step_start")
+        names = self.land.tension_states
+        self._step_inputs = {k: dolfinx.fem.Function(V, name=f"{k}_step") for k in names}
+        lam_n = fibre_stretch(ufl.Identity(gdim) + ufl.grad(self._u_step), f0)
+        dt, land, held = self.setup.dt_mech, self.land, self._step_inputs
+
+        def tension(F):
+            lam = fibre_stretch(F, f0)
+            zeta = {d.state: d.after(held[d.state], lam, lam_n, dt) for d in land.distortions}
+            return land.tension(lam, {**held, **zeta}, backend="ufl")
+        return tension
+
+    def _start_step(self) -> None:
+        """The step's inputs of T_a(F): the Land states of now, the displacement of now."""
+        if not self.setup.implicit_rate:
+            self.solid.Ta.x.array[:] = self.Ta
+            return
+        index = {k: i for i, k in enumerate(self.land.state_names)}
+        for k, f in self._step_inputs.items():
+            f.x.array[:] = self.land_states[index[k]]
+        self._u_step.interpolate(self.solid.displacement_part())
+
+    def _advance_distortions(self, lam_old: np.ndarray) -> None:
+        """After an accepted step: ζ of the new nodal λ, dλ/dt, and T_a at the nodes from
+        the model's expression (the EP-rate steps hold ζ until the next step)."""
+        lam, dt = self.lam.x.array, self.setup.dt_mech
+        index = {k: i for i, k in enumerate(self.land.state_names)}
+        for d in self.land.distortions:
+            zeta = self.land_states[index[d.state]]
+            zeta[:] = d.after(zeta, lam, lam_old, dt)
+        self.dlam[:] = (lam - lam_old) / dt
+        self.Ta[:] = self.land.tension(lam, {k: self.land_states[i] for k, i in index.items()})
 
     # -- the solid under a trial pressure ---------------------------------------------
     def _volume(self, p: float, t: float, phase: str) -> float:
@@ -400,7 +478,7 @@ class Beat:
     # -- Steps 2-3 --------------------------------------------------------------------
     def _mechanics(self, state):
         s, sim = self.setup, self.sim
-        self.solid.Ta.x.array[:] = self.Ta
+        self._start_step()
         new = None
         try:
             if self.monolithic is not None:
@@ -418,8 +496,8 @@ class Beat:
         t0 = time.perf_counter()
         old = self.lam.x.array.copy()
         self._project("lambda", self.solid.fibre_stretch, self.lam)
-        if s.stretch_rate:
-            self.dlam[:] = (self.lam.x.array - old) / s.dt_mech
+        if s.implicit_rate:
+            self._advance_distortions(old)
         if s.sees_solid:
             if s.has_sad:
                 cells = self._average("D", self.D_expr)
@@ -489,7 +567,8 @@ class Beat:
                     self.maps.after_step(sim)
                     t1 = time.perf_counter()
                     self.land.step(self.land_states, 1000.0 * self.ca, self.lam.x.array,
-                                   self.dlam, sim.t - s.dt, s.dt, self.Ta)
+                                   self.dlam, sim.t - s.dt, s.dt, self.Ta,
+                                   hold_distortions=s.implicit_rate)
                     self.timings["contraction"] += time.perf_counter() - t1
                 sim.check_finite()
                 self.timings["ep"] += time.perf_counter() - t0
@@ -531,21 +610,29 @@ class Beat:
     def state(self) -> dict:
         """The beat's state between mechanics steps, for :func:`mefx.io.checkpoint.
         write_state` (fields partition-free, the rest plain data): the EP (u, TP06's states,
-        the CG predictor, the SAC's λ), the maps, Land's states, T_a, λ and dλ/dt, the
-        solid (u, p, its load and last converged T_a), the circulation's state and the
-        record. Drops the solid's factorisation (:meth:`Solid.checkpoint_state`), so the
-        run that goes on and the one resumed from here take the same arithmetic path (the
-        tolerance's scale is fixed at construction for the same reason).
+        the CG predictor, the SAC's λ), the maps, Land's states (ζ_s, ζ_w among them), T_a,
+        λ and dλ/dt, the solid (u, p, its load and last converged T_a), with the implicit
+        rate the inputs of the last step's T_a(F) (T_a's Land states and the displacement
+        at its start: the solid's stress, so D, is the accepted one's), the circulation's
+        state and the record. Drops the solid's factorisation
+        (:meth:`Solid.checkpoint_state`), so the run that goes on and the one resumed from
+        here take the same arithmetic path (the tolerance's scale is fixed at construction
+        for the same reason).
         Collective."""
         from mefx.io.checkpoint import Nodal
 
         V = self.lam.function_space
-        return {"simulation": self.sim.checkpoint_state(),
+        step = {}
+        if self.setup.implicit_rate:    # the accepted step's T_a(F) inputs (D reads them)
+            step = {"step_inputs": {k: Nodal(f) for k, f in self._step_inputs.items()},
+                    "u_step": Nodal(self._u_step)}
+        return {**step, "simulation": self.sim.checkpoint_state(),
                 "maps": self.maps.checkpoint_state(),
                 "land": [Nodal(V, x) for x in self.land_states],
                 "T_a": Nodal(V, self.Ta), "lambda": Nodal(self.lam),
                 "dlambda_dt": Nodal(V, self.dlam), "solid": self.solid.checkpoint_state(),
-                "circulation": asdict(self.circ_state) if self.circ_state else None, "record": list(self.record),
+                "circulation": asdict(self.circ_state) if self.circ_state else None,
+                "record": list(self.record),
                 "counters": {"solves": self.solves, "newton_iterations": self.newton_iterations,
                              "cuts": self.cuts, "fallbacks": self.fallbacks,
                              "next_say": self._next_say}}
@@ -560,7 +647,12 @@ class Beat:
         self.Ta[:], self.dlam[:] = state["T_a"], state["dlambda_dt"]
         self.lam.x.array[:] = state["lambda"]
         self.solid.restore_state(state["solid"])
-        self.solid.Ta.x.array[:] = self.Ta
+        if self.setup.implicit_rate:
+            for k, f in self._step_inputs.items():
+                f.x.array[:] = state["step_inputs"][k]
+            self._u_step.x.array[:] = state["u_step"]
+        else:
+            self.solid.Ta.x.array[:] = self.Ta
         self.circ_state = CirculationState(**state["circulation"])
         self.record = [dict(r) for r in state["record"]]
         c = state["counters"]

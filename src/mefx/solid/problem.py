@@ -7,7 +7,10 @@ stress; find u (and p where incompressible) with, for all (v, q),
     ∫ F S : ∇v dX − Σ ∫ t̄ · v dA + Σ ∫ π J F⁻ᵀN · v dA + Σ ∫ k u · v dA = 0,
     ∫ q (J − 1) dX = 0,
 
-with the Dirichlet data of the fixed and displaced regions. Newton (PETSc SNES, line search
+with the Dirichlet data of the fixed and displaced regions. T_a is the solid's T_a field, or
+(``tension``) a UFL expression of F that the caller writes, e.g. a contraction model's
+T_a(λ(F)) over a time step: the residual then holds T_a's dependence on the deformation and
+its Jacobian, UFL's derivative of the residual, holds ∂T_a/∂F. Newton (PETSc SNES, line search
 ``basic``) with MUMPS by default, warm-started from the previous state, chord (modified)
 Newton on the previous factorisation first, and (load, T_a) continuation. A state that did
 not converge is never returned: ``solve`` raises :class:`SolidDiverged`.
@@ -43,6 +46,11 @@ def unit_fibre(fibre, dim: int) -> tuple[float, ...]:
     return tuple(float(v) for v in f / np.linalg.norm(f))
 
 
+def fibre_stretch(F, f0):
+    """λ = √(f0 · C f0), C = FᵀF: the length of F f0 (UFL)."""
+    return ufl.sqrt(ufl.inner(f0, F.T * F * f0))
+
+
 def _fibre_vectors(fibres, dim: int):
     """(f0, s0, n0) as UFL vectors from a constant axis (a tuple of numbers, or None: e1)
     or from UFL vectors / Functions as given."""
@@ -58,11 +66,17 @@ class Solid:
 
     ``fibres``: a constant fibre axis (numbers; e1 when None) or the (f0[, s0[, n0]])
     vectors (UFL: Functions on any space, quadrature functions, expressions), unit where
-    the stress is evaluated."""
+    the stress is evaluated.
+
+    ``tension``: None (T_a the field ``Ta``, set by the caller before each solve) or a
+    function of F returning T_a as a UFL expression (module docstring). Then ``Ta`` holds
+    the last converged T_a at the nodes (lumped projection) and the continuation's
+    homotopy walks T_a = (1 − θ) T_a^start + θ T_a(F), θ from 0 to 1 (T_a^start the
+    converged one, 0 before the first), so the stress at θ = 1 is T_a(F) exactly."""
 
     def __init__(self, domain: Domain, model: CardiacModel = CardiacModel(), bcs=(),
                  policy: SolverPolicy = SolverPolicy(), fibres=None,
-                 V1: dolfinx.fem.FunctionSpace | None = None):
+                 V1: dolfinx.fem.FunctionSpace | None = None, tension=None):
         mesh = domain.mesh
         self.domain, self.mesh, self.model, self.policy = domain, mesh, model, policy
         self.bcs = tuple(bcs)
@@ -95,7 +109,12 @@ class Solid:
             raise ValueError(f"{type(model.material).__name__} needs {needed} fibre "
                              f"direction(s) (f0, s0), the solid has {len(vectors)}")
         self.F = ufl.Identity(gdim) + ufl.grad(u)
-        self.S = model.pk2(self.F, p, self.Ta, vectors)
+        self._theta = self._projection = None
+        self.tension = self.Ta        # the T_a the stress holds (UFL)
+        if tension is not None:
+            self._theta = dolfinx.fem.Constant(mesh, PETSc.ScalarType(1.0))
+            self.tension = (1.0 - self._theta) * self.Ta + self._theta * tension(self.F)
+        self.S = model.pk2(self.F, p, self.tension, vectors)
         self.J = ufl.det(self.F)
         self.sigma = self.F * self.S * self.F.T / self.J
 
@@ -284,6 +303,8 @@ class Solid:
         self.converged_factors = converged
         self.converged_Ta = (np.array(state["converged_T_a"]) if state["has_converged_T_a"]
                              else None)
+        if self._theta is not None:          # a tension of F: Ta is the converged one
+            self.Ta.x.array[:] = 0.0 if self.converged_Ta is None else self.converged_Ta
         self.drop_factorisation()
 
     # -- loads -------------------------------------------------------------------
@@ -398,9 +419,11 @@ class Solid:
         else:
             target = self.factors.copy()
         start = self.converged_factors.copy()
-        ta_target = self.Ta.x.array.copy()
+        hook = self._theta is not None
+        ta_target = None if hook else self.Ta.x.array.copy()
         # before the first converged state: the reference, at rest under T_a = 0
-        ta_start = self.converged_Ta if self.converged_Ta is not None else 0.0 * ta_target
+        ta_start = (self.converged_Ta if self.converged_Ta is not None
+                    else np.zeros_like(self.Ta.x.array))
         report = SolveReport(load=self._scalar(target))
         done, step, cuts = 0.0, 1.0 / self.policy.steps, 0
         while True:
@@ -408,7 +431,7 @@ class Solid:
             if 1.0 - alpha < 1e-12:
                 alpha = 1.0
             self.set_factors(start + alpha * (target - start))
-            self.Ta.x.array[:] = ta_start + alpha * (ta_target - ta_start)
+            self._set_tension(ta_start, ta_target, alpha)
             its0 = report.iterations
             if self._newton(report):
                 done = alpha
@@ -416,7 +439,9 @@ class Solid:
                 report.fractions.append(done)
                 report.increment_iterations.append(report.iterations - its0)
                 if done == 1.0:
-                    self.converged_Ta = ta_target
+                    self.converged_Ta = self._nodal_tension() if hook else ta_target
+                    if hook:
+                        self.Ta.x.array[:] = self.converged_Ta
                     report.cuts = cuts
                     report.wall_s = time.perf_counter() - t0
                     return report
@@ -426,20 +451,43 @@ class Solid:
                 failed_at = self.boundary_data()
                 reached = start + done * (target - start)
                 self.set_factors(reached)
-                self.Ta.x.array[:] = ta_start + done * (ta_target - ta_start)
-                self.converged_Ta = self.Ta.x.array.copy()
+                self._set_tension(ta_start, ta_target, done)
+                # with a tension of F: the reached state's T_a at the nodes, θ back to 1
+                self.converged_Ta = self._nodal_tension() if hook else self.Ta.x.array.copy()
                 self.converged_factors = reached.copy()
                 self._freeze_jacobian = False
+                ta_max = np.abs(self.converged_Ta if hook else ta_target).max(initial=0.0)
+                if hook:
+                    self._set_tension(self.converged_Ta, None, 1.0)
                 raise SolidDiverged(
                     "Newton did not converge"
                     + (f" at t = {t} ms" if t is not None else "")
                     + f": load factor {self._scalar(start):.6g} -> {self._scalar(target):.6g} "
-                    f"with max T_a {np.abs(ta_target).max(initial=0.0):.4g}: the step failed "
+                    f"with max T_a {ta_max:.4g}: the step failed "
                     f"at fraction {alpha:.4g} after {cuts} cut(s), reached fraction {done:.4g} "
                     f"(load factor {self._scalar(reached):.6g}); boundary data there "
                     f"{failed_at}; residual history "
                     + " | ".join(", ".join(f"{r:.3e}" for r in h) for h in report.residuals[-2:]))
             step = (alpha - done) / 2
+
+    def _set_tension(self, start: np.ndarray, target: np.ndarray | None, alpha: float) -> None:
+        """T_a at the homotopy's fraction alpha: the field between start and target, or
+        (a tension of F) the field at start and θ = alpha."""
+        if self._theta is None:
+            self.Ta.x.array[:] = start + alpha * (target - start)
+        else:
+            self.Ta.x.array[:] = start
+            self._theta.value = alpha
+
+    def _nodal_tension(self) -> np.ndarray:
+        """The stress's T_a at the nodes of ``V1`` (lumped projection, partition-free)."""
+        from mefx.projection import LumpedProjection
+
+        if self._projection is None:
+            self._projection = (LumpedProjection(self.V1),
+                                dolfinx.fem.Function(self.V1, name="T_a_nodal"))
+        project, out = self._projection
+        return project("tension", self.tension, out).x.array.copy()
 
     # -- a Newton outside SNES (a bordered system: the solid plus scalar unknowns) ------
     def residual_vector(self) -> PETSc.Vec:
@@ -500,7 +548,11 @@ class Solid:
         """Take the current (factors, T_a) as the last converged ones, where the next
         :meth:`solve`'s continuation starts (after a Newton outside it)."""
         self.converged_factors = self.factors.copy()
-        self.converged_Ta = self.Ta.x.array.copy()
+        if self._theta is None:
+            self.converged_Ta = self.Ta.x.array.copy()
+        else:
+            self.converged_Ta = self._nodal_tension()
+            self.Ta.x.array[:] = self.converged_Ta
 
     # -- derived fields ------------------------------------------------------------
     def displacement_part(self):
@@ -524,7 +576,7 @@ class Solid:
     @property
     def fibre_stretch(self):
         """λ = √(f0 · C f0), the length of F f0 (√C11 for the default f0 = e1)."""
-        return ufl.sqrt(ufl.inner(self.f0, self.C * self.f0))
+        return fibre_stretch(self.F, self.f0)
 
     def cauchy_at(self, point) -> np.ndarray:
         """σ = J⁻¹ F S Fᵀ at a reference point (gdim × gdim), on every rank."""
