@@ -55,6 +55,11 @@ The feedback (``FEEDBACKS``), the paper's cases on the ventricle:
 D enters the monodomain as the UFL expression of the solid's state (one mesh), so the
 operator is reassembled after each mechanics step; where it has stress terms its cell
 averages are checked positive definite (an indefinite D stops the beat naming where).
+
+``ep_refinement`` r > 0 puts the EP on the solid's mesh refined r times (nested,
+:mod:`mefx.beat.meshes`): Land runs at the solid's nodes on the EP's Ca_i there (every
+solid vertex is an EP vertex), λ reaches the EP interpolated, and D is written on the EP
+mesh with its own fibres and the solid's F and S as coarse cell averages (DG0).
 """
 
 from __future__ import annotations
@@ -147,7 +152,9 @@ class BeatSetup:
     mechanics steps (max T_a 3.0, 0.8, 31, 1.2, 55, 2.4, 68.5 kPa on consecutive steps at
     Δt_mech = 2 ms, h = 0.4 cm) and is gone.
     ``coupling``: ``monolithic`` (the cavity pressure an unknown of the solid's Newton, one
-    solve per step) or ``secant`` (the circulation's secant over whole solid solves)."""
+    solve per step) or ``secant`` (the circulation's secant over whole solid solves).
+    ``ep_refinement``: the EP on the solid's mesh refined uniformly this many times (8^r
+    times the cells; :mod:`mefx.beat.meshes`), 0 the one mesh of both."""
 
     ventricle: LeftVentricle = LeftVentricle(h=0.3)
     feedback: str = "none"
@@ -177,6 +184,7 @@ class BeatSetup:
     policy: SolverPolicy = SolverPolicy(rtol=1e-8, reference_scale=True, modified_max_it=4,
                                         quadrature_degree=4, max_cuts=10)
     progress_every_ms: float = 50.0
+    ep_refinement: int = 0
 
     def __post_init__(self):
         if self.feedback not in FEEDBACKS:
@@ -203,6 +211,9 @@ class BeatSetup:
                              f"mechanics steps ({self.dt * self.mech_every:g} ms)")
         if not self.gs >= 0:
             raise ValueError(f"beat.gs must be >= 0, got {self.gs}")
+        r = self.ep_refinement
+        if not (isinstance(r, int) and not isinstance(r, bool) and 0 <= r <= 3):
+            raise ValueError(f"beat.ep_refinement must be an integer from 0 to 3, got {r!r}")
 
     @property
     def dt_mech(self) -> float:
@@ -251,7 +262,7 @@ class BeatSetup:
                 "excite": self.excite, "ionic_model": self.ionic_model,
                 "D_t": s.d0, "D_l": s.d_fibre, "D1": s.d1, "D2": s.d2,
                 "G_s": self.gs if self.has_sac else 0.0, "contraction": self.contraction,
-                "coupling": self.coupling,
+                "coupling": self.coupling, "ep_refinement": self.ep_refinement,
                 "circulation": {**asdict(self.circ())}, "p_arterial0_kPa": self.p_arterial}
 
 
@@ -297,6 +308,7 @@ class Beat:
                  progress: Callable[[str], None] | None = None,
                  observers: Sequence[BeatObserver] = ()):
         from mefx.analysis.maps import RepolarisationMaps
+        from mefx.beat.meshes import beat_meshes
         from mefx.cells import OdeModel
         from mefx.coupling import ElectroSetup, Simulation
         from mefx.feedback import solid_fibres
@@ -334,21 +346,24 @@ class Beat:
         self._project = LumpedProjection(V)
         sad = self.sad = setup.sad()
         I = ufl.Identity(3)
-        f0 = self.solid.f0
+        # the EP's mesh: the solid's (identity transfers) or the solid's refined
+        self.meshes = beat_meshes(domain, setup.ep_refinement, setup.ventricle.fibres(), V)
+        f0 = self.meshes.fibre(self.solid.f0)
         if setup.sees_solid:
-            D = sad.reference(self.solid.F, self.solid.S, f0)
+            D = sad.reference(*self.meshes.state(self.solid.F, self.solid.S, setup.has_sad), f0)
         else:
             D = sad.d0 * I + (sad.d_fibre - sad.d0) * ufl.outer(f0, f0)
         self.D_expr = D
         ionic = OdeModel.load(setup.ionic_model)
-        self.sim = Simulation(ElectroSetup(geometry=_Built(domain), ionic=ionic, diffusion=D,
-                                           dt=setup.dt, stimuli=stimuli(setup)), comm)
-        # the EP's P1 space and the solid's are the same layout (one mesh): no transfer
-        assert np.array_equal(self.sim.V.dofmap.list, V.dofmap.list)
+        self.sim = Simulation(ElectroSetup(geometry=_Built(self.meshes.ep_domain), ionic=ionic,
+                                           diffusion=D, dt=setup.dt, stimuli=stimuli(setup)),
+                              comm)
+        # on one mesh the EP's P1 space and the solid's are the same layout: no transfer
+        assert setup.ep_refinement or np.array_equal(self.sim.V.dofmap.list, V.dofmap.list)
         if setup.has_sac:       # the SAC of Step 1 from λ^n (FeedbackStep; its T_a unused)
             self.sim.mef = FeedbackStep(StretchActivatedCurrent(setup.gs), ActiveTension(),
                                         setup.potential_range)
-        assert len(self.sim.u.x.array) == n
+        assert setup.ep_refinement or len(self.sim.u.x.array) == n
         self.Ta = np.zeros(n)
         self.lam = dolfinx.fem.Function(V, name="lambda")
         self.lam.x.array[:] = 1.0
@@ -499,21 +514,22 @@ class Beat:
         if s.implicit_rate:
             self._advance_distortions(old)
         if s.sees_solid:
+            self.meshes.update()                     # the solid's F, S onto the EP mesh
             if s.has_sad:
-                cells = self._average("D", self.D_expr)
-                mid, size, n_owned = self._cells
+                cells = self.meshes.ep_average("D", self.D_expr)
+                mid, size, n_owned = self.meshes.ep_cells
                 check = check_positive_definite(cells[:n_owned], mid[:n_owned], size[:n_owned],
                                                 self.comm)
                 if not check.ok:
                     raise BeatStopped(str(IndefiniteDiffusion(check, sim.t)))
             sim.monodomain.rebuild()
             if s.has_sac:
-                sim.lam.x.array[:] = self.lam.x.array
+                self.meshes.to_ep(self.lam.x.array, sim.lam.x.array)
         self.timings["feedback"] += time.perf_counter() - t0
         return new
 
     def _row(self, state) -> dict:
-        owned = self.sim.gatherer.n_owned
+        owned = self.lam.function_space.dofmap.index_map.size_local     # the solid's nodes
         lam = self.lam.x.array[:owned]
         c = self.comm
         return {"t": state.t, "phase": state.phase, "p": state.pressure, "V": state.volume,
@@ -522,8 +538,8 @@ class Beat:
                 "lambda_min": c.allreduce(float(lam.min(initial=np.inf)), op=MPI.MIN),
                 "lambda_max": c.allreduce(float(lam.max(initial=-np.inf)), op=MPI.MAX),
                 "Ta_max": c.allreduce(float(self.Ta[:owned].max(initial=0.0)), op=MPI.MAX),
-                "u_max": c.allreduce(float(np.max(self.sim.u.x.array[:owned], initial=-np.inf)),
-                                     op=MPI.MAX)}
+                "u_max": c.allreduce(float(np.max(self.sim.u.x.array[:self.sim.gatherer.n_owned],
+                                                  initial=-np.inf)), op=MPI.MAX)}
 
     def _say(self, text: str) -> None:
         if self.progress is not None and self.comm.rank == 0:
@@ -566,8 +582,8 @@ class Beat:
                     sim.step()                                      # Step 1
                     self.maps.after_step(sim)
                     t1 = time.perf_counter()
-                    self.land.step(self.land_states, 1000.0 * self.ca, self.lam.x.array,
-                                   self.dlam, sim.t - s.dt, s.dt, self.Ta,
+                    self.land.step(self.land_states, 1000.0 * self.meshes.to_solid(self.ca),
+                                   self.lam.x.array, self.dlam, sim.t - s.dt, s.dt, self.Ta,
                                    hold_distortions=s.implicit_rate)
                     self.timings["contraction"] += time.perf_counter() - t1
                 sim.check_finite()
@@ -659,6 +675,7 @@ class Beat:
         self.solves, self.newton_iterations = c["solves"], c["newton_iterations"]
         self.cuts, self.fallbacks, self._next_say = c["cuts"], c["fallbacks"], c["next_say"]
         if self.setup.sees_solid:       # D is the solid's: the operator of the restored one
+            self.meshes.update()
             self.sim.monodomain.rebuild()
 
     def save(self, folder) -> None:
@@ -667,8 +684,8 @@ class Beat:
 
         from mefx.io.checkpoint import write_state
 
-        tdim = self.domain.mesh.topology.dim     # the dofs' names need vertex -> cell
-        self.domain.mesh.topology.create_connectivity(0, tdim)
+        for mesh in {id(m): m for m in (self.domain.mesh, self.sim.mesh)}.values():
+            mesh.topology.create_connectivity(0, mesh.topology.dim)   # the dofs' names
         write_state(Path(folder), self.state(), self.comm, self._spaces)
 
     def load(self, folder) -> None:
@@ -677,7 +694,8 @@ class Beat:
 
         from mefx.io.checkpoint import StateReader
 
-        self.domain.mesh.topology.create_connectivity(0, self.domain.mesh.topology.dim)
+        for mesh in {id(m): m for m in (self.domain.mesh, self.sim.mesh)}.values():
+            mesh.topology.create_connectivity(0, mesh.topology.dim)
         self.restore(StateReader(Path(folder), self.comm).fill("", self.state()))
 
     def close(self) -> None:

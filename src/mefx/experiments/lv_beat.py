@@ -54,7 +54,11 @@ there lengthens APD90 by 0.89 ms and raises EF to 31.25 %.
 On these meshes (wall 3 mm, cells 4–5 mm) the wave cannot cross the wall at the tissue's
 conductivities, so the wall is excited apex to base at 0.5 m/s (``wall-apex-to-base``):
 the activation is prescribed, and SAD or the pulled-back D can change it only through the
-electrotonic load, not through conduction.
+electrotonic load, not through conduction. A case's ``ep_refinement`` (the EP on the
+solid's mesh refined that many times, :mod:`mefx.beat.meshes`) with ``excite =
+"endocardium"`` lets the wave cross the wall instead (once refined: the epicardium
+activated 20 ms after the endocardium, on average, in a 170 ms beat at the ``quick``
+sizes); the sizes here keep 0, the numbers above being measured so.
 """
 
 from __future__ import annotations
@@ -81,12 +85,17 @@ def sizes(mode) -> dict:
 
 
 def setup_for(params: dict):
+    """The case's BeatSetup; optional ``ep_refinement`` (the EP on the solid's mesh refined
+    that many times, 0 by default: the sizes here were measured on one mesh) and
+    ``excite`` (``wall-apex-to-base`` by default)."""
     from mefx.beat import BeatSetup
     from mefx.geometry.ventricle import LeftVentricle
 
     return BeatSetup(LeftVentricle(h=params["h"]), feedback=params["feedback"],
                      mech_every=params["mech_every"], duration=params["duration"],
-                     stimulus_ms=params["stimulus_ms"], excite="wall-apex-to-base")
+                     stimulus_ms=params["stimulus_ms"],
+                     excite=params.get("excite", "wall-apex-to-base"),
+                     ep_refinement=params.get("ep_refinement", 0))
 
 
 def case(params: dict, case_dir: Path) -> dict:
@@ -102,7 +111,9 @@ def case(params: dict, case_dir: Path) -> dict:
     def say(line: str) -> None:
         print(line, file=sys.stderr, flush=True)
 
-    observers = [VTXOutput(case_dir / "beat.bp"), EpicardialActivation(case_dir)]
+    # the observers write on the EP's P1 space from the solid's fields: one mesh only
+    observers = ([VTXOutput(case_dir / "beat.bp"), EpicardialActivation(case_dir)]
+                 if not params.get("ep_refinement", 0) else [])
     saved = case_dir / RESUME
     with Beat(setup_for(params), MPI.COMM_SELF, progress=say, observers=observers) as beat:
         resumed_at = _resume(beat, saved)
