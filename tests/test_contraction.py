@@ -384,8 +384,9 @@ def test_the_solid_with_lands_tension_of_F_contracts_to_the_closed_form(land):
 
 def test_the_jacobian_holds_the_tensions_derivative(land):
     """At a deformed, unbalanced state the assembled Jacobian's action on a direction
-    equals the central difference of the residual (1e-7 relative); a Jacobian that takes
-    T_a as a field (its value at the state, no dT_a/dF) misses by more than 1 %."""
+    equals the central difference of the residual (1e-7 relative; measured 5e-10); a
+    Jacobian that takes T_a as a field (its value at the state, no dT_a/dF) misses by more
+    than 1 % (measured 89 %)."""
     import dolfinx
     import dolfinx.fem.petsc
     from petsc4py import PETSc
@@ -418,11 +419,13 @@ def test_the_jacobian_holds_the_tensions_derivative(land):
     a, b = solids
     fd = (residual(a, state + eps * direction) - residual(a, state - eps * direction)) / (2 * eps)
     exact = jacobian_action(a, state)
-    assert np.linalg.norm(exact - fd) <= 1e-7 * np.linalg.norm(fd)
     # the same residual with T_a frozen at its nodal value: its Jacobian lacks dT_a/dF
     residual(a, state)
     b.Ta.x.array[:] = a._nodal_tension()
     frozen = jacobian_action(b, state)
-    assert np.linalg.norm(frozen - fd) > 1e-2 * np.linalg.norm(fd)
+    misses = [np.linalg.norm(j - fd) / np.linalg.norm(fd) for j in (exact, frozen)]
+    print(f"|J d - central difference| / |central difference|: {misses[0]:.2e}; "
+          f"without dT_a/dF {misses[1]:.2e}")
+    assert misses[0] <= 1e-7 and misses[1] > 1e-2
     for s in solids:
         s.close()
