@@ -33,8 +33,7 @@ def test_the_fibre_rule_is_longitudinal_at_the_walls_and_circumferential_mid_wal
 def tiny(tmp_path_factory):
     mp = pytest.MonkeyPatch()
     mp.setattr(land, "BEAM_N_QUICK", (1, 2))
-    mp.setattr(land, "ELLIPSOID_H_QUICK", (4.0, 3.5))   # coarser curved cells invert
-    mp.setattr(land, "STRUCTURED_QUICK", (1, 2))        # problem 3's family (land.MESH_FAMILY)
+    mp.setattr(land, "STRUCTURED_QUICK", (1, 2))        # problems 2 and 3 (land.MESH_FAMILY)
     mp.setattr(land, "STEPS", {"problem1": 2, "problem2": 4, "problem3": 8})
     out = tmp_path_factory.mktemp("land")
     done = reproduce("land", out, quick=True, workers=1, progress=False)
@@ -46,10 +45,11 @@ def test_results_hold_every_run_and_the_keys_at_the_finest_mesh(tiny):
     out, res = tiny
     saved = json.loads((out / "land" / "results.json").read_text())
     assert {(r["problem"], r["size"]) for r in saved["runs"]} == {
-        ("problem1", 1.0), ("problem1", 2.0), ("problem2", 4.0), ("problem2", 3.5),
+        ("problem1", 1.0), ("problem1", 2.0), ("problem2", 1.0), ("problem2", 2.0),
         ("problem3", 1.0), ("problem3", 2.0)}
-    assert {(r["problem"], r["mesh"]) for r in saved["runs"] if r["problem"] != "problem1"} == {
-        ("problem2", "gmsh"), ("problem3", "structured")}
+    assert {(r["problem"], r["mesh"], r["energy"]) for r in saved["runs"]
+            if r["problem"] != "problem1"} == {("problem2", "structured", "isochoric"),
+                                               ("problem3", "structured", "full")}
     for k in ("problem1.z_mm", "problem2.apex_endo_z_mm", "problem2.apex_epi_z_mm",
               "problem3.apex_endo_z_mm", "problem3.apex_epi_z_mm"):
         finest = max((r for r in saved["runs"] if k.startswith(r["problem"])), key=lambda r: r["dofs"])

@@ -122,7 +122,9 @@ def test_a_follower_pressure_inflates_a_curved_shell_to_the_closed_form():
 @pytest.mark.long
 def test_problem_2_at_h_3_is_within_1_percent_of_the_published_apex():
     """A pin of the benchmark itself (before, a test only asked that the apex moved):
-    the consensus of the benchmark's codes is −26.61 / −28.28 mm (endo / epi apex)."""
+    the consensus of the benchmark's codes is −26.61 / −28.28 mm (endo / epi apex). The
+    gmsh mesh is one cell through the wall here: −26.615 / −28.088 with Ψ on C̄
+    (``land.ENERGY``), −26.515 / −28.249 with Ψ(C)."""
     r = land.run_one("problem2", 3.0, MPI.COMM_WORLD)
     assert r["problem2.apex_endo_z_mm"] == pytest.approx(-26.61, rel=0.01)
     assert r["problem2.apex_epi_z_mm"] == pytest.approx(-28.28, rel=0.01)
@@ -191,3 +193,77 @@ def test_problem_3_on_the_coarse_structured_mesh_is_within_its_band_of_the_fines
     assert endo > STRUCTURED_FINEST["problem3.apex_endo_z_mm"]
     assert epi < STRUCTURED_FINEST["problem3.apex_epi_z_mm"]
     assert r["cells_spanning_wall"] == 0.0 and r["failed_steps"] == 0
+
+
+def test_the_isochoric_reading_differs_from_the_full_one_by_a_pressure_at_unit_volume():
+    """Problem 2 reads Guccione's Ψ on C̄ = J^(−2/3) C (``land.IsochoricEnergy``) because
+    Ψ(C) lets the Taylor–Hood wall collapse on the structured meshes. Whether that is the
+    same continuum problem: at det F = 1, Ψ(C̄) = Ψ(C), and the two S = 2 ∂Ψ/∂C may differ
+    only by a multiple of C⁻¹ (the multiplier p takes it up); and only the isochoric one
+    is blind to a change of volume."""
+    from mefx.solid import Guccione, pk2
+
+    mesh = dolfinx.mesh.create_unit_cube(MPI.COMM_SELF, 1, 1, 1)
+    rng = np.random.default_rng(3)
+    A = np.eye(3) + 0.4 * rng.standard_normal((3, 3))
+    material = Guccione(10.0, 1.0, 1.0, 1.0)
+
+    def stresses(F):
+        Fc = dolfinx.fem.Constant(mesh, F)
+        pts = np.zeros((1, 3))
+        cell = np.array([0], np.int32)
+        full = dolfinx.fem.Expression(pk2(material, Fc, None), pts).eval(mesh, cell)
+        iso = dolfinx.fem.Expression(pk2(land.IsochoricEnergy(material), Fc, None),
+                                     pts).eval(mesh, cell)
+        return full.reshape(3, 3), iso.reshape(3, 3)
+
+    F = A / np.cbrt(np.linalg.det(A))                   # det F = 1, a large distortion
+    full, iso = stresses(F)
+    C = F.T @ F
+    gap = (full - iso) @ C                              # a multiple of I when ∝ C⁻¹
+    assert np.abs(gap - np.trace(gap) / 3 * np.eye(3)).max() < 1e-10 * np.abs(full).max()
+    assert np.abs(np.trace(gap)) > 1e-3 * np.abs(full).max()      # not equal: p shifts
+    # Ψ(C̄) does not see a change of volume: S(aF) = a⁻² S(F), where Ψ(C)'s does
+    full_a, iso_a = stresses(1.1 * F)
+    np.testing.assert_allclose(iso_a, iso / 1.21, atol=1e-12 * np.abs(iso).max())
+    assert np.abs(full_a - full / 1.21).max() > 0.1 * np.abs(full).max()
+
+
+PROBLEM2_FINEST = {"problem2.apex_endo_z_mm": -26.6196, "problem2.apex_epi_z_mm": -28.2823}
+"""Problem 2 on the finest structured mesh measured (``land.run_one("problem2", 6,
+mesh="structured")``: 6 × 18 × 16 cells, 46 366 dofs, Ψ on C̄, 2 ranks). The series over
+levels 2–6: endo −26.6665, −26.6390, −26.6258, −26.6217, −26.6196 mm (monotone, steps
+0.028, 0.013, 0.004, 0.002), epi −28.2819, −28.2815, −28.2808, −28.2818, −28.2823 (within
+0.0015 mm: flat, not monotone at that level). Published (converged entries): about −26.61
+/ −28.28."""
+
+
+def test_problem_2_on_the_coarse_structured_mesh_is_within_its_band_of_the_finest():
+    """Level 2 (two cells through the wall, 5 826 dofs, ~20 s) against the finest measured:
+    the endocardial band is level 2's distance to the finest (0.18 %) plus the finest's own
+    last step (0.008 %), rounded up to 0.3 %, and the coarse apex lies below the finest
+    (the series rises monotonically); the epicardial series lies within 0.005 % from level
+    2 on, its band ten times that, 0.05 %. Before, with Ψ(C), Newton stalled at 2.9 of the
+    10 kPa on this mesh. Beside it the published apices, within the benchmark's 0.5 %."""
+    r = land.run_one("problem2", 2, MPI.COMM_WORLD, mesh="structured")
+    endo, epi = r["problem2.apex_endo_z_mm"], r["problem2.apex_epi_z_mm"]
+    assert r["energy"] == "isochoric" and r["failed_steps"] == 0 and r["cells_spanning_wall"] == 0.0
+    assert endo == pytest.approx(PROBLEM2_FINEST["problem2.apex_endo_z_mm"], rel=3e-3)
+    assert epi == pytest.approx(PROBLEM2_FINEST["problem2.apex_epi_z_mm"], rel=5e-4)
+    assert endo < PROBLEM2_FINEST["problem2.apex_endo_z_mm"]
+    assert endo == pytest.approx(-26.61, rel=land.TOLERANCE["problem2.apex_endo_z_mm"])
+    assert epi == pytest.approx(-28.28, rel=land.TOLERANCE["problem2.apex_epi_z_mm"])
+
+
+@pytest.mark.long
+def test_problem_2_read_on_the_full_c_stalls_on_the_structured_mesh():
+    """Why problem 2 reads Ψ on C̄ (``land.ENERGY``): with Ψ(C) Newton finds no state past
+    about 3 kPa on the same mesh; the continuation halves its step to the limit and stops
+    (measured: 2.94 kPa, det F 0.45 at the endocardium 2.6 mm below the base)."""
+    from mefx.solid import SolidDiverged
+
+    solid, _ = land.ellipsoid("problem2", 2, MPI.COMM_WORLD, mesh="structured", energy="full")
+    with pytest.raises(SolidDiverged):
+        solid.solve(1.0)
+    assert 0.2 < solid.converged_load < 0.5
+    solid.close()

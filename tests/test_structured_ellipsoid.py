@@ -140,3 +140,17 @@ def test_a_graded_mesh_keeps_the_volume_and_shortens_the_cells_at_both_ends():
     assert x[2] == pytest.approx(uniform[2], abs=1e-12)             # the base stays at z = 5
     with pytest.raises(GeometryError, match="grading"):
         StructuredEllipsoid(grading=1.0)
+
+
+def test_the_mirrored_split_is_conforming_and_keeps_the_volume():
+    """``split="reflected"`` (the Kuhn split mirrored in every axis whose cell index is
+    odd): each shared face cut the same way from both sides, so no interior facet is left
+    exterior and unmarked, and the same wall to the same accuracy as the plain split."""
+    plain, mirrored = StructuredEllipsoid(2, 8, 16), StructuredEllipsoid(2, 8, 16, split="reflected")
+    assert not np.array_equal(plain.arrays()[1], mirrored.arrays()[1])
+    volume, cavity, areas, quality, untagged = measures(mirrored)
+    assert untagged == 0 and quality > 0.2
+    assert volume == pytest.approx(mirrored.wall_volume(), rel=2e-4)
+    assert cavity == pytest.approx(mirrored.cavity_volume(), rel=2e-4)
+    with pytest.raises(GeometryError, match="split"):
+        StructuredEllipsoid(split="freudenthal")

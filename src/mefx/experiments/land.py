@@ -10,6 +10,7 @@ The published values are placed beside the numbers, never used to choose them.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -29,23 +30,19 @@ TOLERANCE = {"problem1.z_mm": 0.01, "problem2.apex_endo_z_mm": 0.005,
 
 BEAM_N_FULL = (1, 2, 3, 4, 6)       # cells across the 1 mm section (10 n along)
 BEAM_N_QUICK = (1, 2, 3)
-MESH_FAMILY = {"problem2": "gmsh", "problem3": "structured"}
+MESH_FAMILY = {"problem2": "structured", "problem3": "structured"}
 """Which ellipsoid meshes the report runs, per problem: ``structured``
 (:func:`mefx.geometry.structured.family`, a set number of cells through the wall, refined
 through it and along the meridian together) or ``gmsh`` (``TruncatedEllipsoid`` at sizes h,
 whose wall is one cell thick for h ≥ 2 mm and two from h = 1.5: refining h first refines
-along the wall only, so its series says nothing about convergence through it). Problem 3
-runs on the structured family. Problem 2 stays on gmsh: on the structured family its
-inflation (the apex moves 9.6 mm) fails from two cells through the wall on (levels 1 and 2
-stall at 5.75 and 2.9 of the 10 kPa whatever the cuts; det F 0.45–1.15 inside the flat,
-Kuhn-split cells next to the base, 1.5 × 4–5 mm; grading them shorter there moved the
-failure, not removed it): those cells are too anisotropic for that deformation, and
-isotropic ones through a wall of four cells would be ~10⁵ dofs. ``grid(quick, family)``
-takes one family for both or such a mapping."""
+along the wall only, so its series says nothing about convergence through it). Both run on
+the structured family; problem 2 there with Guccione's Ψ read on the isochoric C̄
+(:data:`ENERGY`: with Ψ(C) its Newton stalls at levels 2 and 3, the wall by the base
+collapsing). ``grid(quick, family)`` takes one family for both or such a mapping."""
 STRUCTURED_FULL = (1, 2, 3, 4, 5, 6)
-"""Levels of :func:`mefx.geometry.structured.family` (cells through the wall) for problem 3;
-level 1 (one cell) is shown and left out of the trend (:func:`resolves_wall`). Level 6 is
-46 366 dofs, 466 s on 2 shared ranks (level 5: 32 631, 360 s)."""
+"""Levels of :func:`mefx.geometry.structured.family` (cells through the wall) for problems 2
+and 3; level 1 (one cell) is shown and left out of the trend (:func:`resolves_wall`). Level 6
+is 46 366 dofs: problem 3 466 s on 2 shared ranks (level 5: 32 631, 360 s)."""
 STRUCTURED_QUICK = (1, 2)
 ELLIPSOID_H_FULL = (3.0, 2.5, 2.0, 1.75, 1.5)   # mm (1.25: ~74 000 dofs, estimated > 10 min for problem 3 alone)
 WALL_RESOLVED = 0.05
@@ -116,35 +113,82 @@ def shape(mesh: str, size: float):
     raise ValueError(f"land: mesh family must be 'gmsh' or 'structured', got {mesh!r}")
 
 
-def ellipsoid(problem: str, h: float, comm, mesh: str = "gmsh"):
+@dataclass(frozen=True)
+class IsochoricEnergy:
+    """A strain energy read on the isochoric part of C: Ψ(C̄), C̄ = J^(−2/3) C, J² = det C.
+    With the incompressible model's −p (J − 1) the continuum problem is the same (J = 1,
+    so C̄ = C; the two S differ by a multiple of C⁻¹, which p takes up); discretely it is
+    not. Taylor–Hood holds J = 1 only against P1 multipliers, so J departs from 1 inside
+    cells (0.75–1.2 on the structured meshes), and Ψ(C), as Guccione's e^(E:E) of the
+    Green–Lagrange strain, does not resist a loss of volume: as J → 0 with C → 0,
+    E → −½ I and Ψ stays bounded. On the structured ellipsoid the wall by the base then
+    collapses (problem 2: det F 0.45 at 2.9 of 10 kPa, and no step small enough passes).
+    Ψ(C̄) is blind to J, so only p resists a volume change."""
+
+    material: object
+
+    @property
+    def fibres_needed(self) -> int:
+        return getattr(self.material, "fibres_needed", 0)
+
+    def strain_energy(self, C, fibres=None):
+        import ufl
+
+        return self.material.strain_energy(ufl.det(C) ** (-1.0 / 3.0) * C, fibres)
+
+
+ENERGY = {"problem2": "isochoric", "problem3": "full"}
+"""How each ellipsoid problem reads Guccione's Ψ: ``full`` Ψ(C) or ``isochoric`` Ψ(C̄)
+(:class:`IsochoricEnergy`; the same continuum problem). Problem 2 reads Ψ(C̄): with Ψ(C)
+Newton finds no state past 3–4 kPa on the structured meshes two cells through the wall (6
+or 12 cells along the meridian, the Kuhn split mirrored or not), and with Ψ(C̄) levels
+2–7 converge, the endocardial apex monotonically (docs: benchmarks). On the gmsh meshes
+Ψ(C̄) moves problem 2's apices by 0.4 / 0.6 % at h = 3 mm (one cell through the wall: the
+discretisation error there) and by 0.2 / 0.4 % at h = 1.5. Problem 3 keeps Ψ(C): it
+converges on every structured level (its contraction thickens the wall where problem 2's
+inflation thins it), and its recorded series is in that form."""
+
+
+def ellipsoid(problem: str, h: float, comm, mesh: str = "gmsh", energy: str | None = None):
+    """Problem 2 or 3 on the ellipsoid of ``mesh`` at size ``h``, Guccione's Ψ read as
+    ``energy`` (:data:`ENERGY` of the problem if None): the solid and the reported points."""
     from mefx.geometry.fibres import EllipsoidFibres
     from mefx.solid import ActiveStress, CardiacModel, Fixed, Guccione, Pressure, Solid
 
+    energy = energy or ENERGY[problem]
+    if energy not in ("full", "isochoric"):
+        raise ValueError(f"land: energy must be 'full' or 'isochoric', got {energy!r}")
+    read = IsochoricEnergy if energy == "isochoric" else (lambda material: material)
     shape_ = shape(mesh, h)
     domain = shape_.domain(comm)
     points = {f"{problem}.apex_endo_z_mm": shape_.apex("endo"),
               f"{problem}.apex_epi_z_mm": shape_.apex("epi")}
     if problem == "problem2":
-        return Solid(domain, CardiacModel(Guccione(10.0, 1.0, 1.0, 1.0), active=None),
+        return Solid(domain, CardiacModel(read(Guccione(10.0, 1.0, 1.0, 1.0)), active=None),
                      [Fixed("base"), Pressure("endo", 10.0)], policy(problem)), points
     # the rule evaluated where the stress is (unit there), not interpolated from nodes
     fibres = EllipsoidFibres().at_quadrature(domain.mesh, QUADRATURE_DEGREE)
-    solid = Solid(domain, CardiacModel(Guccione(2.0, 8.0, 2.0, 4.0), ActiveStress("fibre")),
+    solid = Solid(domain, CardiacModel(read(Guccione(2.0, 8.0, 2.0, 4.0)), ActiveStress("fibre")),
                   [Fixed("base"), Pressure("endo", 15.0)], policy(problem), fibres=fibres)
     solid.Ta.x.array[:] = ACTIVE_TENSION          # ramped with the pressure by the continuation
     return solid, points
 
 
 def run_one(problem: str, size: float, comm=None, cut_to: Path | None = None,
-            mesh: str = "gmsh") -> dict:
-    """One problem at one mesh size: the reported positions, Newton iterations, dofs,
-    wall time. ``cut_to``: write the mesh's vertices, reference and deformed, and its
-    tetrahedra for the figures' sections (npz; serial runs only). Collective."""
+            mesh: str = "gmsh", energy: str | None = None) -> dict:
+    """One problem at one mesh size (``energy``: :func:`ellipsoid`'s): the reported
+    positions, Newton iterations, dofs, wall time. ``cut_to``: write the mesh's vertices,
+    reference and deformed, and its tetrahedra for the figures' sections (npz; serial runs
+    only). Collective."""
     from mpi4py import MPI
 
     comm = comm or MPI.COMM_WORLD
     t0 = time.perf_counter()
-    solid, points = problem1(int(size), comm) if problem == "problem1" else ellipsoid(problem, size, comm, mesh)
+    if problem == "problem1":
+        solid, points = problem1(int(size), comm)
+    else:
+        energy = energy or ENERGY[problem]
+        solid, points = ellipsoid(problem, size, comm, mesh, energy)
     setup_s = time.perf_counter() - t0
     spanning = None
     if problem != "problem1":
@@ -156,6 +200,7 @@ def run_one(problem: str, size: float, comm=None, cut_to: Path | None = None,
     deformed = solid.deformed(np.array([points[k] for k in names]))
     out = {"problem": problem, "size": size,
            "mesh": None if problem == "problem1" else mesh,
+           "energy": None if problem == "problem1" else energy,
            "size_label": _label(problem, size, mesh),
            "dofs": solid.dofs, "cells": solid.domain.mesh.topology.index_map(3).size_global,
            "newton_iterations": record.iterations, "load_steps": len(record.fractions),

@@ -14,6 +14,12 @@ from mefx.geometry.domain import Domain, GeometryError
 REGIONS = {"wall": (3, (1,)), "base": (2, (1,)), "endo": (2, (2,)), "epi": (2, (3,))}
 """The regions and tag values, as the gmsh ellipsoid (``shapes.TruncatedEllipsoid``) names them."""
 
+SPLITS = ("kuhn", "reflected")
+"""How a grid cell becomes tetrahedra: ``kuhn``, every cell cut along its diagonal from the
+low corner (i, j, k) to the high one; ``reflected``, the same in each cell mirrored in every
+axis whose index is odd, so neighbours' diagonals meet mirror-wise (each shared face still
+cut one way from both sides)."""
+
 _EDGES = ((2, 3), (1, 3), (1, 2), (0, 3), (0, 2), (0, 1))
 """The edges of a basix tetrahedron in the order its second-order nodes 4…9 follow."""
 
@@ -36,8 +42,9 @@ class StructuredEllipsoid:
     1] apex → base (the plane z = base_z, reached at every t), v ∈ [0, 2π) around. A grid of
     ``n_t × n_u × n_v`` cells in (t, s, v), each split into six tetrahedra (Kuhn: one per order
     of the three steps from the cell's low corner to its high one, so neighbours share their
-    faces' diagonals); the ring at the apex (s = 0 collapses onto the axis) keeps the three
-    that do not degenerate, a prism split into three. The grid is uniform in s; γ =
+    faces' diagonals; ``split = "reflected"`` mirrors it in alternate cells, :data:`SPLITS`);
+    the ring at the apex (s = 0 collapses onto the axis) keeps the three that do not
+    degenerate, a prism split into three. The grid is uniform in s; γ =
     ``grading`` ∈ [0, 1) makes its cells (1 − γ) times as long at the apex and at the base
     (where the fibre field is singular and the fixed base meets the loaded endocardium) and
     (1 + γ) times mid-way (g' = 1 − γ cos 2πs). Second-order geometry: every edge's
@@ -51,8 +58,12 @@ class StructuredEllipsoid:
     epi: tuple[float, float] = (10.0, 20.0)
     base_z: float = 5.0
     grading: float = 0.0
+    split: str = "kuhn"
 
     def __post_init__(self):
+        if self.split not in SPLITS:
+            raise GeometryError(f"structured ellipsoid: split must be one of {SPLITS}, got "
+                                f"{self.split!r}")
         if not 0.0 <= self.grading < 1.0:
             raise GeometryError(f"structured ellipsoid: grading must be in [0, 1), got {self.grading}")
         if self.n_t < 1 or self.n_u < 1 or self.n_v < 3:
@@ -98,10 +109,11 @@ class StructuredEllipsoid:
         for i in range(nt):
             for j in range(nu):
                 for k in range(nv):
+                    mirror = (np.array([i, j, k]) % 2 == 1) & (self.split == "reflected")
                     for p, path in kuhn:
                         if j == 0 and p.index(2) < p.index(1):
                             continue                 # steps around on the axis: degenerate
-                        ijk = path + np.array([i, j, k])
+                        ijk = np.where(mirror, 1 - path, path) + np.array([i, j, k])
                         tets.append([self._vertex(*q) for q in ijk])
                         # parameters per corner, v unwrapped within the cell; on the axis v
                         # is that of the cell's low corner (any: the map ignores it there)
