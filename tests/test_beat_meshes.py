@@ -342,7 +342,17 @@ def test_refined_once_the_wave_from_the_endocardium_crosses_the_wall(tmp_path):
     assert runs[0]["maps"]["activation"]["fraction"] < 0.6
     act = runs[1]["maps"]["activation"]
     assert act["fraction"] == 1.0 and act["max_ms"] > act["min_ms"] + 10.0
-    assert runs[1]["outputs"] == {} and runs[0]["outputs"]      # (one-mesh observers)
+    # the outputs on both: the VTX on the solid's mesh (its P1 nodes), the epicardium on
+    # the EP's, each coarse triangle split into 4 by the refinement
+    for r in (0, 1):
+        assert runs[r]["outputs"]["fields"]["frames"] == runs[0]["outputs"]["fields"]["frames"]
+    tri = {r: runs[r]["outputs"]["activation_figure"]["triangles"] for r in (0, 1)}
+    assert tri[1] == 4 * tri[0]
+    surface = np.load(tmp_path / "r1" / "epicardium.npz")
+    assert len(surface["coords"]) == len(surface["activation_ms"]) == runs[1]["dofs"]["ep"]
+    assert np.isfinite(surface["end"]).all()
+    moved = np.linalg.norm(surface["end"] - surface["coords"], axis=1)
+    assert moved.max() > 1e-3                               # cm: the EP's surface moved with it
 
 
 def test_ep_refinement_is_checked():

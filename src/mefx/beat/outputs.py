@@ -5,8 +5,9 @@ and the figures drawn from what they saved.
   k-th mechanics step: the displacement ``u`` (cm; the mesh is the reference one, written
   once: warp by ``u``), the potential ``V`` (mV), ``T_a`` (kPa), the fibre stretch
   ``lambda`` and the Cauchy fibre stress ``sigma_ff`` = f·σf (kPa), f = F f0/|F f0|, all on
-  the EP's P1 space (u interpolated from the solid's P2 displacement, exact at the
-  vertices; σ_ff by the lumped L2 projection the beat uses for λ).
+  the solid's P1 space (u interpolated from the solid's P2 displacement, exact at the
+  vertices; σ_ff by the lumped L2 projection the beat uses for λ; V at the solid's
+  vertices, which are EP vertices where the EP is on a refined mesh).
 - :class:`EpicardialActivation`: the epicardium (its triangles, reference and deformed
   node positions) at end-systole and at the end of the beat, saved as ``epicardium.npz``
   beside the activation map drawn on the deformed epicardium (``activation_deformed.png``).
@@ -36,7 +37,8 @@ def fibre_cauchy_stress(solid):
 
 
 def _p1_vector(beat) -> dolfinx.fem.Function:
-    V = beat.sim.V
+    """A P1 vector field on the solid's mesh."""
+    V = beat.lam.function_space
     gdim = V.mesh.geometry.dim
     return dolfinx.fem.Function(dolfinx.fem.functionspace(V.mesh, ("Lagrange", 1, (gdim,))),
                                 name="u")
@@ -65,7 +67,7 @@ class VTXOutput:
     def start(self, beat) -> None:
         from mefx.projection import LumpedProjection
 
-        V = beat.sim.V
+        V = beat.lam.function_space         # the solid's P1 (the EP's on one mesh)
         self._u = _p1_vector(beat)
         self._f = {n: dolfinx.fem.Function(V, name=n) for n in FIELDS[1:]}
         self._project = LumpedProjection(V)
@@ -84,7 +86,7 @@ class VTXOutput:
     def _write(self, beat, t: float) -> None:
         f = self._f
         self._u.interpolate(beat.solid.displacement())
-        f["V"].x.array[:] = beat.sim.u.x.array
+        f["V"].x.array[:] = beat.meshes.to_solid(beat.sim.u.x.array)
         f["T_a"].x.array[:] = beat.Ta
         f["lambda"].x.array[:] = beat.lam.x.array
         self._project("sigma_ff", self._sigma_ff, f["sigma_ff"])
@@ -110,10 +112,10 @@ class VTXOutput:
 
 def epicardial_triangles(beat) -> np.ndarray | None:
     """The epicardium's facets as triangles of P1 dofs in global numbering (the order of
-    the beat's gathered maps), on rank 0 (None elsewhere)."""
+    the beat's gathered maps: the EP's mesh), on rank 0 (None elsewhere)."""
     mesh = beat.sim.V.mesh
     tdim = mesh.topology.dim
-    _, facets = beat.domain.region("epicardium")
+    _, facets = beat.meshes.ep_domain.region("epicardium")
     facets = facets[facets < mesh.topology.index_map(tdim - 1).size_local]
     mesh.topology.create_connectivity(tdim - 1, 0)
     mesh.topology.create_connectivity(tdim, 0)
@@ -151,9 +153,19 @@ class EpicardialActivation:
         self.folder, self.at, self.name = Path(folder), at, name
 
     def _positions(self, beat) -> np.ndarray:
+        """The displacement at the EP's vertices: the solid's P2 field at its own vertices,
+        carried to a refined EP mesh P1-wise (exact at the solid's vertices)."""
         self._u.interpolate(beat.solid.displacement())
-        gdim = beat.sim.V.mesh.geometry.dim
-        return self._u.x.array.reshape(-1, gdim).copy()
+        gdim = self._u.function_space.mesh.geometry.dim
+        at_solid = self._u.x.array.reshape(-1, gdim)
+        if beat.setup.ep_refinement == 0:
+            return at_solid.copy()
+        out = np.empty((len(beat.sim.u.x.array), gdim))
+        column = np.empty(len(out))
+        for k in range(gdim):
+            beat.meshes.to_ep(np.ascontiguousarray(at_solid[:, k]), column)
+            out[:, k] = column
+        return out
 
     def start(self, beat) -> None:
         self._u = _p1_vector(beat)

@@ -111,9 +111,7 @@ def case(params: dict, case_dir: Path) -> dict:
     def say(line: str) -> None:
         print(line, file=sys.stderr, flush=True)
 
-    # the observers write on the EP's P1 space from the solid's fields: one mesh only
-    observers = ([VTXOutput(case_dir / "beat.bp"), EpicardialActivation(case_dir)]
-                 if not params.get("ep_refinement", 0) else [])
+    observers = [VTXOutput(case_dir / "beat.bp"), EpicardialActivation(case_dir)]
     saved = case_dir / RESUME
     with Beat(setup_for(params), MPI.COMM_SELF, progress=say, observers=observers) as beat:
         resumed_at = _resume(beat, saved)
