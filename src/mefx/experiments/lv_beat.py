@@ -12,53 +12,45 @@ Sizes (``SIZES``): ``full`` a beat of 800 ms on h = 0.35 cm, the solid every 5 m
 (h = 0.5 cm is too coarse: Newton stalls under 3 kPa on its curved cells).
 
 What it costs: the cavity pressure is an unknown of the solid's Newton (the beat's
-``coupling="monolithic"``, one Newton solve per mechanics step), so the ``quick`` beat
-without feedback takes 19.4 s on one core at load 1.4 (16.2 s of it the solid; it took
-578 s when the circulation's secant re-solved the whole solid per trial pressure: 295
-solid solves and 2 535 Newton iterations then, 43 and 266 now, 40 mechanics steps).
-``--quick`` for all five feedbacks on 2 workers: 3 min 4 s of wall and 99 s of CPU (user
-time) while other jobs came onto the same 2 cores (load 1.5 rising to 5.3); 4 min 28 s
-when the cell model's numba cache was cold (33 s of EP compilation in each of the first
-two beats).
+``coupling="monolithic"``, one Newton solve per mechanics step), which took the ``quick``
+beat from 578 s (the circulation's secant re-solving the whole solid per trial pressure)
+to about 20 s on one core. ``--quick`` for all five feedbacks (2026-12-23, ``/usr/bin/time
+mefx reproduce lv-beat --quick``, 2 workers on 2 cores shared with other jobs, load ~2.5):
+1 min 54 s of wall; a beat 18–43 s (EP 15.5 s of the 43, the solid 26.4 s: 40 mechanics
+steps, 43 solves, 249 Newton iterations).
 
-The ``quick`` numbers (400 ms, h 0.4 cm, the solid every 10 ms; ``mefx reproduce lv-beat
---quick`` at 65211e8, after the fibres were made orthonormal where the forms evaluate
-them; phases: isovolumic contraction from 20 ms, ejection 110–230 ms, relaxation to the
-end):
+The ``quick`` numbers (400 ms; the solid on h 0.4 cm, 4 187 dofs, every 10 ms; the EP on
+that mesh refined once, 1 320 nodes, excited from the endocardium at 20 ms; Land's
+stretch rate solved inside the solid's Newton; phases without feedback: isovolumic
+contraction from 30 ms, ejection 110–260 ms, relaxation to the end):
 
-=========  ======  ======  =====  =========  ======  ========  ==========  ===========
-feedback   EDV mL  ESV mL  EF %   peak mmHg  SW mJ   dP/dt     activation  APD90 − none
-                                                     mmHg/s    − none ms   mean (max) ms
-=========  ======  ======  =====  =========  ======  ========  ==========  ===========
-none       3.1433  2.2079  29.76  118.3      13.610  1617      —           —
-geometric  3.1433  2.2079  29.76  118.3      13.610  1617      +0.010      +0.006 (0.25)
-sad        3.1433  2.2079  29.76  118.3      13.610  1617      +0.010      +0.008 (0.26)
-sac        3.1433  2.1994  30.03  118.7      13.772  1623      −0.016      +0.59 (1.00)
-sad+sac    3.1433  2.1994  30.03  118.7      13.772  1623      −0.015      +0.59 (1.01)
-=========  ======  ======  =====  =========  ======  ========  ==========  ===========
+=========  ======  ======  =====  =========  =====  ========  ==========  =============
+feedback   EDV mL  ESV mL  EF %   peak mmHg  SW mJ  dP/dt     activation  APD90 − none
+                                                    mmHg/s    − none ms   mean (max) ms
+=========  ======  ======  =====  =========  =====  ========  ==========  =============
+none       3.1417  2.4220  22.91  102.3      9.349  1623      —           —
+geometric  3.1417  2.4216  22.92  102.4      9.367  1638      −0.913      −0.086 (5.22)
+sad        3.1417  2.4216  22.92  102.4      9.367  1638      −0.923      −0.077 (5.22)
+sac        3.1417  2.4149  23.14  102.7      9.472  1658      −1.742      −0.067 (5.53)
+sad+sac    3.1417  2.4149  23.14  102.7      9.472  1658      −1.750      −0.056 (5.51)
+=========  ======  ======  =====  =========  =====  ========  ==========  =============
 
-(SW: −∫p dV from end-diastole to 400 ms; the loop has not closed, the mitral valve still
-shut. Activation mean 48.0 ms, APD90 mean 290.1 ms without feedback; the differences are
-per node, their mean.) The SAC lengthens APD90 by 0.6 ms on average and ejects 8.5 µL
-more; the pulled-back and stress-assisted D change nothing visible here, for the reason
-below.
+(SW: −∫p dV from end-diastole to 400 ms; the loop has not closed. Activation mean 32.97
+ms, APD90 mean 293.07 ms without feedback; the differences are per node, their mean, and
+the largest |difference| at any node.) With the wave crossing the wall the deformation
+alone (``geometric``: D pulled back, the filled wall stretched and thinned) brings the
+activation 0.91 ms earlier on average and up to 8.6 ms at a node; SAD's stress terms add
+0.01 ms to that; the SAC another 0.83 ms (it depolarises the stretched wall towards
+threshold) and ejects 6.7 µL more. Before Land's stretch rate entered (λ alone) the
+same sizes ejected more (EF 29.8 %, peak 118 mmHg): the cross-bridges' distortion resists
+the fibres' shortening.
 
-The ``full`` beat without feedback (h 0.35 cm, 5 240 solid dofs, 800 ms, the solid every
-5 ms; measured before the fibre change, so its numbers are a few 1e-4 off): 217 s of wall
-at load about 5 (57 s of CPU), 160 mechanics steps, 164 solves, 864 Newton iterations;
-EDV 3.132 mL, ESV 2.162 mL, EF 31.0 %, peak 115.4 mmHg, and the loop closes (ejection
-190–315 ms, the mitral valve open again from 550 ms; stroke work, now the loop's area,
-12.96 mJ). All five ``full`` beats on one worker: 12 min of wall, 5.4 min of CPU; the SAC
-there lengthens APD90 by 0.89 ms and raises EF to 31.25 %.
-
-On these meshes (wall 3 mm, cells 4–5 mm) the wave cannot cross the wall at the tissue's
-conductivities, so the wall is excited apex to base at 0.5 m/s (``wall-apex-to-base``):
-the activation is prescribed, and SAD or the pulled-back D can change it only through the
-electrotonic load, not through conduction. A case's ``ep_refinement`` (the EP on the
-solid's mesh refined that many times, :mod:`mefx.beat.meshes`) with ``excite =
-"endocardium"`` lets the wave cross the wall instead (once refined: the epicardium
-activated 20 ms after the endocardium, on average, in a 170 ms beat at the ``quick``
-sizes); the sizes here keep 0, the numbers above being measured so.
+On the solid's own mesh (wall 3 mm, cells 4–5 mm) a wave started on the endocardium does
+not cross the wall at the tissue's conductivities; ``ep_refinement`` 0 with ``excite =
+"wall-apex-to-base"`` (the wall excited apex to base at 0.5 m/s: activation prescribed)
+is that older configuration, where SAD and the pulled-back D act only through the
+electrotonic load (activation moved by 0.01 ms). The ``full`` sizes refine the EP twice
+(the transmural time still falls with refinement: docs: ventricle).
 """
 
 from __future__ import annotations
@@ -75,9 +67,16 @@ NAME = "lv-beat"
 TITLE = "A beating left ventricle with mechano-electric feedback"
 ITEM = "issue 23"
 
-SIZES = {"full": {"h": 0.35, "mech_every": 100, "duration": 800.0, "stimulus_ms": 100.0},
-         "quick": {"h": 0.4, "mech_every": 200, "duration": 400.0, "stimulus_ms": 20.0},
-         "tiny": {"h": 0.4, "mech_every": 200, "duration": 60.0, "stimulus_ms": 2.0}}
+SIZES = {"full": {"h": 0.35, "mech_every": 100, "duration": 800.0, "stimulus_ms": 100.0,
+                  "ep_refinement": 2, "excite": "endocardium"},
+         "quick": {"h": 0.4, "mech_every": 200, "duration": 400.0, "stimulus_ms": 20.0,
+                   "ep_refinement": 1, "excite": "endocardium"},
+         "tiny": {"h": 0.4, "mech_every": 200, "duration": 60.0, "stimulus_ms": 2.0,
+                  "ep_refinement": 1, "excite": "endocardium"}}
+"""The solid's mesh h (cm), the solid every mech_every EP steps of 0.05 ms, the beat's
+duration and when the endocardium is excited (ms), and the EP on the solid's mesh refined
+ep_refinement times, so that the wave crosses the wall (on the solid's own mesh it does
+not: docs: ventricle)."""
 
 
 def sizes(mode) -> dict:
@@ -298,9 +297,12 @@ def run(ctx) -> dict:
                       f"{r['peak_pressure_mmHg']:.1f}", f"{r['stroke_work_mJ']:.4f}",
                       f"{r['dPdt_max_mmHg_per_s']:.0f}", r["newton_iterations"],
                       f"{r['wall_s']:.0f}", (r["stopped"] or {}).get("message", "")])
+    excite = ("the endocardium at stimulus_ms, the wave crossing the wall on the EP's mesh "
+              f"(the solid's refined {size.get('ep_refinement', 0)} times)"
+              if size.get("excite") == "endocardium" else
+              "the whole wall, apex to base at 0.5 m/s (activation prescribed)")
     notes = [f"Sizes: {json.dumps(size)} (h cm, EP dt 0.05 ms, the solid every mech_every "
-             "EP steps, ms). Excitation: the whole wall, apex to base at 0.5 m/s: on these "
-             "meshes the wave does not cross the wall, so activation is prescribed.",
+             f"EP steps, ms). Excitation: {excite}.",
              "Material: Holzapfel-Ogden, Holzapfel & Ogden 2009 Table 1 (kPa); active stress "
              "T_a along the fibres (Land 2017, Ca_i of TP06 in µM); base fixed; Windkessel "
              "scaled to the cavity (V0/120 mL), p_ed 8 mmHg, aortic pressure 80 mmHg at start."]
