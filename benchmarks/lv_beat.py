@@ -63,11 +63,16 @@ def main():
                     help="EP steps (0.05 ms) per mechanics step")
     ap.add_argument("--stimulus-ms", type=float, default=2.0,
                     help="end of the filling ramp, start of the excitation (ms)")
+    ap.add_argument("--ep-refinement", type=int, default=0,
+                    help="the EP on the solid's mesh refined this many times (0: one mesh)")
+    ap.add_argument("--excite", default="wall-apex-to-base",
+                    choices=("wall-apex-to-base", "endocardium"))
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     params = {"h": args.h, "feedback": args.feedback, "mech_every": args.mech_every,
-              "duration": args.duration, "stimulus_ms": args.stimulus_ms}
+              "duration": args.duration, "stimulus_ms": args.stimulus_ms,
+              "ep_refinement": args.ep_refinement, "excite": args.excite}
     runs = [one_beat(params) for _ in range(args.repeats)]
     result = {"machine": machine(), "ranks": MPI.COMM_WORLD.size, "params": params,
               "repeats": args.repeats, "runs": runs,
