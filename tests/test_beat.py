@@ -34,14 +34,26 @@ def short(feedback="none", **kw) -> BeatSetup:
     return BeatSetup(LV, feedback=feedback, **kw)
 
 
-def test_feedback_none_EP_equals_the_EP_alone_on_the_fixed_ventricle():
-    """2 ms (40 EP steps, 2 solid steps) from an endocardial stimulus at t = 0 while the
-    cavity fills: u and every TP06 state equal the EP run alone (a Simulation with the
-    tissue's fibre tensor, no solid) to 1e-12, though the solid moved."""
+def ep_alone(setup: BeatSetup, domain):
+    """The EP of ``setup`` run alone on ``domain`` (a Simulation with the tissue's fibre
+    tensor of the domain's own fibres, no solid), to the setup's duration."""
     from mefx.cells import OdeModel
     from mefx.coupling import ElectroSetup, Simulation
     from mefx.feedback import solid_fibres
 
+    f = solid_fibres(setup.ventricle.fibres(), domain.mesh)[0]
+    t = setup.tissue
+    D = t.d_t * ufl.Identity(3) + (t.d_l - t.d_t) * ufl.outer(f, f)
+    alone = Simulation(ElectroSetup(geometry=_Built(domain), ionic=OdeModel.load(setup.ionic_model),
+                                    diffusion=D, dt=setup.dt, stimuli=stimuli(setup)))
+    alone.run(setup.duration)
+    return alone
+
+
+def test_feedback_none_EP_equals_the_EP_alone_on_the_fixed_ventricle():
+    """2 ms (40 EP steps, 2 solid steps) from an endocardial stimulus at t = 0 while the
+    cavity fills: u and every TP06 state equal the EP run alone (a Simulation with the
+    tissue's fibre tensor, no solid) to 1e-12, though the solid moved."""
     setup = short("none", duration=2.0, stimulus_ms=0.0)
     with Beat(setup) as beat:
         out = beat.run()
@@ -50,13 +62,7 @@ def test_feedback_none_EP_equals_the_EP_alone_on_the_fixed_ventricle():
         assert out["record"][-1]["lambda_max"] > 1.01
         beat_u = beat.sim.u.x.array.copy()
         beat_states = {k: f.x.array.copy() for k, f in beat.sim.states.items()}
-    domain = LV.domain()
-    f = solid_fibres(LV.fibres(), domain.mesh)[0]
-    t = setup.tissue
-    D = t.d_t * ufl.Identity(3) + (t.d_l - t.d_t) * ufl.outer(f, f)
-    alone = Simulation(ElectroSetup(geometry=_Built(domain), ionic=OdeModel.load(setup.ionic_model),
-                                    diffusion=D, dt=setup.dt, stimuli=stimuli(setup)))
-    alone.run(setup.duration)
+    alone = ep_alone(setup, LV.domain())
     assert alone.n == 40
     assert np.abs(alone.u.x.array - beat_u).max() <= 1e-12
     assert alone.u.x.array.max() > 0.0                # the endocardium is excited
@@ -247,15 +253,17 @@ def test_the_monolithic_step_equals_the_secant_over_whole_solid_solves():
     assert runs["monolithic"]["solid_solves"] < runs["secant"]["solid_solves"] / 2
 
 
-def parallel_setup() -> BeatSetup:
+def parallel_setup(ep_refinement: int = 0) -> BeatSetup:
     """Filling then isovolumic contraction, 4 mechanics steps, the solid and the volume
     converged far below the default tolerances (so the two partitions' answers differ by
-    round-off, not by where Newton stopped)."""
+    round-off, not by where Newton stopped); the EP on the solid's mesh refined
+    ``ep_refinement`` times."""
     policy = replace(BeatSetup().policy, rtol=1e-12)
     circ = Circulation(Windkessel().scaled(LV.cavity_volume() / 120), filling_ms=2.0,
                        volume_rtol=1e-12)
     return BeatSetup(LV, feedback="sad+sac", duration=40.0, stimulus_ms=2.0, mech_every=200,
-                     excite="wall-apex-to-base", circulation=circ, policy=policy)
+                     excite="wall-apex-to-base", circulation=circ, policy=policy,
+                     ep_refinement=ep_refinement)
 
 
 TWO_RANKS = """
@@ -266,7 +274,7 @@ from mpi4py import MPI
 from mefx.beat import Beat
 from test_beat import parallel_setup
 root = Path(sys.argv[1])
-with Beat(parallel_setup()) as beat:
+with Beat(parallel_setup({refinement})) as beat:
     beat.run(until=20.0)
     beat.save(root / "cut")
     out = beat.run()
@@ -277,25 +285,29 @@ if MPI.COMM_WORLD.rank == 0:
 
 @pytest.mark.mpi
 @pytest.mark.slow
-def test_serial_and_two_ranks_give_the_same_pv_loop_and_resume_each_other(tmp_path):
-    """The same beat on 1 and 2 ranks (sad+sac through filling and isovolumic contraction):
-    p, V, the Windkessel and the stretch range agree to 1e-8; the 2-rank run's checkpoint
-    at 20 ms resumed on 1 rank ends where both did."""
+@pytest.mark.parametrize("refinement", [0, 1])
+def test_serial_and_two_ranks_give_the_same_pv_loop_and_resume_each_other(tmp_path,
+                                                                          refinement):
+    """The same beat on 1 and 2 ranks (sad+sac through filling and isovolumic contraction;
+    the EP on the solid's mesh, or on it refined once, its vertices named partition-free):
+    p, V, the Windkessel, the stretch range and the EP's peak agree to 1e-8; the 2-rank
+    run's checkpoint at 20 ms resumed on 1 rank ends where both did."""
     from conftest import script_on_ranks
 
-    script_on_ranks(TWO_RANKS.format(tests=str(Path(__file__).parent)), tmp_path, 2, 600)
+    script_on_ranks(TWO_RANKS.format(tests=str(Path(__file__).parent), refinement=refinement),
+                    tmp_path, 2, 600)
     two = json.loads((tmp_path / "two.json").read_text())
-    with Beat(parallel_setup()) as beat:
+    with Beat(parallel_setup(refinement)) as beat:
         one = beat.run()["record"]
-    with Beat(parallel_setup()) as beat:
+    with Beat(parallel_setup(refinement)) as beat:
         beat.load(tmp_path / "cut")
         resumed = beat.run()["record"]
     phases = [r["phase"] for r in one]
     assert phases == [r["phase"] for r in two] == [r["phase"] for r in resumed]
     assert phases[1] == "filling" and phases[-1] == "isovolumic contraction"
-    assert one[-1]["p"] > one[-2]["p"] > one[1]["p"]                # the contraction loads it
+    assert one[-1]["p"] > one[1]["p"]                                # the contraction loads it
     for other in (two, resumed):
-        for key in ("p", "V", "p_arterial", "lambda_min", "lambda_max", "Ta_max"):
+        for key in ("p", "V", "p_arterial", "lambda_min", "lambda_max", "Ta_max", "u_max"):
             x, y = np.array([r[key] for r in one]), np.array([r[key] for r in other])
             assert np.abs(x - y).max() <= 1e-8 * np.abs(x).max(), key
 

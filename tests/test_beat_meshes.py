@@ -6,11 +6,8 @@ the same closed-form field on each mesh, against mefx.transfer.MeshTransfer (poi
 location) and against dolfinx's evaluation of the coarse field at the fine vertices; F
 and S through the parent map against the coarse cell that dolfinx's collision search
 finds around each fine cell's centroid; the EP of a beat without feedback against the EP
-run alone on the refined ventricle; serial against 2 ranks."""
-
-
-import json
-from pathlib import Path
+run alone on the refined ventricle. Serial against 2 ranks with the EP refined:
+tests/test_beat.py (the one-mesh test, parametrised by the refinement)."""
 
 import numpy as np
 import pytest
@@ -23,6 +20,7 @@ import dolfinx.geometry
 from mefx.beat.meshes import NestedMeshes
 from mefx.geometry.nested import refine, straight_mesh
 from mefx.geometry.ventricle import LeftVentricle
+from test_beat import LV, ep_alone, short       # the one-mesh beat tests' helpers
 
 STRAIGHT = LeftVentricle(h=0.4, order=1)
 CURVED = LeftVentricle(h=0.4, order=2)
@@ -270,28 +268,12 @@ def test_two_ranks_refine_to_the_same_named_vertices_and_transfer_alike(tmp_path
 
 # -- the beat with the EP on the refined mesh --------------------------------------------
 
-LV = LeftVentricle(h=0.4)
-
-
-def short(feedback="none", **kw):
-    from mefx.beat import BeatSetup
-    from mefx.circulation import Circulation, Windkessel
-
-    kw.setdefault("circulation", Circulation(Windkessel().scaled(LV.cavity_volume() / 120),
-                                             filling_ms=2.0, volume_rtol=5e-7))
-    return BeatSetup(LV, feedback=feedback, **kw)
-
-
 def test_feedback_none_EP_on_the_refined_mesh_equals_the_EP_alone_on_it():
     """ep_refinement = 1, 2 ms from an endocardial stimulus while the cavity fills: u and
     every TP06 state equal the EP run alone (a Simulation on the refined fixed ventricle,
     D of its own fibres, no solid) to 1e-12; Land ran on the solid's nodes with the EP's
     Ca_i there."""
     from mefx.beat import Beat
-    from mefx.beat.loop import _Built, stimuli
-    from mefx.cells import OdeModel
-    from mefx.coupling import ElectroSetup, Simulation
-    from mefx.feedback import solid_fibres
 
     setup = short("none", duration=2.0, stimulus_ms=0.0, ep_refinement=1)
     with Beat(setup) as beat:
@@ -303,14 +285,7 @@ def test_feedback_none_EP_on_the_refined_mesh_equals_the_EP_alone_on_it():
         beat_states = {k: f.x.array.copy() for k, f in beat.sim.states.items()}
         ca_solid = beat.meshes.to_solid(beat.sim.states["Ca_i"].x.array).copy()
         assert len(beat.land_states[0]) == len(beat.lam.x.array)
-    nested = refine(LV.domain(), 1)
-    f = solid_fibres(LV.fibres(), nested.fine.mesh)[0]
-    t = setup.tissue
-    D = t.d_t * ufl.Identity(3) + (t.d_l - t.d_t) * ufl.outer(f, f)
-    alone = Simulation(ElectroSetup(geometry=_Built(nested.fine),
-                                    ionic=OdeModel.load(setup.ionic_model), diffusion=D,
-                                    dt=setup.dt, stimuli=stimuli(setup)))
-    alone.run(setup.duration)
+    alone = ep_alone(setup, refine(LV.domain(), 1).fine)
     assert alone.n == 40
     assert np.abs(alone.u.x.array - beat_u).max() <= 1e-12
     assert alone.u.x.array.max() > 0.0                # the endocardium is excited
@@ -359,60 +334,3 @@ def test_ep_refinement_is_checked():
     for bad in (-1, 4, 1.0, True):
         with pytest.raises(ValueError, match="beat.ep_refinement"):
             short(ep_refinement=bad)
-
-
-def parallel_setup():
-    """Filling then isovolumic contraction, sad+sac, the EP refined once, the solid and the
-    volume converged far below the default tolerances (test_beat.parallel_setup)."""
-    from dataclasses import replace
-
-    from mefx.beat import BeatSetup
-    from mefx.circulation import Circulation, Windkessel
-
-    circ = Circulation(Windkessel().scaled(LV.cavity_volume() / 120), filling_ms=2.0,
-                       volume_rtol=1e-12)
-    return BeatSetup(LV, feedback="sad+sac", duration=40.0, stimulus_ms=2.0, mech_every=200,
-                     excite="wall-apex-to-base", circulation=circ, ep_refinement=1,
-                     policy=replace(BeatSetup().policy, rtol=1e-12))
-
-
-TWO_RANKS = """
-import json, sys
-from pathlib import Path
-sys.path.insert(0, {tests!r})
-from mpi4py import MPI
-from mefx.beat import Beat
-from test_beat_meshes import parallel_setup
-root = Path(sys.argv[1])
-with Beat(parallel_setup()) as beat:
-    beat.run(until=20.0)
-    beat.save(root / "cut")
-    out = beat.run()
-if MPI.COMM_WORLD.rank == 0:
-    (root / "two.json").write_text(json.dumps(out["record"]))
-"""
-
-
-@pytest.mark.mpi
-@pytest.mark.slow
-def test_serial_and_two_ranks_give_the_same_pv_loop_with_the_ep_refined(tmp_path):
-    """The same beat (sad+sac, the EP on the solid's mesh refined once) on 1 and 2 ranks:
-    p, V, the Windkessel and the stretch range agree to 1e-8; the 2-rank checkpoint at
-    20 ms (the fine mesh's vertices named partition-free) resumed on 1 rank ends there too."""
-    from conftest import script_on_ranks
-    from mefx.beat import Beat
-
-    script_on_ranks(TWO_RANKS.format(tests=str(Path(__file__).parent)), tmp_path, 2, 600)
-    two = json.loads((tmp_path / "two.json").read_text())
-    with Beat(parallel_setup()) as beat:
-        one = beat.run()["record"]
-    with Beat(parallel_setup()) as beat:
-        beat.load(tmp_path / "cut")
-        resumed = beat.run()["record"]
-    phases = [r["phase"] for r in one]
-    assert phases == [r["phase"] for r in two] == [r["phase"] for r in resumed]
-    assert phases[-1] == "isovolumic contraction" and one[-1]["p"] > one[1]["p"]
-    for other in (two, resumed):
-        for key in ("p", "V", "p_arterial", "lambda_min", "lambda_max", "Ta_max", "u_max"):
-            x, y = np.array([r[key] for r in one]), np.array([r[key] for r in other])
-            assert np.abs(x - y).max() <= 1e-8 * np.abs(x).max(), key
