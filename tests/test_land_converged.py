@@ -196,12 +196,12 @@ def test_problem_3_on_the_coarse_structured_mesh_is_within_its_band_of_the_fines
 
 
 def test_the_isochoric_reading_differs_from_the_full_one_by_a_pressure_at_unit_volume():
-    """Problem 2 reads Guccione's Ψ on C̄ = J^(−2/3) C (``land.IsochoricEnergy``) because
+    """Problem 2 reads Guccione's Ψ on C̄ = J^(−2/3) C (``mefx.solid.Isochoric``) because
     Ψ(C) lets the Taylor–Hood wall collapse on the structured meshes. Whether that is the
     same continuum problem: at det F = 1, Ψ(C̄) = Ψ(C), and the two S = 2 ∂Ψ/∂C may differ
     only by a multiple of C⁻¹ (the multiplier p takes it up); and only the isochoric one
     is blind to a change of volume."""
-    from mefx.solid import Guccione, pk2
+    from mefx.solid import Guccione, Isochoric, pk2
 
     mesh = dolfinx.mesh.create_unit_cube(MPI.COMM_SELF, 1, 1, 1)
     rng = np.random.default_rng(3)
@@ -213,7 +213,7 @@ def test_the_isochoric_reading_differs_from_the_full_one_by_a_pressure_at_unit_v
         pts = np.zeros((1, 3))
         cell = np.array([0], np.int32)
         full = dolfinx.fem.Expression(pk2(material, Fc, None), pts).eval(mesh, cell)
-        iso = dolfinx.fem.Expression(pk2(land.IsochoricEnergy(material), Fc, None),
+        iso = dolfinx.fem.Expression(pk2(Isochoric(material), Fc, None),
                                      pts).eval(mesh, cell)
         return full.reshape(3, 3), iso.reshape(3, 3)
 

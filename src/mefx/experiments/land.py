@@ -10,7 +10,6 @@ The published values are placed beside the numbers, never used to choose them.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -113,33 +112,9 @@ def shape(mesh: str, size: float):
     raise ValueError(f"land: mesh family must be 'gmsh' or 'structured', got {mesh!r}")
 
 
-@dataclass(frozen=True)
-class IsochoricEnergy:
-    """A strain energy read on the isochoric part of C: Ψ(C̄), C̄ = J^(−2/3) C, J² = det C.
-    With the incompressible model's −p (J − 1) the continuum problem is the same (J = 1,
-    so C̄ = C; the two S differ by a multiple of C⁻¹, which p takes up); discretely it is
-    not. Taylor–Hood holds J = 1 only against P1 multipliers, so J departs from 1 inside
-    cells (0.75–1.2 on the structured meshes), and Ψ(C), as Guccione's e^(E:E) of the
-    Green–Lagrange strain, does not resist a loss of volume: as J → 0 with C → 0,
-    E → −½ I and Ψ stays bounded. On the structured ellipsoid the wall by the base then
-    collapses (problem 2: det F 0.45 at 2.9 of 10 kPa, and no step small enough passes).
-    Ψ(C̄) is blind to J, so only p resists a volume change."""
-
-    material: object
-
-    @property
-    def fibres_needed(self) -> int:
-        return getattr(self.material, "fibres_needed", 0)
-
-    def strain_energy(self, C, fibres=None):
-        import ufl
-
-        return self.material.strain_energy(ufl.det(C) ** (-1.0 / 3.0) * C, fibres)
-
-
 ENERGY = {"problem2": "isochoric", "problem3": "full"}
 """How each ellipsoid problem reads Guccione's Ψ: ``full`` Ψ(C) or ``isochoric`` Ψ(C̄)
-(:class:`IsochoricEnergy`; the same continuum problem). Problem 2 reads Ψ(C̄): with Ψ(C)
+(:class:`mefx.solid.materials.Isochoric`; the same continuum problem). Problem 2 reads Ψ(C̄): with Ψ(C)
 Newton finds no state past 3–4 kPa on the structured meshes two cells through the wall (6
 or 12 cells along the meridian, the Kuhn split mirrored or not), and with Ψ(C̄) levels
 2–7 converge, the endocardial apex monotonically (docs: benchmarks). On the gmsh meshes
@@ -153,12 +128,13 @@ def ellipsoid(problem: str, h: float, comm, mesh: str = "gmsh", energy: str | No
     """Problem 2 or 3 on the ellipsoid of ``mesh`` at size ``h``, Guccione's Ψ read as
     ``energy`` (:data:`ENERGY` of the problem if None): the solid and the reported points."""
     from mefx.geometry.fibres import EllipsoidFibres
-    from mefx.solid import ActiveStress, CardiacModel, Fixed, Guccione, Pressure, Solid
+    from mefx.solid import (ActiveStress, CardiacModel, Fixed, Guccione, Isochoric, Pressure,
+                            Solid)
 
     energy = energy or ENERGY[problem]
     if energy not in ("full", "isochoric"):
         raise ValueError(f"land: energy must be 'full' or 'isochoric', got {energy!r}")
-    read = IsochoricEnergy if energy == "isochoric" else (lambda material: material)
+    read = Isochoric if energy == "isochoric" else (lambda material: material)
     shape_ = shape(mesh, h)
     domain = shape_.domain(comm)
     points = {f"{problem}.apex_endo_z_mm": shape_.apex("endo"),

@@ -137,6 +137,28 @@ class HolzapfelOgden:
                 + self.a_fs / (2 * self.b_fs) * (ufl.exp(self.b_fs * i8fs ** 2) - 1))
 
 
+@dataclass(frozen=True)
+class Isochoric:
+    """``material``'s Ψ read on the isochoric part of C: Ψ(C̄), C̄ = J^(−2/3) C, J² = det C.
+    With the incompressible model's −p (J − 1) the continuum problem is the same (J = 1,
+    so C̄ = C; the two S differ by a multiple of C⁻¹, which p takes up); discretely it is
+    not. Taylor–Hood holds J = 1 only against P1 multipliers, so J departs from 1 inside
+    cells (0.75–1.2 on the Land benchmark's structured meshes), and a Ψ(C) such as
+    Guccione's e^(E:E) of the Green–Lagrange strain does not resist a loss of volume: as
+    J → 0 with C → 0, E → −½ I and Ψ stays bounded. Ψ(C̄) is blind to J, so only p resists
+    a volume change (Land problem 2 on the structured ellipsoid converges so, and not with
+    Ψ(C): docs: benchmarks)."""
+
+    material: object
+
+    @property
+    def fibres_needed(self) -> int:
+        return getattr(self.material, "fibres_needed", 0)
+
+    def strain_energy(self, C, fibres=None):
+        return self.material.strain_energy(ufl.det(C) ** (-1.0 / 3.0) * C, fibres)
+
+
 MATERIALS = {"neo-hookean": NeoHookean, "mooney-rivlin": MooneyRivlin, "guccione": Guccione,
              "holzapfel-ogden": HolzapfelOgden}
 
@@ -150,5 +172,7 @@ def pk2(material, F, fibres=None):
 
 
 def describe(material) -> dict:
+    if isinstance(material, Isochoric):
+        return {**describe(material.material), "read": "isochoric (Ψ of C̄ = J^(−2/3) C)"}
     name = next(k for k, v in MATERIALS.items() if isinstance(material, v))
     return {"material": name, **asdict(material)}
