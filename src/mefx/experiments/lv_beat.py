@@ -45,12 +45,37 @@ threshold) and ejects 6.7 µL more. Before Land's stretch rate entered (λ alone
 same sizes ejected more (EF 29.8 %, peak 118 mmHg): the cross-bridges' distortion resists
 the fibres' shortening.
 
+The ``full`` beat (2026-12-23, ``/usr/bin/time mefx reproduce lv-beat``, 2 workers sharing
+the 2 cores with the test suite: 17 min 52 s of wall, 14 min of CPU; a beat 277–420 s,
+EP 240 s of the 357 without feedback): 800 ms, the solid on h 0.35 cm (5 240 dofs) every
+5 ms, the EP refined twice (10 925 nodes), excited from the endocardium at 100 ms; phases
+without feedback: isovolumic contraction from 105 ms, ejection 180–330 ms, relaxation to
+560 ms, then filling again (the loop closes):
+
+=========  ======  ======  =====  =========  =====  ========  ==============  ============
+feedback   EDV mL  ESV mL  EF %   peak mmHg  SW mJ  dP/dt     activation −    APD90 − none
+                                                    mmHg/s    none, mean      mean (max)
+                                                              (max) ms        ms
+=========  ======  ======  =====  =========  =====  ========  ==============  ============
+none       3.1308  2.3725  24.22  99.9       8.938  1656      —               —
+geometric  3.1308  2.3729  24.21  99.9       8.946  1663      −0.933 (4.28)   −0.04 (4.12)
+sad        3.1308  2.3729  24.21  99.9       8.946  1663      −0.953 (4.29)   −0.04 (4.05)
+sac        3.1308  2.3661  24.42  100.1      9.052  1670      −1.177 (4.49)   +0.41 (4.57)
+sad+sac    3.1308  2.3661  24.42  100.1      9.052  1670      −1.196 (4.53)   +0.42 (4.50)
+=========  ======  ======  =====  =========  =====  ========  ==============  ============
+
+(Activation mean 109.94 ms, APD90 mean 300.35 ms without feedback; on the epicardium SAD −
+none is −1.43 ms on average, 3.90 at most.) The finer EP mesh keeps the picture of the
+``quick`` one: the filled, thinned wall conducts about 0.9 ms sooner through the
+deformation alone, SAD's stress terms add 0.02 ms, the SAC 0.24 ms more and lengthens APD90
+by 0.4 ms, ejecting 6.8 µL more.
+
 On the solid's own mesh (wall 3 mm, cells 4–5 mm) a wave started on the endocardium does
 not cross the wall at the tissue's conductivities; ``ep_refinement`` 0 with ``excite =
 "wall-apex-to-base"`` (the wall excited apex to base at 0.5 m/s: activation prescribed)
 is that older configuration, where SAD and the pulled-back D act only through the
-electrotonic load (activation moved by 0.01 ms). The ``full`` sizes refine the EP twice
-(the transmural time still falls with refinement: docs: ventricle).
+electrotonic load (activation moved by 0.01 ms). The transmural time still falls with the
+EP's refinement (docs: ventricle), so neither size has converged the EP.
 """
 
 from __future__ import annotations
