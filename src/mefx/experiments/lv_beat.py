@@ -37,7 +37,7 @@ sad+sac    3.1417  2.4149  23.14  102.7      9.472  1658      −1.750      −0
 
 (SW: −∫p dV from end-diastole to 400 ms; the loop has not closed. Activation mean 32.97
 ms, APD90 mean 293.07 ms without feedback; the differences are per node, their mean, and
-the largest |difference| at any node.) With the wave crossing the wall the deformation
+the largest absolute difference at any node.) With the wave crossing the wall the deformation
 alone (``geometric``: D pulled back, the filled wall stretched and thinned) brings the
 activation 0.91 ms earlier on average and up to 8.6 ms at a node; SAD's stress terms add
 0.01 ms to that; the SAC another 0.83 ms (it depolarises the stretched wall towards
