@@ -310,9 +310,11 @@ class MechanicalFeedback:
             return self.fields.project(name, expr, out)
         return self.transfer(out, self.fields.project(name, expr, self._solid_p1))
 
-    def displacement(self) -> dolfinx.fem.Function:
-        """φ of the current step at the EP's nodes (a P1 vector field on the EP mesh)."""
-        self.prepare_output()
+    def displacement(self, prepared: bool = False) -> dolfinx.fem.Function:
+        """φ of the current step at the EP's nodes (a P1 vector field on the EP mesh);
+        ``prepared``: :meth:`prepare_output` has run for this step already."""
+        if not prepared:
+            self.prepare_output()
         self.fields.displacement.interpolate(self.mech.displacement_part())
         if not self.matching:
             self.transfer(self.ep_displacement, self.fields.displacement)
@@ -334,8 +336,8 @@ class MechanicalFeedback:
         eig = symmetric_eigenvalues(self.D.x.array.reshape(-1, self.gdim, self.gdim))
         for k, name in zip((0, -1), ("D_min_eigenvalue", "D_max_eigenvalue")):
             self._eig.x.array[:] = eig[:, k]
-            self._ep_project(name, self._eig, f[name])
-        self.displacement()
+            self._ep_project.cells(self._eig, f[name])
+        self.displacement(prepared=True)
 
     scheme = "literal"
 

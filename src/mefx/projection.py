@@ -57,6 +57,25 @@ class LumpedProjection:
         lumped.destroy()
         self._forms: dict[str, tuple] = {}
 
+    def cells(self, f: dolfinx.fem.Function, out: dolfinx.fem.Function) -> dolfinx.fem.Function:
+        """Project a scalar DG0 ``f`` into ``out``: the same numbers as ``self(name, f, out)``
+        to round-off, by one product with ∫ ψ_c φ_i dX assembled once per DG0 space (an
+        output field every frame, without assembling a vector each time)."""
+        key = ("cells", id(f.function_space))
+        entry = self._forms.get(key)
+        if entry is None:
+            form = dolfinx.fem.form(ufl.TrialFunction(f.function_space)
+                                    * ufl.TestFunction(self.V) * self._dx)
+            A = dolfinx.fem.petsc.assemble_matrix(form)
+            A.assemble()
+            entry = self._forms[key] = (A, dolfinx.fem.petsc.create_vector(self.V))
+        A, b = entry
+        A.mult(f.x.petsc_vec, b)
+        n = len(self._inv_mass)
+        out.x.array[:n] = b.array_r * self._inv_mass
+        out.x.scatter_forward()
+        return out
+
     def __call__(self, name: str, expr, out: dolfinx.fem.Function) -> dolfinx.fem.Function:
         """Project ``expr`` (of V's value shape) into ``out`` (a function on V), ghosts updated."""
         entry = self._forms.get(name)

@@ -19,6 +19,7 @@ not converge is never returned: ``solve`` raises :class:`SolidDiverged`.
 from __future__ import annotations
 
 import time
+from functools import cached_property
 
 import basix.ufl
 import numpy as np
@@ -556,12 +557,19 @@ class Solid:
 
     # -- derived fields ------------------------------------------------------------
     def displacement_part(self):
-        """The displacement as a (sub)function to interpolate from."""
-        return self.state.sub(0) if self.model.incompressible else self.state
+        """The displacement as a (sub)function to interpolate from (a view of the state,
+        made once)."""
+        return self._parts[0]
 
     def pressure_part(self):
         """The pressure as a subfunction (None for a penalty solid)."""
-        return self.state.sub(1) if self.model.incompressible else None
+        return self._parts[1]
+
+    @cached_property
+    def _parts(self):
+        if self.model.incompressible:
+            return self.state.sub(0), self.state.sub(1)
+        return self.state, None
 
     def displacement(self) -> dolfinx.fem.Function:
         return self.state.sub(0).collapse() if self.model.incompressible else self.state
