@@ -307,8 +307,8 @@ def test_the_split_scheme_converges_to_lsoda_with_the_mechanics_step(land):
           f"EP-rate kernel with the exact rate: {splitting}; that kernel's own {floor:.2e}")
     for dt_mech, bound in ((10.0, 1.1e-2), (5.0, 6e-3), (2.5, 3.5e-3)):
         assert errors[dt_mech] < bound, errors
-    for coarse, fine in ((10.0, 5.0), (5.0, 2.5)):
-        assert 1.8 < splitting[coarse] / splitting[fine] < 2.2, splitting
+    ratios = np.array([splitting[10.0] / splitting[5.0], splitting[5.0] / splitting[2.5]])
+    assert np.all((ratios > 1.8) & (ratios < 2.2)), ratios    # first order: 2 per halving
     still = kernel_run(land, 0.05, 500.0, SHORTENING, lambda t: 0.0, 50)
     assert np.abs(still - ref).max() / ref.max() > 0.1
 
