@@ -293,8 +293,11 @@ def _generate(ode) -> tuple[str, tuple, tuple, tuple, str, tuple, tuple]:
         eqs = [e.replace(f"_new[{k}] =", f"_new_{name} =") for e in eqs]
     distortions, rate_states = _rate_terms(ode, assignments)
     held = {name for name, _, _ in distortions}
-    eqs_held = [f"_new_{e.split(' =')[0][5:]} = {e.split(' =')[0][5:]}"
-                if e.startswith("_new_") and e.split(" =")[0][5:] in held else e for e in eqs]
+
+    def hold(e: str) -> str:          # "_new_Zetas = ..." -> "_new_Zetas = Zetas"
+        name = e.split(" =")[0].removeprefix("_new_")
+        return f"_new_{name} = {name}" if e.startswith("_new_") and name in held else e
+    eqs_held = [hold(e) for e in eqs]
     # T_a of the new states: the assignments it depends on, in the model's order
     needed, stack = set(), [OUTPUT]
     while stack:

@@ -333,6 +333,7 @@ class Beat:
         self.land = Land2017.load(dict(setup.contraction_parameters))
         n = V.dofmap.index_map.size_local + V.dofmap.index_map.num_ghosts
         self.land_states = self.land.initial_states(n)
+        self._land_index = {k: i for i, k in enumerate(self.land.state_names)}
         tension = self._implicit_tension(V, model, fibres[0]) if setup.implicit_rate else None
         self.solid = Solid(domain, model, bcs, setup.policy, fibres=fibres, V1=V,
                            tension=tension)
@@ -415,16 +416,14 @@ class Beat:
         if not self.setup.implicit_rate:
             self.solid.Ta.x.array[:] = self.Ta
             return
-        index = {k: i for i, k in enumerate(self.land.state_names)}
         for k, f in self._step_inputs.items():
-            f.x.array[:] = self.land_states[index[k]]
+            f.x.array[:] = self.land_states[self._land_index[k]]
         self._u_step.interpolate(self.solid.displacement_part())
 
     def _advance_distortions(self, lam_old: np.ndarray) -> None:
         """After an accepted step: ζ of the new nodal λ, dλ/dt, and T_a at the nodes from
         the model's expression (the EP-rate steps hold ζ until the next step)."""
-        lam, dt = self.lam.x.array, self.setup.dt_mech
-        index = {k: i for i, k in enumerate(self.land.state_names)}
+        lam, dt, index = self.lam.x.array, self.setup.dt_mech, self._land_index
         for d in self.land.distortions:
             zeta = self.land_states[index[d.state]]
             zeta[:] = d.after(zeta, lam, lam_old, dt)
@@ -678,14 +677,19 @@ class Beat:
             self.meshes.update()
             self.sim.monodomain.rebuild()
 
+    def _name_dofs(self) -> None:
+        """The connectivity the checkpoint's partition-free dof names need (vertex -> cell)
+        on the solid's mesh and the EP's."""
+        for mesh in {id(m): m for m in (self.domain.mesh, self.sim.mesh)}.values():
+            mesh.topology.create_connectivity(0, mesh.topology.dim)
+
     def save(self, folder) -> None:
         """:meth:`state` written to ``folder`` (:func:`mefx.io.checkpoint.write_state`)."""
         from pathlib import Path
 
         from mefx.io.checkpoint import write_state
 
-        for mesh in {id(m): m for m in (self.domain.mesh, self.sim.mesh)}.values():
-            mesh.topology.create_connectivity(0, mesh.topology.dim)   # the dofs' names
+        self._name_dofs()
         write_state(Path(folder), self.state(), self.comm, self._spaces)
 
     def load(self, folder) -> None:
@@ -694,8 +698,7 @@ class Beat:
 
         from mefx.io.checkpoint import StateReader
 
-        for mesh in {id(m): m for m in (self.domain.mesh, self.sim.mesh)}.values():
-            mesh.topology.create_connectivity(0, mesh.topology.dim)
+        self._name_dofs()
         self.restore(StateReader(Path(folder), self.comm).fill("", self.state()))
 
     def close(self) -> None:

@@ -32,6 +32,7 @@ from mpi4py import MPI
 import dolfinx
 
 from mefx.geometry.domain import Domain
+from mefx.io.checkpoint import local_dofs
 from mefx.kinematics import cell_geometry
 from mefx.projection import CellAverage
 
@@ -77,7 +78,7 @@ class NestedMeshes:
         self.ep_average = CellAverage(fine)
         self.ep_cells = cell_geometry(fine)
         self._solid_average = CellAverage(domain.mesh)
-        n_f, n_c = _n_local(self.V_ep), _n_local(V)
+        n_f, n_c = local_dofs(self.V_ep), local_dofs(V)
         # one row per fine dof, from the first fine cell holding it
         fine_dofs = self.V_ep.dofmap.list.reshape(-1)
         rows, first = np.unique(fine_dofs, return_index=True)
@@ -145,11 +146,6 @@ class NestedMeshes:
     def to_ep(self, solid_values: np.ndarray, out: np.ndarray) -> None:
         """A P1 field of the solid at the EP's nodes (owned and ghosts)."""
         out[:] = self.interpolation @ solid_values
-
-
-def _n_local(V) -> int:
-    imap = V.dofmap.index_map
-    return (imap.size_local + imap.num_ghosts) * V.dofmap.index_map_bs
 
 
 def beat_meshes(domain: Domain, levels: int, fibres, V) -> OneMesh | NestedMeshes:

@@ -208,9 +208,9 @@ def _flatten(tree, path: str, fields: list, arrays: list):
     if isinstance(tree, dolfinx.fem.Function):
         tree = Nodal(tree)
     if isinstance(tree, Nodal):
-        if len(tree.array) != _n_local(tree.space):
+        if len(tree.array) != local_dofs(tree.space):
             raise ValueError(f"checkpoint: {path} has {len(tree.array)} values, its space "
-                             f"{_n_local(tree.space)} local dofs")
+                             f"{local_dofs(tree.space)} local dofs")
         fields.append((path, tree))
         return {"__field__": path}
     if isinstance(tree, dict):
@@ -255,7 +255,9 @@ def _unflatten(node, fields: dict, arrays):
     return node
 
 
-def _n_local(V) -> int:
+def local_dofs(V) -> int:
+    """The length of a Function's local array on V (owned and ghost dofs, times the block
+    size)."""
     imap = V.dofmap.index_map
     return (imap.size_local + imap.num_ghosts) * V.dofmap.index_map_bs
 
