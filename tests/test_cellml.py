@@ -2,8 +2,8 @@
 
 Checked two ways: a CellML file written from the shipped TP06 .ode runs the same beat as
 the .ode itself, and a CellML file written elsewhere (Beeler–Reuter 1977, from myokit's
-own test data) runs the beat that myokit's independent reading of it gives (its own
-right-hand side, integrated by LSODA)."""
+shipped model, exported by myokit) runs the beat that myokit's independent reading of it
+gives (its own right-hand side, integrated by LSODA)."""
 
 from pathlib import Path
 
@@ -32,17 +32,36 @@ def test_a_cellml_export_of_tp06_beats_as_the_ode_file(tmp_path):
     assert a["V"].max() > 30
 
 
-BR1977 = Path(__import__("myokit").__file__).parent / "tests/data/formats/cellml/br-1977.cellml"
+BEELER_REUTER = Path(__import__("myokit").__file__).parent / "_bin/beeler-1977.mmt"
 
 
-@pytest.mark.skipif(not BR1977.exists(), reason="myokit's test data is not installed")
-def test_beeler_reuter_from_cellml_beats_as_myokit_reads_it():
-    """Its own stimulus (in the file: a pulse from t = 10 ms); V against LSODA on myokit's
-    derivatives. Rush–Larsen converges at first order: measured peak error 0.29, 0.14 mV
-    at Δt 0.01, 0.005 ms, 90 % repolarisation within 0.05 ms."""
+@pytest.fixture(scope="module")
+def beeler_reuter_cellml(tmp_path_factory):
+    """Beeler–Reuter 1977 as CellML written by myokit (not by gotranx): the model myokit
+    ships in its wheel, its pacing (a 1 ms pulse, here from t = 10 ms) folded into the file
+    by myokit's exporter."""
+    import myokit
+    import myokit.formats
+    import myokit.pacing
+
+    model, _, _ = myokit.load(str(BEELER_REUTER))
+    protocol = myokit.pacing.blocktrain(period=1000.0, duration=1.0, offset=10.0)
+    path = tmp_path_factory.mktemp("br") / "br-1977.cellml"
+    myokit.formats.exporter("cellml").model(str(path), model, protocol=protocol)
+    return path
+
+
+END = 400.0     # ms: past the first beat's 90 % repolarisation
+
+
+@pytest.mark.slow
+def test_beeler_reuter_from_cellml_beats_as_myokit_reads_it(beeler_reuter_cellml):
+    """V against LSODA on myokit's own derivatives of the same file. Rush–Larsen
+    converges at first order: halving Δt halves the peak's error, and 90 %
+    repolarisation is within 0.1 ms."""
     import myokit
 
-    m = myokit.formats.importer("cellml").model(str(BR1977))
+    m = myokit.formats.importer("cellml").model(str(beeler_reuter_cellml))
     names = [v.name() for v in m.states()]
     iv = names.index("V")
 
@@ -51,28 +70,28 @@ def test_beeler_reuter_from_cellml_beats_as_myokit_reads_it():
 
     y0 = m.initial_values(as_floats=True)
     pieces, t0 = [], 0.0
-    for t1, step in ((9.9, 1.0), (12.5, 0.005), (500.0, 0.5)):     # the pulse is 10-12 ms
+    for t1, step in ((9.9, 1.0), (12.5, 0.005), (END, 0.5)):     # the pulse is 10-11 ms
         r = solve_ivp(f, (t0, t1), y0, method="LSODA", rtol=1e-9, atol=1e-10, max_step=step,
                       dense_output=True)
         assert r.success
         pieces.append(r)
         y0, t0 = r.y[:, -1], t1
-    t_ref = np.arange(0.0, 500.0, 0.001)
+    t_ref = np.arange(0.0, END, 0.001)
     v_ref = np.concatenate([p.sol(t_ref[(t_ref >= p.t[0]) & (t_ref < p.t[-1] + 1e-12)])[iv]
                             for p in pieces])[: len(t_ref)]
-    model = OdeModel.load(BR1977)
-    assert model.kernel.initial["V"] == pytest.approx(-84.624)
+    model = OdeModel.load(beeler_reuter_cellml)
+    assert model.kernel.initial["V"] == pytest.approx(m.initial_values(as_floats=True)[iv])
     rest = model.kernel.initial["V"]
     peak_ref, t90_ref = first_beat(t_ref[: len(v_ref)], v_ref, rest)
     errors = []
     for dt in (0.01, 0.005):
-        t, y = integrate(model, dt, 500.0)
+        t, y = integrate(model, dt, END)
         peak, t90 = first_beat(t, y["V"], rest)
         errors.append((abs(peak - peak_ref), abs(t90 - t90_ref)))
     print(f"BR1977: reference peak {peak_ref:.3f} mV, t90 {t90_ref:.3f} ms; errors {errors}")
-    assert peak_ref > 20 and 200 < t90_ref < 400
+    assert peak_ref > 20 and 250 < t90_ref < END - 50
     ratio = errors[0][0] / errors[1][0]
-    assert ratio > 1.5 and ratio < 2.5          # first order: halving Δt halves the error
+    assert 1.5 < ratio < 2.5          # first order: halving Δt halves the error
     assert errors[1][0] < 0.2 and max(e[1] for e in errors) < 0.1
 
 
