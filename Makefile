@@ -6,7 +6,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-long venv bench docs browser clean
+.PHONY: demo test test-fast test-long venv bench docs browser clean
 venv: $(STAMP)
 
 $(STAMP): pyproject.toml scripts/find-python.sh
@@ -22,12 +22,17 @@ demo: $(STAMP)
 # one pytest worker per core, at most 4 (a test module stays on one worker: its fixtures
 # are built once); JOBS=0 runs it in this one process
 JOBS ?= $(shell n=$$(nproc 2>/dev/null || echo 2); [ $$n -gt 4 ] && n=4; echo $$n)
+# every test, the long lane (-m long) included: what CI runs (.ci/run)
 test: $(STAMP) browser
+	$(VENV)/bin/python -m pytest -q -n $(JOBS) --dist loadfile -m ""
+
+# while developing: everything but the long lane (pytest's default, pyproject addopts)
+test-fast: $(STAMP) browser
 	$(VENV)/bin/python -m pytest -q -n $(JOBS) --dist loadfile
 
-# the long lane: the benchmarks' pins and the independent transcription (about 5 minutes)
+# the long lane alone: the benchmarks' pins and the independent transcription
 test-long: $(STAMP)
-	$(VENV)/bin/python -m pytest -q -m long
+	$(VENV)/bin/python -m pytest -q -n $(JOBS) --dist loadfile -m long
 
 # the browser tests need a chromium; installed from Debian's packages where we may
 browser:
