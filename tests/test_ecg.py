@@ -41,7 +41,7 @@ def test_a_planar_front_gives_the_independent_quadrature_with_second_order_conve
     the P1 interpolant's error falls as h²."""
     x0 = np.array([L / 2 + 1.5, L / 2 - 0.3, 0.8])
     s = EcgSettings({"e": tuple(x0)})
-    scale = s.chi_cm * 1e-3 / (4 * np.pi * s.sigma_b)
+    scale = s.chi_cm / (4 * np.pi * s.sigma_b)     # χ C_m D: σ in mS/cm, σ_b's unit
 
     def integrand(y, x):
         d = x0[:2] - (x, y)
@@ -178,3 +178,199 @@ def test_an_electrode_inside_the_tissue_is_refused(tmp_path, mesh, electrode, me
             else 'region = "strip"')
     assert_scenario_rejected(tmp_path, f"[mesh]\n{mesh}\n[analysis.ecg]\nelectrodes = {{ in = {electrode} }}\n"
                                        f"[[stimulus]]\n{stim}\n", message)
+
+
+# --- an independent quadrature: numpy over the mesh's cells, no mefx.analysis.ecg --------
+
+def _collapsed_gauss(dim: int, m: int = 7):
+    """Points (barycentric-free: reference simplex coordinates) and weights of a Gauss rule
+    collapsed onto the unit simplex (Duffy): exact for polynomials of degree 2m − 1 − dim."""
+    g, w = np.polynomial.legendre.leggauss(m)
+    g, w = 0.5 * (g + 1.0), 0.5 * w
+    if dim == 2:
+        a, b = np.meshgrid(g, g, indexing="ij")
+        wa, wb = np.meshgrid(w, w, indexing="ij")
+        pts = np.stack([a, b * (1 - a)], -1).reshape(-1, 2)
+        return pts, (wa * wb * (1 - a)).ravel()
+    a, b, c = np.meshgrid(g, g, g, indexing="ij")
+    wa, wb, wc = np.meshgrid(w, w, w, indexing="ij")
+    pts = np.stack([a, b * (1 - a), c * (1 - a) * (1 - b)], -1).reshape(-1, 3)
+    return pts, (wa * wb * wc * (1 - a) ** 2 * (1 - b)).ravel()
+
+
+def phi_by_hand(mesh, nodal, x0, sigma_over_sigma_b, D=1.0):
+    r"""φ(x₀) = σ/(4π σ_b) ∫ −D̂ ∇V·(x₀ − x)/r³ dx of the P1 field with nodal values
+    ``nodal(X)`` on the mesh's cells (serial): per cell the constant gradient from its
+    vertices, the kernel by a collapsed Gauss rule (degree 10). σ = σ_scale D̂ with D̂ the
+    (dimensionless) anisotropy ``D``; on a 2D mesh r² = |x₀' − x|² + z₀²."""
+    gdim = mesh.geometry.dim
+    X = mesh.geometry.x[:, :gdim]
+    cells = mesh.geometry.dofmaps[0][: mesh.topology.index_map(gdim).size_local]
+    P = X[cells]                                       # (cells, gdim + 1, gdim)
+    v = nodal(mesh.geometry.x.T)[cells]
+    A = P[:, 1:] - P[:, :1]                            # edges from vertex 0, as rows
+    grad = np.linalg.solve(A, (v[:, 1:] - v[:, :1])[..., None])[..., 0]
+    flux = grad @ np.broadcast_to(D, (gdim, gdim)).T if np.ndim(D) else D * grad
+    ref, w = _collapsed_gauss(gdim)
+    x = P[:, None, 0] + ref[None] @ A                  # (cells, points, gdim)
+    x0 = np.asarray(x0, dtype=float)
+    d = x0[:gdim] - x
+    r3 = (np.sum(d * d, -1) + np.sum(x0[gdim:] ** 2)) ** 1.5
+    kernel = np.einsum("q,cqi->ci", w, d / r3[..., None])
+    total = np.sum(np.abs(np.linalg.det(A)) * np.sum(flux * kernel, -1))
+    return -sigma_over_sigma_b / (4 * np.pi) * total
+
+
+def phi_by_code(mesh, electrodes, nodal, D, sigma_b=2.0, chi_cm=1400.0, degree=4):
+    """Each electrode's φ by :func:`lead_forms` (σ_b in mS/cm, χ C_m in µF/cm³, D in cm²/ms)."""
+    V = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
+    u = dolfinx.fem.Function(V)
+    u.interpolate(nodal)
+    s = EcgSettings(electrodes, sigma_b=sigma_b, chi_cm=chi_cm, quadrature_degree=degree)
+    D = dolfinx.fem.Constant(mesh, np.asarray(D, dtype=float)) if np.ndim(D) else D
+    owned = V.dofmap.index_map.size_local
+    return {k: float(assemble_local(f) @ u.x.array[:owned])
+            for k, f in zip(electrodes, lead_forms(V, D, s))}
+
+
+#: σ = 0.14 S/m with χ = 1400 /cm, C_m = 1 µF/cm²: D = σ/(χ C_m) = 1e-3 cm²/ms; σ_b = 0.2 S/m
+SIGMA, SIGMA_B, CHI_CM = 0.14, 0.2, 1400.0
+D_OF_SIGMA = 1e3 * (SIGMA / 100) / CHI_CM           # cm²/ms: S/cm over µF/cm³, 1 S/µF = 1e3 /ms
+
+
+def test_the_slab_electrodes_and_a_bipolar_lead_against_a_quadrature_by_hand():
+    """Two electrodes over a spot of depolarised tissue on the slab: each φ and their
+    difference (the bipolar lead) equal a numpy quadrature written here, cell by cell, with
+    σ/σ_b = 0.7 from the conductivities in S/m (so the units are checked too). The code's
+    degree-4 rule differs from the degree-10 one by its own quadrature error (< 1e-6 at an
+    electrode 0.4 cm above h = 0.1 cells); at degree 8 the two agree to 1e-10."""
+    assert D_OF_SIGMA == pytest.approx(1e-3)
+    mesh = Slab(L, L, 20, 20).domain(MPI.COMM_SELF).mesh
+    spot = lambda X: np.exp(-((X[0] - 0.6) ** 2 + (X[1] - 1.3) ** 2) / 0.4 ** 2)   # noqa: E731
+    e = {"A": (-0.4, 0.5, 0.4), "B": (L + 0.7, 1.6, 0.9)}
+    hand = {k: phi_by_hand(mesh, spot, p, SIGMA / SIGMA_B) for k, p in e.items()}
+    lead = hand["B"] - hand["A"]
+    assert abs(lead) > 0.2 * max(abs(hand["A"]), abs(hand["B"])) > 0
+    for degree, tol in ((4, 1e-6), (8, 1e-10)):
+        code = phi_by_code(mesh, e, spot, D_OF_SIGMA, sigma_b=10 * SIGMA_B, chi_cm=CHI_CM,
+                           degree=degree)                   # σ_b 0.2 S/m = 2 mS/cm
+        for k in e:
+            print(f"degree {degree}, {k}: code {code[k]:.12e}, by hand {hand[k]:.12e}")
+            assert code[k] == pytest.approx(hand[k], rel=tol), k
+        assert code["B"] - code["A"] == pytest.approx(lead, rel=10 * tol)
+
+
+def test_a_3d_block_with_an_oblique_anisotropic_front_against_a_quadrature_by_hand():
+    """A tetrahedral block, a front along an oblique direction and D anisotropic along
+    another (off-diagonal entries), electrodes on every side: each φ equals the numpy
+    quadrature of the same dipole integral over the tetrahedra (degree 8 in the code:
+    1e-10; its default degree 4: the rule's own error, < 1e-5 at 0.5 cm from h = 0.1)."""
+    from mefx.geometry import Block
+
+    mesh = Block(1.0, 0.6, 0.4, 10, 6, 4).domain(MPI.COMM_SELF).mesh
+    n = np.array([0.8, 0.5, 0.33]) / np.linalg.norm([0.8, 0.5, 0.33])
+    f = np.array([0.3, -0.6, 0.74]) / np.linalg.norm([0.3, -0.6, 0.74])
+    Dhat = 0.25 * np.eye(3) + 0.75 * np.outer(f, f)          # d_t/d_l = 1/4
+    wave = lambda X: front(n @ X[:3], at=0.6)                 # noqa: E731
+    e = {"x+": (1.6, 0.3, 0.2), "x-": (-0.5, 0.1, 0.3), "y+": (0.4, 1.2, 0.1),
+         "z+": (0.5, 0.3, 0.9), "z-": (0.2, 0.5, -0.6), "far": (3.0, -2.0, 1.5)}
+    hand = {k: phi_by_hand(mesh, wave, p, SIGMA / SIGMA_B, Dhat) for k, p in e.items()}
+    assert min(abs(v) for v in hand.values()) > 1e-3 * max(abs(v) for v in hand.values())
+    for degree, tol in ((4, 1e-5), (8, 1e-10)):
+        code = phi_by_code(mesh, e, wave, D_OF_SIGMA * Dhat, sigma_b=10 * SIGMA_B,
+                           chi_cm=CHI_CM, degree=degree)
+        for k in e:
+            print(f"degree {degree}, {k}: code {code[k]:.12e}, by hand {hand[k]:.12e}")
+            assert code[k] == pytest.approx(hand[k], rel=tol), k
+
+
+#: Electrodes placed so that no two limb electrodes see the same φ (a swap shows).
+TORSO = {"RA": (-1.2, 1.4, 0.8), "LA": (2.3, 1.1, 0.7), "LL": (0.9, -1.5, -0.6),
+         **{f"V{k}": (0.1 + 0.25 * k, -0.4, 0.9 - 0.1 * k) for k in range(1, 7)}}
+
+
+def test_the_twelve_leads_are_the_differences_of_the_named_electrodes_worked_by_hand():
+    """A wave in a block seen from RA, LA, LL and V1–V6: the observer's signals (electrode
+    φ by the code, leads by :func:`twelve_leads` under their names) equal the leads formed
+    here from the hand-computed φ of each named electrode: I = LA − RA, II = LL − RA,
+    III = LL − LA, aVR = RA − (LA + LL)/2, aVL = LA − (RA + LL)/2, aVF = LL − (RA + LA)/2,
+    Vk − (RA + LA + LL)/3. The electrodes see different φ (≥ 10 % of the largest lead
+    apart), so two limb electrodes swapped in a lead's definition fail."""
+    from mefx.analysis.ecg import PseudoECG
+    from mefx.geometry import Block
+
+    mesh = Block(1.0, 0.6, 0.4, 8, 5, 4).domain(MPI.COMM_SELF).mesh
+    wave = lambda X: front(0.9 * X[0] + 0.4 * X[1] - 0.2 * X[2], at=0.5)   # noqa: E731
+    hand = {k: phi_by_hand(mesh, wave, p, SIGMA / SIGMA_B) for k, p in TORSO.items()}
+    ra, la, ll = hand["RA"], hand["LA"], hand["LL"]
+    want = {"I": la - ra, "II": ll - ra, "III": ll - la, "aVR": ra - (la + ll) / 2,
+            "aVL": la - (ra + ll) / 2, "aVF": ll - (ra + la) / 2,
+            **{f"V{k}": hand[f"V{k}"] - (ra + la + ll) / 3 for k in range(1, 7)}}
+    size = max(abs(v) for v in want.values())
+    assert min(abs(ra - la), abs(la - ll), abs(ll - ra)) > 0.1 * size
+    code = phi_by_code(mesh, TORSO, wave, D_OF_SIGMA, sigma_b=10 * SIGMA_B, chi_cm=CHI_CM,
+                       degree=8)
+    ecg = PseudoECG(EcgSettings(TORSO))
+    ecg.phi = {k: [v] for k, v in code.items()}
+    got = ecg.signals()
+    assert sorted(got) == sorted([*TORSO, *(f"lead {k}" for k in want)])
+    for k in TORSO:
+        assert got[k][0] == pytest.approx(hand[k], rel=1e-10), k
+    for k, v in want.items():
+        assert got[f"lead {k}"][0] == pytest.approx(v, rel=1e-9, abs=1e-12 * size), k
+
+
+BOX_RUN = """
+[mesh]
+kind = "box"
+size = [0.6, 0.4, 0.2]
+h = 0.1
+[time]
+duration = 8.0
+[tissue]
+sigma_l = "0.14 S/m"
+sigma_t = "0.14 S/m"
+chi = "1400 /cm"
+cm = "1 uF/cm^2"
+[[stimulus]]
+region = "box"
+x = [0.0, 0.1]
+y = [0.0, 0.4]
+[analysis.ecg]
+electrodes = { east = [1.1, 0.2, 0.1], top = [0.3, 0.2, 0.7] }
+sigma_b = "0.2 S/m"
+interval = 4.0
+[output]
+fields = false
+"""
+
+
+def test_a_box_run_writes_the_ecg_of_its_final_field_by_hand(tmp_path):
+    """A 3D run end to end: the last row of ecg.csv equals the numpy quadrature of the run's
+    final potential (final.npz, matched to the block's nodes), with σ/σ_b = 0.14/0.2 from
+    the scenario's own conductivities."""
+    from scipy.spatial import cKDTree
+    from typer.testing import CliRunner
+
+    from mefx.cli import app
+    from mefx.geometry import Block
+
+    path = tmp_path / "box.toml"
+    path.write_text(BOX_RUN)
+    r = CliRunner().invoke(app, ["run", str(path), "--out", str(tmp_path / "out"), "--json"])
+    assert r.exit_code == 0, r.output
+    table = np.genfromtxt(tmp_path / "out" / "ecg.csv", delimiter=",", names=True)
+    assert table["t_ms"][-1] == pytest.approx(8.0)
+    final = np.load(tmp_path / "out" / "final.npz")
+    mesh = Block.with_spacing(0.6, 0.4, 0.2, 0.1).domain(MPI.COMM_SELF).mesh
+    dist, idx = cKDTree(final["coords"]).query(mesh.geometry.x)
+    assert dist.max() < 1e-12
+    u = final["V"][idx]                                # the potential's name with [tissue]
+    assert 0.1 < u.mean() < 0.9                        # mid-wave: the tissue is a source
+    by_node = {tuple(p): value for p, value in zip(np.round(mesh.geometry.x, 12), u)}
+    nodal = lambda X: np.array([by_node[p] for p in map(tuple, np.round(X.T, 12))])  # noqa: E731
+    for name, p in (("east", (1.1, 0.2, 0.1)), ("top", (0.3, 0.2, 0.7))):
+        hand = phi_by_hand(mesh, nodal, p, SIGMA / SIGMA_B)
+        print(f"{name}: ecg.csv {table[name][-1]:.10e}, by hand {hand:.10e}")
+        assert abs(hand) > 0
+        assert table[name][-1] == pytest.approx(hand, rel=1e-6)   # 10 digits, degree 4

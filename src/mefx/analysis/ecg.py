@@ -189,7 +189,8 @@ def lead_forms(V, D, settings: EcgSettings, displacement=None, potential=None) -
     X = ufl.SpatialCoordinate(mesh)
     grad_v = ufl.grad(ufl.TestFunction(V) if potential is None else potential)
     D = D * ufl.Identity(gdim) if len(ufl.shape(D)) == 0 else D
-    scale = settings.chi_cm * 1e-3 / (4.0 * np.pi * settings.sigma_b)   # σ/(4π σ_b) per D
+    # σ/(4π σ_b) per D: χ C_m D [µF/cm³ · cm²/ms = mS/cm] is σ in σ_b's unit, mS/cm
+    scale = settings.chi_cm / (4.0 * np.pi * settings.sigma_b)
     x = X if displacement is None else X + displacement
     F = ufl.Identity(gdim) if displacement is None else ufl.Identity(gdim) + ufl.grad(displacement)
     dx = ufl.dx(metadata={"quadrature_degree": settings.quadrature_degree})
