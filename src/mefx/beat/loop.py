@@ -66,6 +66,7 @@ from __future__ import annotations
 
 import logging
 import math
+import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
 from typing import Callable, Protocol, Sequence
@@ -76,6 +77,7 @@ from mpi4py import MPI
 
 import dolfinx
 
+from mefx import signals
 from mefx.circulation import MMHG, Circulation, CirculationError, Windkessel
 from mefx.circulation.phases import CirculationState
 from mefx.circulation.monolithic import MonolithicStep, NotConverged
@@ -119,6 +121,11 @@ class _Built:
 
     def domain(self, comm=None):
         return self.built
+
+
+def _number(v) -> bool:
+    """A finite real number (not a bool)."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def default_circulation(ventricle: LeftVentricle, filling_ms: float) -> Circulation:
@@ -214,6 +221,51 @@ class BeatSetup:
         r = self.ep_refinement
         if not (isinstance(r, int) and not isinstance(r, bool) and 0 <= r <= 3):
             raise ValueError(f"beat.ep_refinement must be an integer from 0 to 3, got {r!r}")
+        self._check_objects()
+
+    def _check_objects(self) -> None:
+        """The fields that hold objects or numbers read only once the beat runs: refused
+        here, naming the field, instead of failing later inside ``Beat.run``."""
+        from mefx.cells.ode import CellModelError, resolve
+
+        if self.circulation is not None and not isinstance(self.circulation, Circulation):
+            hint = (" (a Windkessel is the load inside one: Circulation(windkessel=...))"
+                    if isinstance(self.circulation, Windkessel) else "")
+            raise ValueError(f"beat.circulation must be a mefx.circulation.Circulation or "
+                             f"None, got {type(self.circulation).__name__}{hint}")
+        for name, kind in (("ventricle", LeftVentricle), ("tissue", Tissue),
+                           ("policy", SolverPolicy)):
+            if not isinstance(getattr(self, name), kind):
+                raise ValueError(f"beat.{name} must be a {kind.__name__}, got "
+                                 f"{type(getattr(self, name)).__name__}")
+        if not callable(getattr(self.material, "strain_energy", None)):
+            raise ValueError(f"beat.material must be a material of mefx.solid (a strain_energy), "
+                             f"got {type(self.material).__name__}")
+        for name in ("excite_speed", "excite_band", "progress_every_ms"):
+            if not (_number(getattr(self, name)) and getattr(self, name) > 0):
+                raise ValueError(f"beat.{name} must be > 0, got {getattr(self, name)!r}")
+        if not (_number(self.stimulus_amplitude) and self.stimulus_amplitude >= 0):
+            raise ValueError(f"beat.stimulus_amplitude must be >= 0, got "
+                             f"{self.stimulus_amplitude!r}")
+        for name in ("p_arterial", "sad_d1", "sad_d2"):
+            v = getattr(self, name)
+            if not (_number(v) or (v is None and name != "p_arterial")):
+                raise ValueError(f"beat.{name} must be a finite number, got {v!r}")
+        lo_hi = self.potential_range
+        if not (isinstance(lo_hi, (tuple, list)) and len(lo_hi) == 2 and all(map(_number, lo_hi))
+                and lo_hi[0] < lo_hi[1]):
+            raise ValueError(f"beat.potential_range must be (low, high) mV with low < high, "
+                             f"got {lo_hi!r}")
+        pairs = self.contraction_parameters
+        if not (isinstance(pairs, tuple) and all(
+                isinstance(p, tuple) and len(p) == 2 and isinstance(p[0], str) and _number(p[1])
+                for p in pairs)):
+            raise ValueError(f"beat.contraction_parameters must be ((name, value), ...), "
+                             f"got {pairs!r}")
+        try:
+            resolve(self.ionic_model)
+        except CellModelError as e:
+            raise ValueError(f"beat.ionic_model: {e}") from None
 
     @property
     def dt_mech(self) -> float:
@@ -556,11 +608,25 @@ class Beat:
         n_mech = int(round(self.setup.duration / self.setup.dt_mech))
         return self.stopped is not None or len(self.record) - 1 >= n_mech
 
-    def run(self, until: float | None = None) -> dict:
+    def run(self, until: float | None = None, checkpoint=None) -> dict:
         """Run the beat to its duration, or (``until``, ms) to the first mechanics step at
         or after that time: a beat to go on by another run() or to be saved
         (:meth:`state`) and resumed in another Beat (:meth:`restore`). The maps and the
-        observers' results come with the call that ends the beat."""
+        observers' results come with the call that ends the beat.
+
+        SIGINT/SIGTERM (:func:`mefx.signals.stop_on_signals`, all ranks agreeing) stop it
+        at the end of the mechanics step in progress (before the first one if the signal
+        came earlier): the beat is saved to the folder ``checkpoint`` (:meth:`save`, a
+        previous save there replaced; :meth:`load` continues it) with ``stopped.json``
+        beside it, rank 0 says one line on stderr, and
+        :class:`mefx.signals.RunInterrupted` is raised, its ``summary`` this call's result
+        with ``stopped`` of kind ``signal``. Uncaught, it ends the program with status
+        128 + the signal and no traceback. ``checkpoint`` None: the stop is recorded and
+        said, nothing is saved."""
+        with signals.stop_on_signals():
+            return self._run(until, checkpoint)
+
+    def _run(self, until, checkpoint) -> dict:
         s, sim = self.setup, self.sim
         wall0 = time.perf_counter()
         if self.circ_state is None:
@@ -571,8 +637,9 @@ class Beat:
             self._observing = True
         n_mech = int(round(s.duration / s.dt_mech))
         state = self.circ_state
+        asked = signals.agree(self.comm)               # during the set-up: before any step
         try:
-            while self.stopped is None and len(self.record) - 1 < n_mech:
+            while not asked and self.stopped is None and len(self.record) - 1 < n_mech:
                 if until is not None and state.t >= until - 1e-9:
                     break
                 k = len(self.record) - 1
@@ -598,6 +665,7 @@ class Beat:
                               f"p = {state.pressure:6.2f} kPa ({state.pressure / MMHG:5.1f} mmHg)"
                               f"  V = {state.volume:.4f} mL  T_a max {r['Ta_max']:.1f} kPa")
                     self._next_say = state.t + s.progress_every_ms
+                asked = signals.agree(self.comm)       # after a whole step: stop here
         except BeatStopped as e:
             self.stopped = {"t_ms": sim.t, "phase": state.phase, "message": str(e)}
             self._say(f"lv-beat {s.feedback}: stopped: {e}")
@@ -606,13 +674,48 @@ class Beat:
                             "message": f"{type(e).__name__}: {e}"}
             self._say(f"lv-beat {s.feedback}: stopped: {self.stopped['message']}")
         self.wall_s += time.perf_counter() - wall0
+        if asked and self.stopped is None:
+            self._interrupted(asked, state, checkpoint)
         summary, outputs = {}, {}
         if self.done:
             summary = self.maps.finish(sim)
             outputs = {o.name: o.finish(self) for o in self.observers}
+        return self._result(self.stopped, summary, outputs)
+
+    def _interrupted(self, signum: int, state, checkpoint) -> None:
+        """A stop asked for by a signal, between mechanics steps: save, record, say, raise
+        (:meth:`run`). Collective."""
+        import json
+        import shutil
+        from pathlib import Path
+
+        stopped = signals.stopped_record(
+            signum, self.sim.t, self.sim.n, mechanics_steps=len(self.record) - 1,
+            phase=state.phase, wall_s=self.wall_s + self.setup_s,
+            checkpoint=None if checkpoint is None else str(checkpoint))
+        if checkpoint is not None:
+            folder = Path(checkpoint)
+            new = folder.with_name(folder.name + ".new")
+            self.save(new)
+            if self.comm.rank == 0:
+                (new / "stopped.json").write_text(json.dumps(stopped, indent=1) + "\n")
+                if folder.is_dir():
+                    shutil.rmtree(folder)
+                new.rename(folder)
+            self.comm.barrier()
+        how = (f"checkpoint in {checkpoint} (Beat.load continues it)" if checkpoint is not None
+               else "nothing saved (Beat.run(checkpoint=...) saves it)")
+        if self.comm.rank == 0:
+            print(f"mefx: lv-beat {self.setup.feedback} {stopped['message']} "
+                  f"({state.phase}); {how}", file=sys.stderr, flush=True)
+        raise signals.RunInterrupted(signum, self.sim.t, checkpoint is not None,
+                                     self._result(stopped, {}, {}))
+
+    def _result(self, stopped, summary: dict, outputs: dict) -> dict:
+        s, sim = self.setup, self.sim
         wall = self.wall_s
         steps = max(sim.n, 1)
-        return {"setup": s.describe(), "record": self.record, "stopped": self.stopped,
+        return {"setup": s.describe(), "record": self.record, "stopped": stopped,
                 "wall_s": wall, "setup_s": self.setup_s, "ep_steps": sim.n,
                 "mechanics_steps": len(self.record) - 1, "solid_solves": self.solves,
                 "newton_iterations": self.newton_iterations,

@@ -51,6 +51,7 @@ ISOVOLUMIC_CONTRACTION = "isovolumic contraction"
 EJECTION = "ejection"
 ISOVOLUMIC_RELAXATION = "isovolumic relaxation"
 PHASES = (FILLING, ISOVOLUMIC_CONTRACTION, EJECTION, ISOVOLUMIC_RELAXATION)
+TARGET_KINDS = ("pressure", "volume", "windkessel")
 
 
 @dataclass(frozen=True)
@@ -93,6 +94,15 @@ class StepTarget:
     volume: float = math.nan
     a: float = math.nan
     b: float = math.nan
+
+    def __post_init__(self):
+        if self.phase not in PHASES:
+            raise CirculationError(f"target.phase must be one of {', '.join(PHASES)}, "
+                                   f"got {self.phase!r}")
+        if self.kind not in TARGET_KINDS:
+            raise CirculationError(f"target.kind must be one of {', '.join(TARGET_KINDS)}, "
+                                   f"got {self.kind!r}")
+        _finite("target", dt=self.dt)
 
     def residual(self, p: float, V: float) -> float:
         if self.kind == "pressure":
