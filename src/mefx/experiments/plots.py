@@ -143,13 +143,13 @@ def isochrone_panels(path: Path, panels: list[tuple[str, np.ndarray, np.ndarray,
                      step_ms: float, title: str, t_end: float | None = None) -> None:
     """Activation isochrones on the deformed slab, one panel per (title, x, cells, t);
     nodes not activated (NaN) grey, a legend saying they were not by ``t_end`` (ms)."""
-    from mefx.io.figures import fill_not_activated, legend_not_activated
+    from mefx.io.figures import colour_levels, fill_not_activated, legend_not_activated
 
     fig, axes = plt.subplots(1, len(panels), figsize=(3.3 * len(panels), 3.8), dpi=110,
                              squeeze=False, layout="constrained")
-    finite = np.concatenate([t[np.isfinite(t)] for _, _, _, t in panels] or [np.zeros(1)])
-    hi = float(finite.max()) if finite.size else 1.0
-    levels = np.arange(0.0, hi + step_ms, step_ms)
+    finite = np.concatenate([t[np.isfinite(t)] for _, _, _, t in panels] or [np.zeros(0)])
+    levels, _ = colour_levels(finite, step_ms)         # the times shown, not from 0
+    hi = float(levels[-1])
     for ax, (ptitle, x, cells, t) in zip(axes[0], panels):
         tri = mtri.Triangulation(x[:, 0], x[:, 1], cells)
         ok = np.isfinite(t)
@@ -219,7 +219,9 @@ def niederer_diagonal(path: Path, runs: list[dict], distance_mm: np.ndarray) -> 
 def niederer_faces(path: Path, x_mm: np.ndarray, t_ms: np.ndarray, sides_mm, label: str) -> None:
     """Activation on the faces z = 0 and z = top of the block, isochrones every 5 ms."""
     fig, axes = plt.subplots(2, 1, figsize=(7, 5.2), dpi=120, sharex=True)
-    levels = np.arange(0.0, np.nanmax(t_ms) + 5.0, 5.0)
+    from mefx.io.figures import colour_levels
+
+    levels, _ = colour_levels(t_ms, 5.0)
     for ax, z in zip(axes, (0.0, sides_mm[2])):
         on = np.isclose(x_mm[:, 2], z)
         tri = mtri.Triangulation(x_mm[on, 0], x_mm[on, 1])

@@ -1,4 +1,4 @@
-"""Figures a person would rather look at than read: u snapshots, isochrones, AP traces.
+"""Figures a person would rather look at than read: snapshots of V, isochrones, AP traces.
 
 Every figure says what it shows with units: the potential by the cell model's name and unit
 (:class:`Potential`), lengths in cm (X, Y, Z on the reference mesh, x, y, z deformed),
@@ -23,6 +23,8 @@ import matplotlib.tri as mtri  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
+from mefx.io.names import POTENTIAL, snapshot_name  # noqa: E402
+
 NAN_COLOUR = "0.86"
 """Where a map has no value (not activated): light grey, told apart from the white outside."""
 
@@ -31,35 +33,35 @@ NAN_COLOUR = "0.86"
 
 @dataclass(frozen=True)
 class Potential:
-    """The cell model's potential as figures label it: its ``name`` (the state that
-    diffuses), ``unit`` and the ``range`` colour bars span (values beyond it take the
-    colour bar's end colours)."""
+    """The cell model's potential as figures label it: its ``name`` (``V`` whatever the
+    model calls it, :mod:`mefx.io.names`), ``unit`` and the ``range`` colour bars span
+    (values beyond it take the colour bar's end colours)."""
 
-    name: str = "u"
+    name: str = "V"
     unit: str = "nondimensional"
     range: tuple[float, float] = (0.0, 1.0)
 
     @property
     def label(self) -> str:
-        """``"V (mV)"``, ``"u (nondimensional)"``: for an axis or a colour bar."""
+        """``"V (mV)"``, ``"V (nondimensional)"``: for an axis or a colour bar."""
         return f"{self.name} ({self.unit})"
 
     def value(self, v: float) -> str:
-        """``"V = −70 mV"``, ``"u = 0.1"``: a value of the potential, as text."""
+        """``"V = −70 mV"``, ``"V = 0.1"``: a value of the potential, as text."""
         unit = "" if self.unit == "nondimensional" else f" {self.unit}"
         return f"{self.name} = {v:g}".replace("= -", "= −") + unit
 
     @classmethod
     def of(cls, model, range: tuple[float, float] | None = None) -> "Potential":
         """From a cell model (:class:`mefx.ionic.FentonKarma`, :class:`mefx.cells.ode.OdeModel`):
-        its ``potential`` name; its unit is the model's ``potential_unit`` where it has one,
+        named ``V``; its unit is the model's ``potential_unit`` where it has one,
         else read from its resting value: a model resting at 0 (|V_rest| ≤ 1: Fenton–Karma,
         hand-written or as ``fenton_karma.ode``, Aliev–Panfilov, Mitchell–Schaeffer) is
         nondimensional, one resting far from 0 (ten Tusscher–Panfilov: −85.23) is in mV,
         as gotranx and CellML ventricular models are. ``range`` (e.g. the scenario's
         ``mef.potential_range``) spans the colour bars; else (0, 1) nondimensional and, in
         mV, from the resting value rounded down to 10 mV up to +40 mV (an AP's overshoot)."""
-        name = getattr(model, "potential", "u")
+        name = POTENTIAL
         rest = float(getattr(model, "u_rest", 0.0))
         unit = getattr(model, "potential_unit", None) or (
             "nondimensional" if abs(rest) <= 1.0 else "mV")
@@ -127,7 +129,7 @@ def is_box(coords: np.ndarray, facets: np.ndarray) -> bool:
 
 
 def cannot_draw(dim: int, cell: str) -> str | None:
-    """Why u frames (``[output] snapshots``) and activation maps cannot be drawn on a mesh of
+    """Why frames of V (``[output] snapshots``) and activation maps cannot be drawn on a mesh of
     ``dim`` dimensions and ``cell`` cells (dolfinx's name: triangle, quadrilateral,
     tetrahedron, hexahedron), or None when they can: 2D meshes are drawn whole, 3D boxes on
     their faces and any other 3D mesh on its boundary surface."""
@@ -206,7 +208,7 @@ def legend_not_activated(fig, t_end, reason):
 
 def potential(path: Path, coords, cells, u, t: float, deformed: bool = False,
               model: Potential | None = None):
-    """u on a 2D mesh at time t, its colour bar over the model's range (:class:`Potential`)."""
+    """The potential V on a 2D mesh at time t, its colour bar over the model's range (:class:`Potential`)."""
     pot = model or Potential()
     fig, ax = _axes(f"{pot.name} at t = {t:.1f} ms" + (" (deformed slab)" if deformed else ""),
                     "deformed" if deformed else "reference")
@@ -219,7 +221,9 @@ def potential(path: Path, coords, cells, u, t: float, deformed: bool = False,
 def isochrones(path: Path, coords, cells, times, step_ms: float = 10.0, title="Activation time",
                frame: str = "reference", t_end: float | None = None,
                reason: str = "the run ended", label: str = "activation time"):
-    """Activation times on a 2D mesh: filled bands and a line every ``step_ms``. ``frame``
+    """Activation times on a 2D mesh: filled bands and a line every ``step_ms`` (or a finer
+    round step where it would draw fewer than :data:`MIN_BANDS` over the map), the colour
+    bar spanning the times drawn (:func:`colour_levels`). ``frame``
     names the axes (``deformed``: x, y); nodes never activated are grey and a legend says
     they were not activated by ``t_end`` (ms) and why (``reason``)."""
     tri = _triangulation(coords, cells)
@@ -236,20 +240,22 @@ def isochrones(path: Path, coords, cells, times, step_ms: float = 10.0, title="A
         ax.set_xlim(coords[:, 0].min(), coords[:, 0].max())
         ax.set_ylim(coords[:, 1].min(), coords[:, 1].max())
     else:
-        t = np.where(ok, times, np.nanmax(times) + step_ms)
+        shown = times[np.unique(tri.triangles[~mask])]
+        levels, _ = colour_levels(shown, step_ms)
+        step = float(levels[1] - levels[0])
+        t = np.where(ok, times, levels[-1])
         fill_not_activated(ax, tri.x, tri.y, tri.triangles[mask])
         tri.set_mask(mask)
-        levels = np.arange(np.floor(np.nanmin(times)), np.nanmax(times) + step_ms, step_ms)
-        cs = ax.tricontourf(tri, t, levels=max(len(levels), 2) * 2, cmap="viridis")
-        if len(levels) > 1:
-            ax.tricontour(tri, t, levels=levels, colors="k", linewidths=0.5)
-        fig.colorbar(cs, ax=ax, label=f"{label} (ms); lines every {step_ms:g} ms")
+        cs = ax.tricontourf(tri, t, levels=np.linspace(levels[0], levels[-1], 2 * len(levels) - 1),
+                            cmap="viridis")
+        ax.tricontour(tri, t, levels=levels, colors="k", linewidths=0.5)
+        fig.colorbar(cs, ax=ax, label=f"{label} (ms); lines every {step:g} ms")
         if mask.any():
             legend_not_activated(fig, t_end, reason)
     return _save(fig, path)
 
 
-def trace(path: Path, t, u, threshold: float | None = None, title="u at the probe",
+def trace(path: Path, t, u, threshold: float | None = None, title="V at the probe",
           model: Potential | None = None):
     """The potential against time at a probe, labelled with the model's name and unit."""
     pot = model or Potential()
@@ -266,7 +272,7 @@ def trace(path: Path, t, u, threshold: float | None = None, title="u at the prob
 
 
 class Snapshots:
-    """Observer: PNG of u at the given times (nearest step), written on rank 0: the whole
+    """Observer: PNG of the potential V at the given times (nearest step), written on rank 0: the whole
     mesh in 2D, the faces of a box or the boundary of any other 3D mesh (:func:`surfaces`),
     on the deformed geometry with mechanics; the colour bar spans the cell model's range."""
 
@@ -289,7 +295,7 @@ class Snapshots:
             coords = sim.deformed_coords()          # the reference mesh without mechanics
             if g.is_root:
                 self.folder.mkdir(parents=True, exist_ok=True)
-                name = f"u_{sim.t:08.1f}ms.png"
+                name = snapshot_name(sim.t)
                 deformed = sim.feedback is not None
                 if g.coords.shape[1] == 2:
                     potential(self.folder / name, coords, g.cells, u, sim.t, deformed=deformed,
@@ -385,16 +391,56 @@ def _face_panels(coords: np.ndarray) -> list[tuple[str, np.ndarray, tuple[int, i
     return [p for p in panels if p[1].sum() >= 3]
 
 
-def _levels(values, step_ms, vrange):
-    """Colour levels: ``vrange`` split in 20 (a potential), else every ``step_ms`` over the
-    finite values (activation times), else 10 over them."""
+MIN_BANDS = 5
+"""A step that gives fewer bands than this over a map's values is too coarse to show it: a
+finer round one is taken (:func:`colour_levels`)."""
+
+
+def nice_step(span: float, bands: int = 10) -> float:
+    """The round spacing (1, 2 or 5 times a power of ten) nearest above ``span / bands``."""
+    if not span > 0:
+        return 1.0
+    raw = span / bands
+    base = 10.0 ** np.floor(np.log10(raw))
+    return float(min((m * base for m in (1, 2, 5, 10) if m * base >= raw * (1 - 1e-12)),
+                     default=raw))
+
+
+def colour_levels(values, step: float | None = None, vrange: tuple[float, float] | None = None,
+                  symmetric: bool = False) -> tuple[np.ndarray, str]:
+    """A colour bar's levels and its ``extend``, for the values shown (NaN ignored).
+
+    ``vrange`` (a field's physical range, the potential's): that range in 20 bands, values
+    beyond it in the end colours ("both"). ``symmetric`` (a difference): centred on 0, out
+    to max |value| rounded up to a round step (about ten bands over ±max). Else the values'
+    own range, from the multiple of ``step`` at or below their minimum to the one at or
+    above their maximum; a ``step`` giving fewer than :data:`MIN_BANDS` bands over that
+    range (10 ms isochrones on a map spanning 2 ms) is replaced by a round one giving about
+    ten, so the bar spans at most the range plus a step either side. A constant map: its
+    value ± 0.5."""
     if vrange is not None:
-        return np.linspace(vrange[0], vrange[1], 21), "both"
-    finite = values[~np.isnan(values)]
+        return np.linspace(float(vrange[0]), float(vrange[1]), 21), "both"
+    v = np.asarray(values, dtype=float)
+    finite = v[np.isfinite(v)]
+    if symmetric:
+        m = float(np.abs(finite).max()) if finite.size else 0.0
+        m = m if m > 0 else 1.0
+        s = nice_step(2 * m)
+        k = int(np.ceil(m / s - 1e-9))
+        return s * np.arange(-k, k + 1, dtype=float), "neither"
     lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
-    if step_ms and hi > lo:
-        return np.arange(np.floor(lo / step_ms) * step_ms, hi + step_ms, step_ms), "neither"
-    return np.linspace(lo, hi + 1e-12, 11), "neither"
+    if not hi > lo:
+        return np.linspace(lo - 0.5, lo + 0.5, 11), "neither"
+    if not (step and step > 0 and (hi - lo) / step >= MIN_BANDS):
+        step = nice_step(hi - lo)
+    k0, k1 = int(np.floor(lo / step + 1e-9)), int(np.ceil(hi / step - 1e-9))
+    return step * np.arange(k0, max(k1, k0 + 1) + 1, dtype=float), "neither"
+
+
+def _levels(values, step_ms, vrange):
+    """:func:`colour_levels` of ``values`` every ``step_ms`` (activation times) or over
+    ``vrange`` (a potential)."""
+    return colour_levels(values, step_ms, vrange)
 
 
 def surfaces(path: Path, coords: np.ndarray, values: np.ndarray, title: str,
@@ -407,9 +453,10 @@ def surfaces(path: Path, coords: np.ndarray, values: np.ndarray, title: str,
     ones, place them), drawn to scale, so the thin faces of a slab are strips under the top.
     On any other mesh (``cells`` needed): its boundary seen from two opposite sides.
 
-    Bands every ``step_ms`` (activation times), or over ``vrange`` (a potential: values
-    beyond it take the end colours); NaN (not activated) is grey, and a legend says it was
-    not activated by ``t_end`` and why (``reason``). ``cells`` (tetrahedra or hexahedra)
+    Bands every ``step_ms`` over the values drawn (activation times; :func:`colour_levels`),
+    or over ``vrange`` (a potential: values beyond it take the end colours); NaN (not
+    activated) is grey, and a legend says it was not activated by ``t_end`` and why
+    (``reason``). ``cells`` (tetrahedra or hexahedra)
     give the surface its triangles; without them each face is triangulated anew."""
     values = np.asarray(values, dtype=float)
     facets = boundary_triangles(cells) if cells is not None else None
@@ -419,7 +466,9 @@ def surfaces(path: Path, coords: np.ndarray, values: np.ndarray, title: str,
         raise ValueError("surfaces: no face of the bounding box holds nodes; pass the cells "
                          "to draw the mesh's boundary")
     where = coords if positions is None else positions
-    levels, extend = _levels(values, step_ms, vrange)
+    drawn = (np.any([mask for _, mask, _ in panels], axis=0) if box
+             else np.unique(facets))           # the colour bar spans the nodes drawn
+    levels, extend = _levels(values[drawn], step_ms, vrange)
     nan = np.isnan(values)
     filled = np.where(nan, levels[0], values)
     names = "XYZ" if positions is None else "xyz"
