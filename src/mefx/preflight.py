@@ -3,8 +3,9 @@
 The schema (:mod:`mefx.scenario`) refuses what can be judged from the file alone. What needs
 the mesh or the cell model is judged here, once the :class:`~mefx.coupling.Simulation`
 exists and before anything is written: vectors of a mesh file's dimension, stimuli that
-reach no node, outputs and observers the mesh cannot take (errors, naming the field), and
-stimuli too weak to excite a cell from rest (a warning with the number: a run may mean it).
+reach no node, a probe in no cell, outputs and observers the mesh cannot take (errors,
+naming the field), and stimuli too weak to excite a cell from rest (a warning with the
+number: a run may mean it).
 """
 
 from __future__ import annotations
@@ -27,7 +28,8 @@ def check(sc: Scenario, sim, source: str = "scenario") -> list[str]:
             errors.append(str(e))
     errors += _unreached_stimuli(sc, sim)
     errors += _outputs_the_mesh_cannot_take(sc, sim)
-    warnings = _weak_stimuli(sc, sim) + _probe_outside(sc, sim)
+    errors += _probe_outside(sc, sim)
+    warnings = _weak_stimuli(sc, sim)
     if errors:
         raise ScenarioError("\n".join(f"{source}: {e}" for e in errors))
     return warnings
@@ -147,12 +149,10 @@ def _weak_stimuli(sc: Scenario, sim) -> list[str]:
 
 
 def _probe_outside(sc: Scenario, sim) -> list[str]:
+    from mefx.analysis.apd import in_mesh
+
     p = sc.analysis.probe
-    if p is None:
+    if p is None or in_mesh(sim.mesh, p):
         return []
-    lo, hi = sim.domain.bounds()
-    tol = sim.domain.h_min()
-    if np.any(np.asarray(p) < lo - tol) or np.any(np.asarray(p) > hi + tol):
-        return [f"analysis.probe: {tuple(p)} lies outside the mesh ({_bounds_text(sim)}); the "
-                "trace is taken at the nearest node"]
-    return []
+    return [f"analysis.probe: {tuple(p)} lies in no cell of the mesh (bounds "
+            f"{_bounds_text(sim)}); place the probe in the tissue"]

@@ -223,7 +223,12 @@ def _run(sim: Simulation, sc: Scenario, out: Path | None, setup_s: float, show_p
             for k, (a, b) in enumerate(zip(starts, starts[1:] + [np.inf]))]
     activation = maps[0]
     probe = ProbeTrace(sc.analysis.probe or tuple(0.5 * (lo + hi)), sc.analysis.apd_threshold,
-                       figures.Potential.of(sim.setup.ionic, sc.mef.potential_range))
+                       figures.Potential.of(sim.setup.ionic, sc.mef.potential_range),
+                       "the default probe, the bounding box's centre,")
+    moved = probe.place(sim.V)          # a given probe outside the mesh: refused by preflight
+    if moved is not None:
+        warnings.append(moved)
+        _warn(moved, show_progress)
     extra = [*analysis_observers(sc), *extra_observers]
     observers = [*maps, probe, *extra]
     if out is not None:
