@@ -236,13 +236,9 @@ def activation_on_surface(path: Path, positions: np.ndarray, triangles: np.ndarr
 
     values = np.asarray(values, dtype=float)
     nan = np.isnan(values)
-    if symmetric:
-        m = float(np.nanmax(np.abs(values))) if (~nan).any() else 0.0
-        m = m if m > 0 else 1.0
-        levels, cmap = np.linspace(-m, m, 21), "RdBu_r"
-    else:
-        levels, _ = figures._levels(values, _step(values), None)
-        cmap = "viridis"
+    shown = values[np.unique(triangles)]          # the colour bar spans the surface's values
+    levels, _ = figures.colour_levels(shown, _step(shown), symmetric=symmetric)
+    cmap = "RdBu_r" if symmetric else "viridis"
     filled = np.where(nan, levels[0], values)
     artist, axes, fig = figures._boundary_views(np.asarray(positions), np.asarray(triangles),
                                                 filled, nan, levels, cmap, "xyz")
