@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import json
 import os
 import sys
@@ -499,6 +500,19 @@ def restitution(
     if res["failed"]:
         _fail(f"{len(res['failed'])} point(s) failed: {', '.join(res['failed'])} "
               "(tracebacks in their cases/*/error.json)", code=4)
+
+
+def _flowing(doc: str) -> str:
+    """A docstring as flowing paragraphs: each paragraph one line (the source's line breaks
+    gone, blank lines between paragraphs kept), for the help formatter to wrap to the
+    terminal; the command list shows a command's help with its line breaks otherwise."""
+    paragraphs = inspect.cleandoc(doc).split("\n\n")
+    return "\n\n".join(" ".join(p.split()) for p in paragraphs)
+
+
+for _info in app.registered_commands:
+    if _info.help is None and _info.callback.__doc__:
+        _info.help = _flowing(_info.callback.__doc__)
 
 
 def main() -> None:
