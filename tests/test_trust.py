@@ -203,7 +203,8 @@ def test_sigterm_stops_a_run_quietly_and_resume_ends_where_the_whole_run_does(tm
     assert len(line) == 1 and "interrupted by SIGTERM at t = " in line[0] and "--resume" in line[0]
     t_stop = json.loads((cut / "checkpoint" / "meta.json").read_text())["t_ms"]
     assert t_stop > 0 and f"t = {t_stop:g} ms" in line[0]
-    assert not (cut / "summary.json").exists()
+    stopped = json.loads((cut / "summary.json").read_text())["stopped"]     # not finished
+    assert (stopped["kind"], stopped["signal"], stopped["t_ms"]) == ("signal", "SIGTERM", t_stop)
     end = float(np.ceil(t_stop / 10.0) * 10.0 + 20.0)        # a little past the stop
     short = tmp_path / "short.toml"
     short.write_text(text.format(d=end))

@@ -87,21 +87,26 @@ def _mb(n: int) -> str:
 def _run_cli(sc, out: Path, as_json: bool, source: str, force: bool = False,
              resume: bool = False) -> dict:
     """runner.run under the command line's contract: one ``mefx: error`` line (code 2) for
-    a scenario or folder that cannot run, a clean resumable stop on SIGINT/SIGTERM (code
-    128 + the signal), code 4 for a run that stopped."""
-    from mefx import runner
-    from mefx.geometry import GeometryError
-    from mefx.io.checkpoint import CannotResume
+    a scenario or folder that cannot run, a clean resumable stop on SIGINT/SIGTERM (a
+    checkpoint and summary.json saying so, one line, code 128 + the signal), code 4 for a
+    run that stopped."""
     from mefx.signals import RunInterrupted, stop_on_signals
 
     try:
         with stop_on_signals():
-            result = runner.run(sc, out, show_progress=not as_json, resume=resume, force=force,
-                                source=source)
-    except runner.RunFolderError as e:
-        _fail(f"--out {e}")
-    except (CannotResume, GeometryError, scn.ScenarioError) as e:
-        _fail(str(e))
+            from mefx import runner
+            from mefx.geometry import GeometryError
+            from mefx.io.checkpoint import CannotResume
+
+            try:
+                result = runner.run(sc, out, show_progress=not as_json, resume=resume,
+                                    force=force, source=source)
+            except runner.RunFolderError as e:
+                _fail(f"--out {e}")
+            except (CannotResume, GeometryError, scn.ScenarioError) as e:
+                _fail(str(e))
+    except typer.Exit:
+        raise
     except Exception as e:                 # noqa: BLE001 (a bug's one line; the traceback on demand)
         if os.environ.get("MEFX_TRACEBACK"):
             raise
@@ -110,7 +115,8 @@ def _run_cli(sc, out: Path, as_json: bool, source: str, force: bool = False,
         how = (f"continue with --resume (checkpoint at t = {e.t:g} ms)" if e.checkpoint else
                "no checkpoint was written (output.checkpoint_interval): rerun with --force")
         if _root:
-            typer.echo(f"mefx: {e}; {how}", err=True)
+            typer.echo(f"mefx: {e} (summary.json says so); {how}" if out is not None else
+                       f"mefx: {e}; {how}", err=True)
         raise typer.Exit(e.exit_code)
     _report(result, as_json, out)
     _exit_if_stopped(result)
@@ -125,11 +131,14 @@ def run(scenario: Annotated[Path, typer.Argument(help="scenario TOML file")],
         resume: Annotated[bool, typer.Option("--resume", help="continue from the last checkpoint in --out")] = False):
     """Run a scenario file and write fields, figures and summary.json to --out.
     SIGINT/SIGTERM stop it at the next step with a checkpoint: --resume continues."""
-    try:
-        sc = scn.load(scenario)
-    except scn.ScenarioError as e:
-        _fail(str(e))
-    _run_cli(sc, out, as_json, str(scenario), force=force, resume=resume)
+    from mefx.signals import stop_on_signals
+
+    with stop_on_signals():           # from here a signal stops the run cleanly, set-up included
+        try:
+            sc = scn.load(scenario)
+        except scn.ScenarioError as e:
+            _fail(str(e))
+        _run_cli(sc, out, as_json, str(scenario), force=force, resume=resume)
 
 
 def _exit_if_stopped(result: dict) -> None:
@@ -139,6 +148,23 @@ def _exit_if_stopped(result: dict) -> None:
     if stopped and not (recorded or "").startswith("no propagation"):
         where = " (traceback in summary.json)" if stopped.get("traceback") else ""
         _fail(f"the run stopped at t = {stopped['t_ms']:g} ms: {stopped['message']}{where}", code=4)
+
+
+def _resumable(call):
+    """``call()`` (a sweep: reproduce, restitution) under
+    :func:`mefx.experiments.sweep.interrupt_on_signals`: SIGINT/SIGTERM end it with one line
+    saying how far it got and code 128 + the signal; a rerun resumes."""
+    from mefx.experiments.sweep import Interrupted, interrupt_on_signals
+
+    with interrupt_on_signals() as got:
+        try:
+            return call()
+        except KeyboardInterrupt as exc:
+            counts = (f" ({exc.done} of {exc.total} cases done)"
+                      if isinstance(exc, Interrupted) and exc.total else "")
+            if _root:
+                typer.echo(f"mefx: interrupted; rerun the same command to resume{counts}", err=True)
+            raise typer.Exit(128 + (got["signum"] or getattr(exc, "signum", 0) or 2)) from None
 
 
 @app.command()
@@ -323,7 +349,6 @@ def reproduce(name: Annotated[str, typer.Argument(help="baseline-cv | cv-sweep |
     cases ended, the finished ones kept; exit code 130/143): rerun the same command to
     resume."""
     from mefx import experiments
-    from mefx.experiments.sweep import Interrupted, interrupt_on_signals
 
     if name not in experiments.NAMES:
         _fail(f"unknown experiment {name!r}; known: {', '.join(experiments.NAMES)}")
@@ -337,16 +362,8 @@ def reproduce(name: Annotated[str, typer.Argument(help="baseline-cv | cv-sweep |
         except ValueError as e:
             _fail(str(e))
     _check_folder(out)
-    with interrupt_on_signals() as got:
-        try:
-            done = experiments.reproduce(name, out, quick=quick, workers=workers, length=length,
-                                         stress_scale=stress_scale)
-        except KeyboardInterrupt as exc:
-            counts = (f" ({exc.done} of {exc.total} cases done)"
-                      if isinstance(exc, Interrupted) and exc.total else "")
-            if _root:
-                typer.echo(f"mefx: interrupted; rerun the same command to resume{counts}", err=True)
-            raise typer.Exit(128 + (got["signum"] or 2)) from None
+    done = _resumable(lambda: experiments.reproduce(name, out, quick=quick, workers=workers,
+                                                    length=length, stress_scale=stress_scale))
     if done is None:
         return
     for exp, res in done.items():
@@ -422,7 +439,6 @@ def restitution(
     from mefx import scenario as scn_
     from mefx.analysis.restitution import Cable, Dynamic, ProtocolError, Pulse, S1S2, downward
     from mefx.experiments import restitution as er
-    from mefx.experiments.sweep import Interrupted, interrupt_on_signals
 
     def option(field: str) -> str:
         return {"coupling": "--ci-min"}.get(field, "--" + field.replace("_", "-"))
@@ -466,15 +482,7 @@ def restitution(
         _fail(str(e).replace("mefx restitution: ", "").replace("mechanics.loading", "--loading")
               .replace("mef.case", "--case").replace("diffusion.d0", "--d0"))
     _check_folder(out)
-    with interrupt_on_signals() as got:
-        try:
-            res = er.run(setup, out, workers=workers, progress=not as_json)
-        except KeyboardInterrupt as exc:
-            counts = (f" ({exc.done} of {exc.total} cases done)"
-                      if isinstance(exc, Interrupted) and exc.total else "")
-            if _root:
-                typer.echo(f"mefx: interrupted; rerun the same command to resume{counts}", err=True)
-            raise typer.Exit(128 + (got["signum"] or 2)) from None
+    res = _resumable(lambda: er.run(setup, out, workers=workers, progress=not as_json))
     if res is None:
         return
     figures = er.write(res, out)

@@ -249,8 +249,10 @@ class Simulation:
         if self.feedback is not None:                 # Steps 2-3 at t^{n+1}
             self.feedback.update(self.t, self.monodomain)
 
-    def check_finite(self) -> None:
-        self._agree()
+    def check_finite(self) -> int:
+        """Every field finite (else :class:`RunStopped` on every rank); returns the signal
+        that asked for a stop, or 0, the same on every rank (:meth:`_agree`)."""
+        return self._agree()
 
     def _agree(self) -> int:
         """Every rank learns, in one reduction, whether any field went non-finite (then all
@@ -280,10 +282,7 @@ class Simulation:
                     near = ", ".join(f"{c:.4g}" for c in where)
                     raise RunStopped("non-finite", f"{f.name} is not finite at t = {self.t:g} ms near "
                                      f"({near}) cm (reference)", self.t, where)
-        if bits & 2:
-            return self.comm.allreduce(signals.requested(), op=MPI.MAX) if self.comm.size > 1 \
-                else signals.requested()
-        return 0
+        return signals.agree(self.comm) if bits & 2 else 0
 
     def _stop_if_failed(self, failure: "RunStopped | None") -> None:
         """An observer's stop (its own RunStopped, or an exception) ends the run on every rank
@@ -302,11 +301,12 @@ class Simulation:
         """Advance to t_end (or until ``stop(sim)``, checked every ``stop_every`` steps).
         Returns the observers' numbers merged with the run's own; ``stopped`` in it (and
         ``self.stopped``) when the run could not go on, including an exception raised by the
-        step or an observer (kind ``error``, with its traceback); ``interrupted`` in it
-        (and ``self.interrupted``, the signal) when SIGINT/SIGTERM asked it to stop (see
-        :mod:`mefx.signals`). Observers that started always finish. ``restore_states``
-        (what :func:`mefx.io.checkpoint.restore` returns) puts a checkpoint's observer
-        states into the observers once they have started."""
+        step or an observer (kind ``error``, with its traceback); ``stopped`` of kind
+        ``signal`` (and ``self.interrupted``, the signal) when SIGINT/SIGTERM asked it to
+        stop (see :mod:`mefx.signals`): after the step in progress, or before the first one
+        when the signal came during the set-up. Observers that started always finish.
+        ``restore_states`` (what :func:`mefx.io.checkpoint.restore` returns) puts a
+        checkpoint's observer states into the observers once they have started."""
         self.interrupted = 0
         started = []
         try:
@@ -318,6 +318,9 @@ class Simulation:
         except Exception as e:
             self.stopped = RunStopped.from_exception(e, self.t, "starting the observers")
         steps = 0 if self.stopped else int(round((t_end - self.t) / self.dt))
+        self.interrupted = signals.agree(self.comm)     # asked during the set-up: no step
+        if self.interrupted:
+            steps = 0
         wall0 = time.perf_counter()
         n0 = self.n
         try:
@@ -361,8 +364,8 @@ class Simulation:
             summary["mechanics"] = self.feedback.summary()
         if self.stopped is not None:
             summary["stopped"] = self.stopped.as_dict()
-        if self.interrupted:
-            summary["interrupted"] = {"t_ms": self.t, "signal": self.interrupted}
+        elif self.interrupted:
+            summary["stopped"] = signals.stopped_record(self.interrupted, self.t, self.n)
         for obs in started:
             try:
                 summary.update(obs.finish(self))

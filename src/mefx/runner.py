@@ -27,7 +27,7 @@ from mefx.io import checkpoint, figures
 from mefx.io.fields import FieldWriter, write_static
 from mefx.progress import progress_bar
 from mefx.scenario import Scenario, StripStimulus
-from mefx.signals import RunInterrupted
+from mefx import signals
 from mefx.telemetry import machine, versions
 from mefx.tissue import Tissue
 
@@ -108,7 +108,7 @@ def prepare_folder(out: Path, force: bool = False, resume: bool = False,
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise RunFolderError(f"{out}: exists and is not a folder")
-    finished = (out / "summary.json").exists()
+    finished = (out / "summary.json").exists() and not _stopped_by_signal(out)
     if resume:
         if finished:
             raise RunFolderError(f"{out}: the run is finished (summary.json); nothing to resume")
@@ -118,14 +118,23 @@ def prepare_folder(out: Path, force: bool = False, resume: bool = False,
             raise RunFolderError(f"{out}: holds a finished run (summary.json); use --force "
                                  "(force=True) to replace it")
         meta = checkpoint.read_meta(out)
-        if meta is not None:
-            raise RunFolderError(f"{out}: holds an unfinished run (checkpoint at t = "
-                                 f"{meta['t_ms']:g} ms): --resume to continue it, --force to "
-                                 "start over")
+        if meta is not None or (out / "summary.json").exists():
+            at = "no checkpoint" if meta is None else f"checkpoint at t = {meta['t_ms']:g} ms"
+            raise RunFolderError(f"{out}: holds an unfinished run ({at}): --resume to "
+                                 "continue it, --force to start over")
         return
     if comm.rank == 0 and out.is_dir():
         clear_outputs(out)
     comm.barrier()
+
+
+def _stopped_by_signal(out: Path) -> bool:
+    """Whether ``out/summary.json`` is that of a run stopped by SIGINT/SIGTERM (unfinished:
+    ``--resume`` continues it, and its own summary replaces this one)."""
+    try:
+        return signals.is_signal_stop(json.loads((out / "summary.json").read_text()))
+    except (OSError, ValueError):
+        return False
 
 
 def _write_json(path: Path, data: dict) -> None:
@@ -152,8 +161,11 @@ def run(sc: Scenario, out: Path | None, show_progress: bool = True,
     written; warnings go to stderr (with ``show_progress``) and to ``warnings`` in the
     summary. A run that stops (a guard, or any exception in the loop) returns its summary
     with ``stopped`` and leaves readable partial outputs; one stopped by SIGINT/SIGTERM
-    inside :func:`mefx.signals.stop_on_signals` raises :class:`mefx.signals.RunInterrupted`
-    after a last checkpoint.
+    inside :func:`mefx.signals.stop_on_signals` (at the next step, or before the first
+    when the signal came during the set-up) writes a last checkpoint and summary.json with
+    ``stopped`` of kind ``signal`` (the signal, t, steps, wall time, the files so far),
+    then raises :class:`mefx.signals.RunInterrupted` (its ``summary``); ``resume``
+    continues it.
 
     ``extra_observers`` watch the run besides the scenario's own. ``start_from``: a
     folder holding a checkpoint written by *another* run whose state this scenario shares
@@ -249,6 +261,7 @@ def _run(sim: Simulation, sc: Scenario, out: Path | None, setup_s: float, show_p
         fit_nodes = centre_line_nodes(sim.coords, slab.lx, slab.ly)
         stop = lambda s: activation.all_activated(fit_nodes)  # noqa: E731
 
+    checkpointer = None
     if out is not None and sc.output.checkpoint_interval:
         checkpointer = checkpoint.Checkpointer(out, sc.output.checkpoint_interval, fp, observers)
         checkpointer.wall_before = setup_s + ((resumed_meta or {}).get("wall_s") or 0.0)
@@ -257,8 +270,7 @@ def _run(sim: Simulation, sc: Scenario, out: Path | None, setup_s: float, show_p
         summary = sim.run(sc.time.duration, observers, progress=update, stop=stop,
                           restore_states=restore_states)
     if sim.interrupted:
-        raise RunInterrupted(sim.interrupted, sim.t,
-                             checkpoint.read_meta(out) is not None if out is not None else False)
+        _interrupted(sim, sc, out, checkpointer, summary, setup_s, resumed_meta, warnings)
     summary["setup_s"] = setup_s
     if resumed_from is not None:     # the wall time of every attempt, to its last checkpoint
         before = resumed_meta.get("wall_s")
@@ -308,6 +320,39 @@ def _run(sim: Simulation, sc: Scenario, out: Path | None, setup_s: float, show_p
     if out is not None and g.is_root:
         _write_outputs(out, sc, sim, result, maps, probe, extra, deformed, final, lo, hi)
     return result if g.is_root else {}
+
+
+def _interrupted(sim: Simulation, sc: Scenario, out: Path | None, checkpointer, summary: dict,
+                 setup_s: float, resumed_meta: dict | None, warnings: list[str]) -> None:
+    """A run stopped by a signal: a checkpoint at the stop (one stopped before its first
+    step has none of its own yet), summary.json with ``stopped`` (the signal, t, steps,
+    this attempt's wall time and all attempts', the checkpoint, the files so far) and no
+    other final output, then :class:`mefx.signals.RunInterrupted`. Collective."""
+    comm = sim.comm
+    meta = None
+    if out is not None:
+        meta = comm.bcast(checkpoint.read_meta(out) if comm.rank == 0 else None, root=0)
+        if checkpointer is not None and (meta is None or meta["n"] != sim.n):
+            checkpointer.write(sim)
+            meta = comm.bcast(checkpoint.read_meta(out) if comm.rank == 0 else None, root=0)
+    wall = setup_s + summary["wall_s"]
+    before = (resumed_meta or {}).get("wall_s") or 0.0
+    stopped = summary["stopped"] | {
+        "wall_s": wall, "wall_s_all_attempts": before + wall,
+        "checkpoint": None if meta is None else {"t_ms": meta["t_ms"], "n": meta["n"]}}
+    result = {"mefx": __version__, "scenario": sc.model_dump(mode="json"), **summary,
+              "stopped": stopped, "setup_s": setup_s,
+              "warnings": [*warnings, *summary.get("warnings", [])],
+              "geometry": sim.domain.source, "versions": versions(), "machine": machine()}
+    if resumed_meta is not None:
+        result["resumed_from_ms"] = resumed_meta["t_ms"]
+    if out is not None and comm.rank == 0:
+        files = sorted(p for p in out.iterdir() if p.name != "summary.json")
+        stopped["files"] = result["files"] = [p.name for p in files]
+        result["output_bytes"] = {p.name: _size(p) for p in files}
+        _write_json(out / "summary.json", result)
+    comm.barrier()
+    raise signals.RunInterrupted(sim.interrupted, sim.t, meta is not None, result)
 
 
 def _write_outputs(out: Path, sc: Scenario, sim: Simulation, result: dict, maps, probe, extra,

@@ -14,6 +14,8 @@ file is complete or absent), together with the params it was run with:
   ``fn`` runs, so ``fn`` always starts from an empty ``case_dir`` — but for its
   ``resume/`` folder (``RESUME``), where a long case keeps what lets it go on from where
   it was killed (a checkpoint);
+* a case whose result says it was stopped by a signal (``stopped`` of kind ``signal``,
+  :mod:`mefx.signals`) is not done: it is kept as failed (below) and a rerun runs it;
 * a case that raises is kept as ``{"error", "traceback", ...}`` in
   ``<folder>/<key>/error.json``, does not stop the others, and appears in the results as
   ``{"failed": True, "error": ..., "traceback": ...}``; a rerun retries it.
@@ -85,6 +87,8 @@ from rich.console import Console
 from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
                            TimeElapsedColumn, TimeRemainingColumn)
 
+from mefx import signals
+
 __all__ = ["Case", "SweepResult", "SweepSummary", "Interrupted", "run_cases", "RESULT_FILE",
            "ERROR_FILE", "interrupt_on_signals", "ignore_sigint", "new_pool", "on_terminal", "terminate_pool"]
 
@@ -114,11 +118,14 @@ def _now() -> str:
 
 class Interrupted(KeyboardInterrupt):
     """A sweep stopped by SIGINT/SIGTERM: ``done`` of its ``total`` cases have their
-    ``result.json`` (``ran`` of them, and ``failed`` more, run by this call)."""
+    ``result.json`` (``ran`` of them, and ``failed`` more, run by this call); ``signum``:
+    the signal where a case's own stop (:class:`mefx.signals.RunInterrupted`) said it, or 0."""
 
-    def __init__(self, label: str, done: int, total: int, ran: int = 0, failed: int = 0):
+    def __init__(self, label: str, done: int, total: int, ran: int = 0, failed: int = 0,
+                 signum: int = 0):
         super().__init__(f"{label or 'sweep'} interrupted: {done} of {total} cases done")
         self.label, self.done, self.total, self.ran, self.failed = label, done, total, ran, failed
+        self.signum = signum
 
 
 @contextlib.contextmanager
@@ -299,6 +306,11 @@ def _write_error(case_dir: Path, key: str, params: dict, failure: dict, extra: d
     _write_atomic(case_dir / ERROR_FILE, json.dumps(record, indent=1, default=repr))
 
 
+class NotFinished(RuntimeError):
+    """A case whose result says it was stopped by a signal (``stopped`` of kind
+    ``signal``): kept as failed, never as done, so that a rerun runs it."""
+
+
 def _run_case(fn: Callable[[dict, Path], dict], key: str, params: dict, case_dir: str) -> dict:
     """Runs one case where it is called (in-process, a pool process or a worker rank):
     empties its folder, calls ``fn``, writes ``result.json`` or ``error.json``, and returns
@@ -314,6 +326,9 @@ def _run_case(fn: Callable[[dict, Path], dict], key: str, params: dict, case_dir
         if not isinstance(result, Mapping):
             raise TypeError(f"fn returned {type(result).__name__}, not a dict")
         result = json.loads(json.dumps(dict(result), default=_json_default))
+        if signals.is_signal_stop(result):
+            raise NotFinished(f"the case was stopped by {result['stopped'].get('signal')} at "
+                              f"t = {result['stopped'].get('t_ms')} ms: not done, a rerun runs it")
         wall = time.perf_counter() - t0
         text = json.dumps({"key": key, "params": params, "result": result, "wall_s": wall,
                            **where, "finished": _now()}, indent=1)
@@ -451,12 +466,12 @@ class _Sweep:
         except (OSError, ValueError, KeyError, TypeError):
             return False
 
-    def interrupted(self) -> Interrupted:
+    def interrupted(self, signum: int = 0) -> Interrupted:
         """What an interruption leaves: the cases done counted on disk, since a worker
         writes its result.json before this process hears of it."""
         late = sum(1 for c in self.cases if c.key not in self.results and self._stored(c))
         return Interrupted(self._label, self.done + self.skipped + late, len(self.cases),
-                           self.done + late, self.failed)
+                           self.done + late, self.failed, signum)
 
     def lost(self, case: Case, exc: BaseException) -> dict:
         """A case whose future raised: the worker died, or fn/params did not pickle."""
@@ -490,8 +505,8 @@ def _run_on(sweep: _Sweep, fn, todo: list[Case], executor: cf.Executor) -> None:
             case = futures[fut]
             try:
                 outcome = fut.result()
-            except Exception as exc:  # BrokenProcessPool, a pickling error, ...
-                outcome = sweep.lost(case, exc)
+            except (Exception, signals.RunInterrupted) as exc:  # BrokenProcessPool, a pickling
+                outcome = sweep.lost(case, exc)   # error, a worker stopped by its own signal
             sweep.record(case, outcome)
     except BaseException:
         for fut in futures:
@@ -554,8 +569,8 @@ def run_cases(cases: Iterable[Case], fn: Callable[[dict, Path], dict], folder: s
         return _run_cases(sweep, fn, workers, executor)
     except Interrupted:
         raise
-    except KeyboardInterrupt:
-        raise sweep.interrupted() from None
+    except KeyboardInterrupt as exc:      # a signal here, or a case stopped by it (serially)
+        raise sweep.interrupted(getattr(exc, "signum", 0)) from None
 
 
 def _run_cases(sweep: _Sweep, fn, workers: int | None, executor: cf.Executor | None):
