@@ -1,6 +1,7 @@
-"""Restart on any number of ranks (issue 22): a run checkpointed on 2 ranks resumes on 1,
-one checkpointed on 1 resumes on 2, and each ends where the run that was never stopped
-does, observers included; a killed ten Tusscher–Panfilov block run resumes on another
+"""Restart on any number of ranks (issue 22): a run killed (SIGKILL, every rank) after a
+checkpoint on 2 ranks resumes on 1, one killed on 1 resumes on 2, and each ends where the
+runs that were never stopped do, on 1 rank and on 2, observers included, within a multiple
+of the partition's own effect; a killed ten Tusscher–Panfilov block run resumes on another
 number of ranks with all 19 states; a checkpoint of the old per-rank format is refused."""
 
 import json
@@ -14,7 +15,7 @@ import pytest
 from scipy.spatial import cKDTree
 from typer.testing import CliRunner
 
-from conftest import BIN, COUPLED, ROOT, killed_run, mefx_cmd
+from conftest import BIN, COUPLED, ROOT, _wait_until_gone, killed_run, mefx_cmd
 from mefx.cli import app
 
 EP = """
@@ -41,23 +42,44 @@ SCENARIOS = {
     "load-path": COUPLED.format(duration="DURATION", mechanics='scheme = "load-path"'),
 }
 CUT, END = 10.0, 20.0
+PARTITION_MULTIPLE, ROUND_OFF = 10.0, 1e-14
 PROBE = (1.0, 1.0)             # the wave reaches it after the cut
 
-#: The 2-rank runs: this module's run_phase under mpiexec. argv: phase[,phase] root
+#: This module's run_phase in a process of its own (under mpiexec for 2 ranks).
+#: argv: phase[,phase] root [name] (a cut also names its run folder, for the kill to find)
 SCRIPT = """
 import sys
 from pathlib import Path
 sys.path.insert(0, {tests!r})
 from test_resume_any_ranks import run_phase
 for phase in sys.argv[1].split(","):
-    run_phase(phase, Path(sys.argv[2]))
+    run_phase(phase, Path(sys.argv[2]), sys.argv[3:4] or None)
 """
+STALL_S = 0.2                  # per step after the cut: the kill lands before the next checkpoint
 
 
-def run_phase(phase: str, root) -> None:
-    """(Without figures.) Each scenario whole (``NAME-whole``), or to the cut (``NAME-from<ranks>``: its last
-    checkpoint at the cut and no summary, a run killed right after that checkpoint), or
-    the resume of the other rank count's cut; rank 0 saves an extra probe's trace."""
+class Stall:
+    """Observer: after the cut, sleeps in every step (the run is SIGKILLed inside one of
+    them, with the cut's checkpoint the last written); the numbers are untouched."""
+
+    def start(self, sim):
+        pass
+
+    def after_step(self, sim):
+        if sim.t > CUT + 1e-9:
+            import time
+
+            time.sleep(STALL_S)
+
+    def finish(self, sim):
+        return {}
+
+
+def run_phase(phase: str, root, names=None) -> None:
+    """(Without figures.) Each scenario (or those in ``names``) whole (``NAME-whole<ranks>``),
+    or to be killed after the cut (``NAME-from<ranks>``: stalled once its checkpoint at the
+    cut is written), or the resume of the other rank count's killed run; rank 0 saves an
+    extra probe's trace."""
     import tomllib
 
     from mpi4py import MPI
@@ -71,22 +93,23 @@ def run_phase(phase: str, root) -> None:
         setattr(figures, draw, lambda *a, **k: None)
     ranks = MPI.COMM_WORLD.size
     for name, text in SCENARIOS.items():
-        duration = CUT if phase == "cut" else END
-        sc = scenario.from_dict(tomllib.loads(text.replace("DURATION", repr(duration))), name)
-        out = root / {"whole": f"{name}-whole", "cut": f"{name}-from{ranks}",
+        if names is not None and name not in names:
+            continue
+        sc = scenario.from_dict(tomllib.loads(text.replace("DURATION", repr(END))), name)
+        out = root / {"whole": f"{name}-whole{ranks}", "cut": f"{name}-from{ranks}",
                       "resume": f"{name}-from{3 - ranks}"}[phase]
         probe = ProbeTrace(PROBE)
-        runner.run(sc, out, show_progress=False, resume=phase == "resume", extra_observers=[probe])
+        extra = [probe, Stall()] if phase == "cut" else [probe]
+        runner.run(sc, out, show_progress=False, resume=phase == "resume", extra_observers=extra)
         if MPI.COMM_WORLD.rank == 0:
             np.savez(out / "probe-trace.npz", t=probe.t, u=probe.u)
-            if phase == "cut":
-                (out / "summary.json").unlink()
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """Every scenario whole on 1 rank; cut on 2 ranks and resumed on 1 (``NAME-from2``),
-    cut on 1 rank and resumed on 2 (``NAME-from1``). The 1-rank runs in this process."""
+    """Every scenario whole on 1 rank and on 2; killed (SIGKILL) after the cut on 2 ranks
+    and resumed on 1 (``NAME-from2``), killed on 1 rank and resumed on 2 (``NAME-from1``).
+    The 1-rank whole runs and resumes in this process."""
     root = tmp_path_factory.mktemp("any-ranks")
     with pytest.MonkeyPatch.context() as mp:
         from mefx.io import figures
@@ -98,25 +121,56 @@ def runs(tmp_path_factory):
 
 
 def _runs(root) -> None:
-    run_phase("whole", root)
-    run_phase("cut", root)
-    _checkpoint_at_the_cut(root, 1)
     if not (BIN / "mpiexec").exists():
         pytest.skip("no mpiexec beside the interpreter")
-    (root / "two.py").write_text(SCRIPT.format(tests=str(ROOT / "tests")))
-    r = subprocess.run([str(BIN / "mpiexec"), "-n", "2", sys.executable, str(root / "two.py"),
-                        "cut,resume", str(root)], capture_output=True, text=True, timeout=600,
+    script = root / "phase.py"
+    script.write_text(SCRIPT.format(tests=str(ROOT / "tests")))
+    _kill_each_after_the_cut(root, script)
+    run_phase("whole", root)
+    r = subprocess.run([str(BIN / "mpiexec"), "-n", "2", sys.executable, str(script),
+                        "whole,resume", str(root)], capture_output=True, text=True, timeout=600,
                        cwd=ROOT, env={**os.environ, "PYTHONUNBUFFERED": "1"})
     assert r.returncode == 0, r.stderr[-3000:]
-    _checkpoint_at_the_cut(root, 2)
     run_phase("resume", root)               # NAME-from2
 
 
-def _checkpoint_at_the_cut(root, ranks: int) -> None:
-    """The checkpoints that will be resumed were written at the cut by ``ranks`` ranks."""
-    for name in SCENARIOS:
-        meta = json.loads((root / f"{name}-from{ranks}" / "checkpoint" / "meta.json").read_text())
-        assert (meta["ranks"], meta["t_ms"]) == (ranks, CUT)
+def _kill_each_after_the_cut(root, script) -> None:
+    """Every scenario's run on 1 and on 2 ranks, all at once, each SIGKILLed (every rank)
+    as soon as its checkpoint at the cut is written, while it steps on: left with that
+    checkpoint, half-written outputs and no summary."""
+    import signal
+    import time
+
+    procs = {}
+    for ranks in (1, 2):
+        for name in SCENARIOS:
+            out = root / f"{name}-from{ranks}"
+            cmd = [sys.executable, str(script), "cut", str(root), name, str(out)]
+            if ranks > 1:
+                cmd = [str(BIN / "mpiexec"), "-n", str(ranks), *cmd]
+            with open(root / f"{out.name}.stderr", "w") as err:
+                procs[out] = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL,
+                                              stderr=err, start_new_session=True)
+    deadline = time.time() + 300
+    while procs and time.time() < deadline:
+        for out, proc in list(procs.items()):
+            meta = out / "checkpoint" / "meta.json"
+            if proc.poll() is not None:
+                pytest.fail(f"{out.name} ended before the kill: "
+                            f"{(root / f'{out.name}.stderr').read_text()[-2000:]}")
+            if meta.exists() and json.loads(meta.read_text())["t_ms"] >= CUT - 1e-9:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+                _wait_until_gone(str(out))
+                del procs[out]
+        time.sleep(0.02)
+    assert not procs, f"no checkpoint at the cut within 300 s: {sorted(p.name for p in procs)}"
+    for ranks in (1, 2):
+        for name in SCENARIOS:
+            out = root / f"{name}-from{ranks}"
+            meta = json.loads((out / "checkpoint" / "meta.json").read_text())
+            assert (meta["ranks"], meta["t_ms"]) == (ranks, pytest.approx(CUT)), meta
+            assert not (out / "summary.json").exists() and not (out / "final.npz").exists()
 
 
 def _matched(a, b):
@@ -131,7 +185,12 @@ def _matched(a, b):
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_a_run_resumed_on_another_number_of_ranks_ends_as_the_uninterrupted_run(runs, name,
                                                                                written_on):
-    whole, cut = runs / f"{name}-whole", runs / f"{name}-from{written_on}"
+    """Killed on ``written_on`` ranks after the cut's checkpoint, resumed on the other
+    count: each final field within 1e-10 of the uninterrupted runs on 1 and on 2 ranks, and
+    no further from either than PARTITION_MULTIPLE times the partition's own effect (the
+    uninterrupted 1-rank against the 2-rank run, measured here) plus round-off of the
+    field's size; its observers' records as the uninterrupted run's."""
+    whole, cut = runs / f"{name}-whole1", runs / f"{name}-from{written_on}"
     summary = json.loads((cut / "summary.json").read_text())
     assert summary["resumed_from_ms"] == pytest.approx(CUT)
     assert summary["ranks"] == 3 - written_on and summary["t_end_ms"] == pytest.approx(END)
@@ -139,10 +198,17 @@ def test_a_run_resumed_on_another_number_of_ranks_ends_as_the_uninterrupted_run(
     idx = _matched(a, b)
     names = [k for k in a.files if k not in ("coords", "t_ms")]
     assert {"u", "v", "w", "T_a", "lambda", "deformed_coords"} <= set(names)
+    a2 = np.load(runs / f"{name}-whole2" / "final.npz")
+    idx2 = _matched(a, a2)
     for field in names:
         diff = np.abs(b[field][idx] - a[field]).max()
-        print(f"{name}, checkpoint of {written_on} rank(s): max |{field} - whole| = {diff:.1e}")
-        assert diff < 1e-10, field
+        diff2 = np.abs(b[field][idx] - a2[field][idx2]).max()
+        partition = np.abs(a2[field][idx2] - a[field]).max()
+        bound = PARTITION_MULTIPLE * partition + ROUND_OFF * np.abs(a[field]).max()
+        print(f"{name}, killed on {written_on} rank(s): max |{field} - whole| = {diff:.1e} on 1 "
+              f"rank, {diff2:.1e} on 2; the partition's effect {partition:.1e}")
+        assert max(diff, diff2) < 1e-10, field
+        assert max(diff, diff2) <= bound, (field, diff, diff2, partition)
     if name != "ep":                              # the solid moved, and moved on after the cut
         assert np.abs(a["deformed_coords"] - a["coords"]).max() > 1e-3
 
