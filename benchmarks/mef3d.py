@@ -92,10 +92,10 @@ def main():
     root = Path(comm.bcast(str(root) if root else None, root=0))
 
     ep, ep_setup = timed(electro(block, t_s2, None), t2, args.duration, root / "ep.bp",
-                         ("u", "v", "w"), args.field_interval, comm)
+                         ("V", "v", "w"), args.field_interval, comm)
     coupled, coupled_setup = timed(
         electro(block, t_s2, mechanics(args.case, t2, args.solid_coarsening)), t2, args.duration,
-        root / "coupled.bp", ("u", "v", "w", "T_a", "lambda", "J", "p", "D_min_eigenvalue",
+        root / "coupled.bp", ("V", "v", "w", "T_a", "lambda", "J", "p", "D_min_eigenvalue",
                               "D_max_eigenvalue"), args.field_interval, comm)
 
     steps = int(round(args.duration / 0.1))

@@ -103,7 +103,7 @@ def main():
     folder = Path(tempfile.mkdtemp(prefix="mefx-spiral-")) if comm.rank == 0 else None
     folder = Path(comm.bcast(str(folder) if folder else None, root=0))
     observers = [SpiralTips(every=10, t_from=args.t_s2),
-                 FieldWriter(folder / "fields.bp", ("u", "v", "w", "T_a", "lambda", "J", "p",
+                 FieldWriter(folder / "fields.bp", ("V", "v", "w", "T_a", "lambda", "J", "p",
                                                     "D_min_eigenvalue", "D_max_eigenvalue"),
                              args.field_interval)]
     summary = sim.run(args.duration, observers)

@@ -88,7 +88,7 @@ def coupled_runs_on_one_and_two_ranks(tmp_path, scenario_text: str) -> dict:
     return runs
 
 
-def assert_final_fields_match(a, b, names=("u", "v", "w", "T_a", "lambda"), atol=1e-8) -> None:
+def assert_final_fields_match(a, b, names=("V", "v", "w", "T_a", "lambda"), atol=1e-8) -> None:
     """Two final.npz of one run on different partitions: nodes matched by position, each
     field and the deformed coordinates equal to ``atol``."""
     import numpy as np

@@ -33,4 +33,4 @@ def test_a_scripted_run_is_the_cli_run(tmp_path):
     a = scripted["activation"]
     assert a == cli["activation"]
     final = np.load(tmp_path / "out" / "final.npz")
-    assert np.isfinite(final["u"]).all()
+    assert np.isfinite(final["V"]).all()

@@ -218,4 +218,4 @@ apd_threshold = -70.0
     print(f"TP06 planar CV at h = 0.2 mm, dt = 0.02 ms: {summary['cv_m_per_s']:.3f} m/s")
     assert summary["propagated"] and 0.3 < summary["cv_m_per_s"] < 1.0
     final = np.load(tmp_path / "out" / "final.npz")
-    assert {"u", "Ca_i", "K_i", "m", "h", "j"} <= set(final.files)
+    assert {"V", "Ca_i", "K_i", "m", "h", "j"} <= set(final.files)

@@ -79,7 +79,7 @@ def test_run_writes_everything_and_refuses_to_overwrite(tmp_path):
     summary = json.loads(r.stdout)
     assert summary["steps"] == 30
     for f in ("summary.json", "activation.png", "probe.png", "activation.npz", "fields.bp",
-              "frames/u_000001.0ms.png"):
+              "frames/V_000001.0ms.png"):
         assert (out / f).exists(), f
     assert summary["fields"]["frames"] == 4
     r = runner.invoke(app, ["run", str(path), "--out", str(out)])
@@ -114,7 +114,7 @@ def test_demo_runs_end_to_end_and_measures_the_cv_the_cv_command_measures(tmp_pa
               "probe.png", "fields.bp"):
         assert (out / f).exists(), f
     frames = sorted(p.name for p in (out / "frames").iterdir())
-    assert frames == [f"u_{t:08.1f}ms.png" for t in (20, 60, 100, 140, 400, 440, 480)]
+    assert frames == [f"V_{t:08.1f}ms.png" for t in (20, 60, 100, 140, 400, 440, 480)]
     on_disk = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
     said = sum(summary["output_bytes"].values())
     assert said <= on_disk < said + 20_000                 # all but summary.json, said
@@ -159,7 +159,7 @@ def test_force_replaces_a_finished_run_and_leaves_other_files(tmp_path):
     out = tmp_path / "out"
     assert runner.invoke(app, ["run", str(path), "--out", str(out), "--json"]).exit_code == 0
     (out / "notes.txt").write_text("mine")
-    assert (out / "frames" / "u_000001.0ms.png").exists()
+    assert (out / "frames" / "V_000001.0ms.png").exists()
     shorter = tmp_path / "shorter.toml"
     shorter.write_text(GOOD.replace("duration = 3.0", "duration = 2.0"))
     r = runner.invoke(app, ["run", str(shorter), "--out", str(out), "--json", "--force"])

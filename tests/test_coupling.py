@@ -204,7 +204,7 @@ def test_resume_after_a_kill_ends_with_the_same_fields(tmp_path):
     summary = json.loads((cut / "summary.json").read_text())
     assert summary["resumed_from_ms"] >= 10.0
     a, b = np.load(whole / "final.npz"), np.load(cut / "final.npz")
-    for name in ("u", "v", "w", "T_a", "lambda", "deformed_coords"):
+    for name in ("V", "v", "w", "T_a", "lambda", "deformed_coords"):
         np.testing.assert_allclose(b[name], a[name], atol=1e-12, rtol=0, err_msg=name)
     w = json.loads((whole / "summary.json").read_text())
     np.testing.assert_allclose(summary["activation"]["last_ms"], w["activation"]["last_ms"], atol=1e-12)

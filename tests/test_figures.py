@@ -168,8 +168,8 @@ def test_a_3d_box_run_with_snapshots_writes_its_frames(tmp_path):
     shots = figures.Snapshots(tmp_path / "frames", [2.0])
     with mefx.Simulation(mefx.electro_setup(sc)) as sim:
         sim.run(3.0, [shots])
-    assert shots.written == ["u_000002.0ms.png"]
-    assert (tmp_path / "frames" / "u_000002.0ms.png").stat().st_size > 10_000
+    assert shots.written == ["V_000002.0ms.png"]
+    assert (tmp_path / "frames" / "V_000002.0ms.png").stat().st_size > 10_000
 
 
 # -- units ----------------------------------------------------------------------------------
@@ -186,8 +186,8 @@ def test_the_potential_is_named_with_its_models_unit(tp06):
 
     assert Potential.of(tp06) == Potential("V", "mV", (-90.0, 40.0))
     assert Potential.of(tp06, (-85.0, 30.0)).range == (-85.0, 30.0)
-    assert Potential.of(_fk()) == Potential("u", "nondimensional", (0.0, 1.0))
-    assert Potential.of(OdeModel.load("fenton-karma", potential="u")).label == "u (nondimensional)"
+    assert Potential.of(_fk()) == Potential("V", "nondimensional", (0.0, 1.0))
+    assert Potential.of(OdeModel.load("fenton-karma", potential="u")).label == "V (nondimensional)"
 
 
 def test_a_ten_tusscher_trace_is_labelled_in_mv(tmp_path, tp06):

@@ -336,7 +336,7 @@ def test_observer_follows_a_rotating_scroll(tmp_path):
     obs.write_csv(tmp_path / "filaments.csv")
     with open(tmp_path / "filaments.csv") as fh:
         rows = list(csv.reader(fh))
-    assert rows[0] == ["t", "filament_id", "length_cm", "cx", "cy", "cz"]
+    assert rows[0] == ["t_ms", "filament_id", "length_cm", "cx", "cy", "cz"]
     data = np.array(rows[1:], dtype=float)
     assert np.allclose(data[:, 0], t) and np.all(data[:, 1] == 0)
     assert np.allclose(data[:, 2], out["series"]["length_cm"])
@@ -487,7 +487,7 @@ checkpoint_interval = 100.0
     assert fil["samples"] == round((260.0 - 180.0) / every_ms) + 1
     assert fil["fraction_with_filaments"] > 0.5
     rows = list(csv.DictReader(open(tmp_path / "out" / "filaments.csv")))
-    assert rows and {float(r["t"]) for r in rows} <= set(fil["series"]["t"])
+    assert rows and {float(r["t_ms"]) for r in rows} <= set(fil["series"]["t"])
     first = [float(r["length_cm"]) for r in rows if r["filament_id"] == "0"]
     assert 0.25 <= np.median(first) < 0.25 * 1.1       # through the thickness, nearly straight
     for name in ("filaments.png", "activation.png"):    # plotted: filaments, faces of the box

@@ -168,6 +168,6 @@ def test_two_ranks_give_the_same_displacement(tmp_path):
     a, b = states[1], states[2]
     dist, idx = cKDTree(b["coords"]).query(a["coords"])
     assert dist.max() < 1e-12
-    diff = np.abs(a["displacement"] - b["displacement"][idx]).max()
+    diff = np.abs(a["u"] - b["u"][idx]).max()
     print(f"max |phi(1 rank) - phi(2 ranks)| = {diff:.2e} cm")
     assert diff < 1e-8

@@ -164,10 +164,10 @@ def test_two_ranks_match_one_on_a_3d_coupled_run(tmp_path, scheme, k):
         assert (tmp_path / "n1" / name).stat().st_size > 10_000, name
     from mefx.io.fields import read_fields                          # ParaView: the deformed slab
 
-    frames = read_fields(tmp_path / "n1" / "fields.bp", ("displacement", "u"))
-    moved = frames[-1]["coords"] - frames[-1]["displacement"]
+    frames = read_fields(tmp_path / "n1" / "fields.bp", ("u", "V"))
+    moved = frames[-1]["coords"] - frames[-1]["u"]
     np.testing.assert_allclose(moved, frames[0]["coords"], atol=1e-12)
-    assert np.abs(frames[-1]["displacement"]).max() > 1e-3
+    assert np.abs(frames[-1]["u"]).max() > 1e-3
 
 
 def test_cv_in_3d_prints_what_the_2d_command_prints():
@@ -301,13 +301,13 @@ def test_the_sac_and_active_tension_follow_a_model_in_other_potential_units(tmp_
     fk = run({"model": "fenton-karma", "potential": "u"}, 2.0, {"potential_range": [0.0, 1.0]}, "fk")
     mv = run({"model": str(tmp_path / "fk_mv.ode"), "potential": "V"}, 200.0,
              {"potential_range": [-85.0, 15.0]}, "mv")
-    assert fk["u"].max() > 0.5 and fk["lambda"].max() > 1.01       # excited and stretched
-    np.testing.assert_allclose(mv["u"], -85.0 + 100.0 * fk["u"], rtol=0, atol=1e-8)   # mV
+    assert fk["V"].max() > 0.5 and fk["lambda"].max() > 1.01       # excited and stretched
+    np.testing.assert_allclose(mv["V"], -85.0 + 100.0 * fk["V"], rtol=0, atol=1e-8)   # mV
     np.testing.assert_allclose(mv["T_a"], fk["T_a"], rtol=0, atol=1e-9)
     np.testing.assert_allclose(mv["lambda"], fk["lambda"], rtol=0, atol=1e-12)
     no_sac = run({"model": str(tmp_path / "fk_mv.ode"), "potential": "V"}, 200.0,
                  {"potential_range": [-85.0, 15.0], "gs": 0.0}, "mv0")
-    assert np.abs(no_sac["u"] - mv["u"]).max() > 1e-2                # the SAC matters here
+    assert np.abs(no_sac["V"] - mv["V"]).max() > 1e-2                # the SAC matters here
     with pytest.raises(scenario.ScenarioError, match="mef.potential_range"):
         scenario.from_dict({"ionic": {"model": str(tmp_path / "fk_mv.ode")},
                             "mechanics": {"loading": "cv-static"}}, "no range")
@@ -321,5 +321,5 @@ def test_a_killed_3d_coupled_run_resumes_to_the_same_fields(tmp_path):
     scenario.write_text(coupled_3d("literal", 2))
     whole, cut = run_whole_and_killed_then_resumed(tmp_path, scenario, 10.0)
     a, b = np.load(whole / "final.npz"), np.load(cut / "final.npz")
-    for name in ("u", "v", "w", "T_a", "lambda", "deformed_coords"):
+    for name in ("V", "v", "w", "T_a", "lambda", "deformed_coords"):
         np.testing.assert_allclose(b[name], a[name], atol=1e-12, rtol=0, err_msg=name)

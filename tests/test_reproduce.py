@@ -240,7 +240,7 @@ def test_a_shared_prefix_state_continues_like_a_run_from_rest(tmp_path):
     b = cases.run({"scenario": target}, tmp_path / "b")
     assert a["started_from"]["t_ms"] == pytest.approx(20.0) and a["t_end_ms"] == b["t_end_ms"]
     fa, fb = np.load(tmp_path / "a" / "final.npz"), np.load(tmp_path / "b" / "final.npz")
-    for name in ("u", "v", "w", "T_a", "lambda"):
+    for name in ("V", "v", "w", "T_a", "lambda"):
         assert np.max(np.abs(fa[name] - fb[name])) < 1e-6, name
 
 

@@ -197,7 +197,7 @@ def test_a_run_resumed_on_another_number_of_ranks_ends_as_the_uninterrupted_run(
     a, b = np.load(whole / "final.npz"), np.load(cut / "final.npz")
     idx = _matched(a, b)
     names = [k for k in a.files if k not in ("coords", "t_ms")]
-    assert {"u", "v", "w", "T_a", "lambda", "deformed_coords"} <= set(names)
+    assert {"V", "v", "w", "T_a", "lambda", "deformed_coords"} <= set(names)
     a2 = np.load(runs / f"{name}-whole2" / "final.npz")
     idx2 = _matched(a, a2)
     for field in names:
@@ -292,7 +292,7 @@ def test_a_killed_tentusscher_block_run_resumes_with_all_19_states_on_one_rank_a
     shutil.copytree(cut, cut2)
     a = np.load(whole / "final.npz")
     states = [k for k in a.files if k not in ("coords", "deformed_coords", "t_ms", "T_a", "lambda")]
-    assert len(states) == 19 and {"u", "Ca_i", "Ca_SR", "K_i", "Na_i", "Xr1", "fCass"} <= set(states)
+    assert len(states) == 19 and {"V", "Ca_i", "Ca_SR", "K_i", "Na_i", "Xr1", "fCass"} <= set(states)
     first = json.loads((whole / "summary.json").read_text())["activation"]
     assert first["activated_fraction"] == 1.0 and first["last_ms"] > 5.0   # mid-wave at 4 ms
     for folder, ranks in ((cut, 1), (cut2, 2)):

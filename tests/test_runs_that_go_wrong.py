@@ -46,7 +46,7 @@ def test_an_unmet_load_path_tolerance_falls_back_to_the_literal_scheme_and_says_
     assert any("falling back to the literal scheme" in r.getMessage() for r in caplog.records)
     assert "stopped" not in a and b["mechanics"]["scheme"] == "literal"
     fa, fb = np.load(tmp_path / "forced" / "final.npz"), np.load(tmp_path / "literal" / "final.npz")
-    for name in ("u", "v", "w", "T_a", "lambda", "deformed_coords"):
+    for name in ("V", "v", "w", "T_a", "lambda", "deformed_coords"):
         np.testing.assert_allclose(fa[name], fb[name], rtol=0, atol=1e-12, err_msg=name)
 
 
@@ -87,11 +87,11 @@ def test_a_solid_that_diverges_mid_run_stops_it_with_exit_4_and_readable_outputs
     assert summary["steps"] == 10 and summary["mechanics"]["scheme"] == scheme
     final = np.load(out / "final.npz")
     assert final["t_ms"] == pytest.approx(1.0)
-    for name in ("u", "v", "w", "T_a", "lambda", "deformed_coords"):
+    for name in ("V", "v", "w", "T_a", "lambda", "deformed_coords"):
         assert np.all(np.isfinite(final[name])), name
-    frames = read_fields(out / "fields.bp", ("u", "lambda"))
+    frames = read_fields(out / "fields.bp", ("V", "lambda"))
     assert [f["t"] for f in frames] == pytest.approx([0.0, 0.5])
-    assert np.all(np.isfinite(frames[-1]["u"]))
+    assert np.all(np.isfinite(frames[-1]["V"]))
 
 
 def test_fields_bp_holds_the_fields_of_final_npz_on_the_deformed_slab(tmp_path):
@@ -107,9 +107,9 @@ def test_fields_bp_holds_the_fields_of_final_npz_on_the_deformed_slab(tmp_path):
     last = frames[-1]
     dist, idx = cKDTree(last["coords"][:, :2]).query(final["deformed_coords"])
     assert dist.max() < 1e-12
-    for name in ("u", "T_a", "lambda"):
+    for name in ("V", "T_a", "lambda"):
         np.testing.assert_allclose(last[name][idx], final[name], rtol=0, atol=1e-14, err_msg=name)
-    disp = last["displacement"][idx, :2]
+    disp = last["u"][idx, :2]
     np.testing.assert_allclose(final["coords"] + disp, final["deformed_coords"], atol=1e-14)
     assert np.abs(disp).max() > 1e-3                     # it is loaded by then
     assert {"J", "p", "D_min_eigenvalue", "D_max_eigenvalue"} <= set(last)
@@ -137,13 +137,13 @@ def test_a_resume_on_two_ranks_ends_equal_to_the_uninterrupted_two_rank_run(two_
     assert summary["resumed_from_ms"] == pytest.approx(10.0) and summary["ranks"] == 2
     a, b = np.load(root / "whole" / "final.npz"), np.load(root / "cut" / "final.npz")
     np.testing.assert_array_equal(a["coords"], b["coords"])
-    for name in ("u", "v", "w", "T_a", "lambda", "deformed_coords"):
+    for name in ("V", "v", "w", "T_a", "lambda", "deformed_coords"):
         np.testing.assert_allclose(b[name], a[name], atol=1e-12, rtol=0, err_msg=name)
-    frames = read_fields(root / "cut" / "fields-from-10ms.bp", ("u",))
+    frames = read_fields(root / "cut" / "fields-from-10ms.bp", ("V",))
     assert [f["t"] for f in frames] == pytest.approx([10.0, 15.0, 20.0])
     dist, idx = cKDTree(frames[-1]["coords"][:, :2]).query(a["deformed_coords"])
-    assert dist.max() < 1e-12 and len(frames[-1]["u"]) == len(a["u"])   # ghosts dropped
-    np.testing.assert_allclose(frames[-1]["u"][idx], a["u"], atol=1e-12, rtol=0)
+    assert dist.max() < 1e-12 and len(frames[-1]["V"]) == len(a["V"])   # ghosts dropped
+    np.testing.assert_allclose(frames[-1]["V"][idx], a["V"], atol=1e-12, rtol=0)
 
 
 def test_resume_refuses_a_changed_scenario_and_a_folder_without_a_checkpoint(tmp_path):

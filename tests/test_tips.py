@@ -176,7 +176,7 @@ def test_observer_follows_a_rotating_front_as_one_tip(tmp_path):
 
     obs.write_csv(tmp_path / "tips.csv")
     head = (tmp_path / "tips.csv").read_text().splitlines()[0]
-    assert head == "t,x,y,X,Y,tip_id"
+    assert head == "t_ms,x,y,X,Y,tip_id"
     (back,) = read_tips_csv(tmp_path / "tips.csv")
     assert np.allclose(back.t, tr.t) and np.allclose(back.X, tr.X) and np.allclose(back.x, tr.x)
     figures.tip_trajectories(obs.trajectories, tmp_path / "tips.png", (SLAB.lx, SLAB.ly))

@@ -76,7 +76,7 @@ radius = 0.1
 """, "analysis.spiral_tips: tips are found on a 2D mesh of triangles")
     assert_scenario_rejected(tmp_path, """
 [output]
-fields = ["u", "Ca_i"]
+fields = ["V", "Ca_i"]
 [[stimulus]]
 region = "strip"
 """, "output.fields: no output field(s) ['Ca_i']")
@@ -151,7 +151,7 @@ def test_an_exception_mid_run_stops_cleanly_with_readable_outputs(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["stopped"]["kind"] == "error"
     frames = read_fields(out / "fields.bp")
-    assert frames[-1]["t"] >= 3.0 and np.all(np.isfinite(frames[-1]["u"]))
+    assert frames[-1]["t"] >= 3.0 and np.all(np.isfinite(frames[-1]["V"]))
     assert np.load(out / "final.npz")["t_ms"] == pytest.approx(r["t_end_ms"])
 
 
@@ -216,7 +216,7 @@ def test_sigterm_stops_a_run_quietly_and_resume_ends_where_the_whole_run_does(tm
     assert mefx_cmd("run", short, "--out", tmp_path / "whole", "--json").returncode == 0
     a, b = np.load(tmp_path / "whole" / "final.npz"), np.load(cut / "final.npz")
     assert a["t_ms"] == pytest.approx(end)
-    for name in ("u", "v", "w"):
+    for name in ("V", "v", "w"):
         np.testing.assert_allclose(b[name], a[name], atol=1e-12, rtol=0, err_msg=name)
 
 
@@ -227,21 +227,21 @@ def test_fields_are_chosen_by_name_and_interval_and_the_mesh_is_written_once(tmp
     import adios2
 
     out = tmp_path / "pick"
-    r = mefx.run(small(output={"fields": {"u": 1.0, "v": 3.0}}), out, show_progress=False)
+    r = mefx.run(small(output={"fields": {"V": 1.0, "v": 3.0}}), out, show_progress=False)
     a, b = read_fields(out / "fields-1ms.bp"), read_fields(out / "fields-3ms.bp")
     assert [f["t"] for f in a] == pytest.approx(np.arange(0.0, 6.01, 1.0))
     assert [f["t"] for f in b] == pytest.approx([0.0, 3.0, 6.0])
-    assert set(a[0]) == {"t", "coords", "u"} and set(b[0]) == {"t", "coords", "v"}
+    assert set(a[0]) == {"t", "coords", "V"} and set(b[0]) == {"t", "coords", "v"}
     final = np.load(out / "final.npz")
-    np.testing.assert_array_equal(np.sort(a[-1]["u"]), np.sort(final["u"]))
+    np.testing.assert_array_equal(np.sort(a[-1]["V"]), np.sort(final["V"]))
     with adios2.FileReader(str(out / "fields-1ms.bp")) as f:
         written = [len(blocks) for blocks in f.all_blocks_info("geometry")]
     assert written[0] >= 1 and sum(written[1:]) == 0, "the fixed mesh is written once"
     assert r["output_bytes"]["fields-1ms.bp"] > 0
     default = mefx.run(small(), tmp_path / "default", show_progress=False)
-    assert default["fields"]["names"] == ["u"]
+    assert default["fields"]["names"] == ["V"]
     every = mefx.run(small(output={"fields": "all"}), tmp_path / "all", show_progress=False)
-    assert every["fields"]["names"] == ["u", "v", "w"]
+    assert every["fields"]["names"] == ["V", "v", "w"]
 
 
 def test_the_summary_says_what_produced_it_and_the_tissue_it_derived(tmp_path):

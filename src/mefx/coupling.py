@@ -27,6 +27,7 @@ from mefx import signals
 from mefx.diffusion import IndefiniteDiffusion
 from mefx.feedback import MechanicsSetup, make_feedback
 from mefx.geometry import Slab
+from mefx.io.names import POTENTIAL
 from mefx.io.gather import P1Gatherer
 from mefx.ionic import FentonKarma
 from mefx.ionic_current import CURRENTS, QuadratureCurrent
@@ -105,7 +106,7 @@ class Simulation:
         self.coords = self.V.tabulate_dof_coordinates()[:, : self.mesh.geometry.dim]
         m = setup.ionic
         initial = m.initial_values
-        self.u = self._function("u", initial[m.potential])
+        self.u = self._function(POTENTIAL, initial[m.potential])   # outputs call it V
         self.states = {name: self._function(name, initial[name]) for name in m.state_names}
         self._state_arrays = [f.x.array for f in self.states.values()]
         self._rhs = dolfinx.fem.Function(self.V)
@@ -204,7 +205,8 @@ class Simulation:
             self.feedback.after_restore(self.monodomain, self.t)
 
     def output_functions(self, names) -> list:
-        known = {"u": self.u, **self.states, "T_a": self.Ta, "lambda": self.lam, **self.fibres}
+        known = {POTENTIAL: self.u, **self.states, "T_a": self.Ta, "lambda": self.lam,
+                 **self.fibres}
         if self.feedback is not None:
             known |= self.feedback.output
         missing = [n for n in names if n not in known]

@@ -36,6 +36,7 @@ import dolfinx
 from mefx.diffusion import (IndefiniteDiffusion, StressAssistedDiffusion, check_positive_definite,
                             symmetric_eigenvalues)
 from mefx.geometry import Block, Slab
+from mefx.io.names import DISPLACEMENT
 from mefx.kinematics import MechanicalFields, cell_geometry
 from mefx.projection import LumpedProjection
 from mefx.transfer import MeshTransfer
@@ -272,7 +273,7 @@ class MechanicalFeedback:
             self._solid_p1 = dolfinx.fem.Function(V1)
             self.ep_displacement = dolfinx.fem.Function(
                 dolfinx.fem.functionspace(ep_mesh, ("Lagrange", 1, (ep_mesh.geometry.dim,))),
-                name="displacement")
+                name=DISPLACEMENT)
             self._ep_project = LumpedProjection(V)
         self.Ta.x.array[:] = setup.active.initial
         self.definiteness = None

@@ -50,7 +50,7 @@ class MechanicalFields:
         self.interior = ((m[:, 0] > a[0]) & (m[:, 0] < b[0]) & (m[:, 1] > a[1]) & (m[:, 1] < b[1]))
         self.functions = {name: dolfinx.fem.Function(self.V1, name=name) for name in OUTPUT_NAMES}
         Vvec = dolfinx.fem.functionspace(mesh, ("Lagrange", 1, (mesh.geometry.dim,)))
-        self.displacement = dolfinx.fem.Function(Vvec, name="displacement")
+        self.displacement = dolfinx.fem.Function(Vvec, name="u")     # mefx.io.names
         self._cells = np.arange(len(self.midpoints), dtype=np.int32)
 
     # -- for the electrophysiology -------------------------------------------------

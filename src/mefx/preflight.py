@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 from mpi4py import MPI
 
+from mefx.io.names import POTENTIAL
 from mefx.scenario import BallStimulus, BoxStimulus, Scenario, ScenarioError
 
 
@@ -116,7 +117,7 @@ def _electrodes(electrodes: dict, sim) -> list[str]:
 
 def field_groups(sc: Scenario, sim) -> dict[float, tuple[str, ...]]:
     """Interval (ms) → the field names written at it, for this run."""
-    potential = ("u",)
+    potential = (POTENTIAL,)
     mechanics = ("T_a", "lambda", "J", "p", "D_min_eigenvalue", "D_max_eigenvalue") \
         if sim.feedback is not None else ()
     default = (*potential, *mechanics)

@@ -669,16 +669,18 @@ class OutputConfig(_Section):
     """What a run writes besides summary.json, final.npz and the activation maps."""
 
     fields: bool | Literal["all"] | tuple[str, ...] | dict[str, PositiveFloat] = True
-    """Fields for ParaView (VTX, ``fields.bp``): ``true`` writes the potential (and with
-    [mechanics] T_a, λ, J, p and the eigenvalues of D) every ``field_interval``; ``"all"``
-    adds every state of the cell model; a list names the fields; a table gives each named
-    field its own interval in ms (``{ u = 1.0, Ca_i = 5.0 }``: fields sharing an interval
+    """Fields for ParaView (VTX, ``fields.bp``): ``true`` writes the potential V (and with
+    [mechanics] T_a, lambda, J, p and the eigenvalues of D; the displacement u is written
+    beside them whatever is named) every ``field_interval``; ``"all"`` adds every state of
+    the cell model; a list names the fields, by the names of ``docs/outputs.rst``
+    (:mod:`mefx.io.names`); a table gives each named
+    field its own interval in ms (``{ V = 1.0, Ca_i = 5.0 }``: fields sharing an interval
     share a file, ``fields.bp`` for ``field_interval``'s, ``fields-<interval>ms.bp`` for
     the others); ``false`` writes none. The mesh is written once unless it deforms."""
     field_interval: PositiveFloat = 2.0
     """Time between field outputs, ms."""
     snapshots: tuple[NonNegFloat, ...] = ()
-    """Times, ms, of PNG frames of u (``frames/``)."""
+    """Times, ms, of PNG frames of the potential V (``frames/V_<t>ms.png``)."""
     isochrone_step: PositiveFloat = 10.0
     """Spacing of the isochrone lines of the activation map, ms."""
     checkpoint_interval: PositiveFloat | None = 100.0
@@ -691,6 +693,11 @@ class OutputConfig(_Section):
             raise ValueError("name at least one field, or give false for none")
         if isinstance(v, tuple) and len(set(v)) < len(v):
             raise ValueError("a field is named twice")
+        from mefx.io.names import RENAMED
+
+        for old in RENAMED.keys() & set(v if isinstance(v, (tuple, dict)) else ()):
+            raise ValueError(f"{old!r} is now {RENAMED[old]!r} (the potential; u names the "
+                             f"displacement, written with [mechanics] by itself)")
         return v
 
     def field_groups(self, default: tuple[str, ...], every: tuple[str, ...]) -> dict[float, tuple[str, ...]]:

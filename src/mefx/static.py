@@ -109,7 +109,7 @@ def write(result: StaticResult, problem: StaticProblem, out: Path) -> list[str]:
     files = ["state.bp", "state.png", "state.npz", "mechanics.json"]
     if g.is_root:
         np.savez(out / "state.npz", coords=g.coords, cells=g.cells,
-                 displacement=np.column_stack(phi), **gathered)
+                 u=np.column_stack(phi), **gathered)
         figures.mechanical_state(out / "state.png", g.coords, g.cells, np.column_stack(phi),
                                  panels, f"{problem.loading.name}, load factor "
                                  f"{problem.load_factor:.3g}")

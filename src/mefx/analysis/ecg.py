@@ -33,6 +33,7 @@ import dolfinx
 import dolfinx.fem.petsc  # noqa: F401
 
 from mefx.analysis.base import Outputs, RunFolder
+from mefx.io.names import ECG_TIME
 
 
 def twelve_leads(phi: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -147,7 +148,7 @@ class PseudoECG(Outputs):
         sig = self.signals()
         with open(folder / "ecg.csv", "w", newline="") as fh:
             w = csv.writer(fh)
-            w.writerow(["t_ms", *sig])
+            w.writerow([ECG_TIME, *sig])
             for k, t in enumerate(self.t):
                 w.writerow([f"{t:.10g}", *(f"{v[k]:.10g}" for v in sig.values())])
         from mefx.io import figures

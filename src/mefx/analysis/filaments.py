@@ -38,6 +38,7 @@ from scipy.spatial import cKDTree
 
 from mefx.analysis.base import Outputs, RunFolder
 from mefx.analysis.sampling import FrontSampler
+from mefx.io.names import FILAMENTS_COLUMNS
 
 # the face opposite each vertex of a tetrahedron
 _FACES = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])
@@ -335,13 +336,13 @@ class ScrollFilaments(FrontSampler, Outputs):
         figures.filaments(run.folder / "filaments.png", self.series, self.frames, run.lo, run.hi)
 
     def write_csv(self, path: Path) -> None:
-        """One row per filament and sample: t (ms), filament_id (its rank by length within
+        """One row per filament and sample: t_ms, filament_id (its rank by length within
         the sample), length_cm, cx, cy, cz (centroid, cm); rank 0 writes."""
         if not getattr(self, "_root", True):
             return
         with open(path, "w", newline="") as fh:
             w = csv.writer(fh)
-            w.writerow(["t", "filament_id", "length_cm", "cx", "cy", "cz"])
+            w.writerow(FILAMENTS_COLUMNS)
             for fr in self.frames:
                 for k, (length, c) in enumerate(zip(fr["length_cm"], fr["centroid_cm"])):
                     w.writerow([f"{fr['t']:.10g}", k, f"{length:.10g}", *(f"{v:.10g}" for v in c)])

@@ -25,6 +25,7 @@ from scipy.spatial import cKDTree
 
 from mefx.analysis.base import Outputs, RunFolder
 from mefx.analysis.sampling import FrontSampler
+from mefx.io.names import TIPS_COLUMNS
 
 
 def _groups(points: np.ndarray, radius: float) -> np.ndarray:
@@ -384,14 +385,14 @@ class SpiralTips(FrontSampler, Outputs):
 
 
 def write_tips_csv(path: Path, trajectories: list[Trajectory]) -> None:
-    """One row per tip and sample, sorted by time then id: t (ms), x, y (deformed, cm),
+    """One row per tip and sample, sorted by time then id: t_ms, x, y (deformed, cm),
     X, Y (reference, cm), tip_id."""
     rows = sorted(((float(t), *map(float, x), *map(float, X), tr.tip_id)
                    for tr in trajectories for t, X, x in zip(tr.t, tr.X, tr.x)),
                   key=lambda r: (r[0], r[5]))
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["t", "x", "y", "X", "Y", "tip_id"])
+        w.writerow(TIPS_COLUMNS)
         for r in rows:
             w.writerow([f"{r[0]:.10g}", *(f"{v:.10g}" for v in r[1:5]), r[5]])
 

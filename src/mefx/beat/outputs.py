@@ -24,7 +24,10 @@ import ufl
 
 import dolfinx
 
-FIELDS = ("u", "V", "T_a", "lambda", "sigma_ff")
+from mefx.io.names import DISPLACEMENT, POTENTIAL
+
+FIELDS = (DISPLACEMENT, POTENTIAL, "T_a", "lambda", "sigma_ff")
+"""What beat.bp holds, by the names of :mod:`mefx.io.names`."""
 SURFACE_FILE = "epicardium.npz"
 ACTIVATION_FIGURE = "activation_deformed.png"
 
@@ -41,7 +44,7 @@ def _p1_vector(beat) -> dolfinx.fem.Function:
     V = beat.lam.function_space
     gdim = V.mesh.geometry.dim
     return dolfinx.fem.Function(dolfinx.fem.functionspace(V.mesh, ("Lagrange", 1, (gdim,))),
-                                name="u")
+                                name=DISPLACEMENT)
 
 
 def _resumed(beat) -> bool:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from mefx import paper
+from mefx.io.names import snapshot_name
 from mefx.experiments import build, plots, results
 from mefx.experiments.sources import sources
 from mefx.experiments.context import Context
@@ -57,7 +58,7 @@ def run(ctx: Context) -> dict:
                             "an activation source within 0.15 L of a corner with (−1.5e−4, 0.25), "
                             "none with the control (−1.5e−4, 0).",
                             f"{n_c} corner source(s) vs {n_0} in the control.")]
-    montage = [(k, [(folder / "cases" / k / "frames" / f"u_{t:08.1f}ms.png", f"{t:g} ms") for t in snaps])
+    montage = [(k, [(folder / "cases" / k / "frames" / snapshot_name(t), f"{t:g} ms") for t in snaps])
                for k in runs]
     plots.montage(folder / "frames.png", montage, "cv-static, S1 from the left: u (deformed slab)")
     figures = [{"file": "frames.png", "caption": "Frames: corners case (top) and control (bottom)"}]

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from mefx import paper
+from mefx.io.names import snapshot_name
 from mefx.experiments import build, plots, results
 from mefx.experiments.context import Context
 from mefx.experiments.sweep import Case
@@ -76,14 +77,14 @@ def run(ctx: Context) -> dict:
                           f"{FIT_RANGE_CM[0]:g}–{FIT_RANGE_CM[1]:g} cm from the centre).",
                           "; ".join(f"{ld.removeprefix('point-')}: "
                                     + ("—" if r is None else f"{r:.3f}") for ld, r in ratios.items()))
-    frames = [(folder / "cases" / ld / "frames" / f"u_{0.5 * m.point_ms:08.1f}ms.png",
+    frames = [(folder / "cases" / ld / "frames" / snapshot_name(0.5 * m.point_ms),
                ld.removeprefix("point-")) for ld in POINT_LOADINGS]
-    plots.montage(folder / "frames.png", [("u", frames)], f"u at {0.5 * m.point_ms:g} ms")
+    plots.montage(folder / "frames.png", [("V", frames)], f"V at {0.5 * m.point_ms:g} ms")
     return {"experiment": NAME, "title": TITLE, "spec_item": ITEM, "rows": rows,
             "claims": [claim], "speeds": speeds,
             "notes": ["The paper shows this study as frames only (no numbers); the x/y speed "
                       "ratio is our measure of its anisotropy.",
                       "With free edges and no load the solid stays at rest (nothing to solve)."],
             "figures": [{"file": "isochrones.png", "caption": "Activation isochrones (5 ms) per loading"},
-                        {"file": "frames.png", "caption": f"u at {0.5 * m.point_ms:g} ms per loading"}],
+                        {"file": "frames.png", "caption": f"V at {0.5 * m.point_ms:g} ms per loading"}],
             "options": build.readings_used(cases["point-horizontal-traction"].params["scenario"])}

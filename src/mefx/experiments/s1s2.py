@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from mefx import paper
 from mefx.analysis.window import SpiralCriterion
+from mefx.io.names import snapshot_name
 from mefx.experiments import build, planar, plots, results
 from mefx.experiments.context import Context
 from mefx.experiments.windows import Family, search
@@ -94,11 +95,11 @@ def run(ctx: Context) -> dict:
         chart[c] = {"evaluations": sorted((t, v["spiral"]) for t, v in o.verdicts.items()),
                     "ours": (w.lower, w.upper) if found else None, "paper": (lo.value, hi.value)}
         shown = _frame_case(o, (lo.value, hi.value))
-        cells = [(folder / "cases" / f"prefix-{c}" / "frames" / f"u_{WAVELENGTH_AT_MS:08.1f}ms.png",
+        cells = [(folder / "cases" / f"prefix-{c}" / "frames" / snapshot_name(WAVELENGTH_AT_MS),
                   f"{WAVELENGTH_AT_MS:g} ms (S1 only)")]
         if shown is not None:
             key = o.case_keys[shown]
-            cells += [(folder / "cases" / key / "frames" / f"u_{shown + d:08.1f}ms.png",
+            cells += [(folder / "cases" / key / "frames" / snapshot_name(shown + d),
                        f"t_S2 = {shown:g}, +{d:g} ms") for d in m.frames_after_s2]
         montage.append((c, cells))
     plots.windows(folder / "windows.png", chart,

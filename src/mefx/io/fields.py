@@ -12,11 +12,12 @@ import dolfinx
 class FieldWriter:
     """Observer writing the named P1 fields every ``interval`` ms (and at the start). On a
     mesh that does not move the mesh is written once, in the first frame; with mechanics
-    every frame is on the deformed mesh, with the displacement beside the fields."""
+    every frame is on the deformed mesh, with the displacement ``u`` beside the fields (names:
+    :mod:`mefx.io.names`)."""
 
     category = "output"
 
-    def __init__(self, path: Path, names: tuple[str, ...] = ("u",), interval: float = 1.0):
+    def __init__(self, path: Path, names: tuple[str, ...] = ("V",), interval: float = 1.0):
         self.path, self.names, self.interval = Path(path), tuple(names), interval
         self._writer = None
 
