@@ -365,7 +365,7 @@ def test_a_box_run_writes_the_ecg_of_its_final_field_by_hand(tmp_path):
     mesh = Block.with_spacing(0.6, 0.4, 0.2, 0.1).domain(MPI.COMM_SELF).mesh
     dist, idx = cKDTree(final["coords"]).query(mesh.geometry.x)
     assert dist.max() < 1e-12
-    u = final["V"][idx]                                # the potential's name with [tissue]
+    u = final["V" if "V" in final.files else "u"][idx]      # the potential (renamed u -> V)
     assert 0.1 < u.mean() < 0.9                        # mid-wave: the tissue is a source
     by_node = {tuple(p): value for p, value in zip(np.round(mesh.geometry.x, 12), u)}
     nodal = lambda X: np.array([by_node[p] for p in map(tuple, np.round(X.T, 12))])  # noqa: E731
