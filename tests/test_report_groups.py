@@ -27,6 +27,7 @@ def test_the_beating_ventricle_has_its_own_group_in_the_markdown_and_the_html(tm
     page = (tmp_path / "report.html").read_text()
     headings = [line for line in md.splitlines() if line.startswith("#")]
     assert headings == ["# mefx: community benchmarks and a beating left ventricle",
+                        "## What this folder holds",
                         "## Community benchmarks",
                         "### Niederer et al. 2011 EP benchmark (`niederer`)",
                         "## A beating left ventricle",
@@ -35,7 +36,7 @@ def test_the_beating_ventricle_has_its_own_group_in_the_markdown_and_the_html(tm
     assert "a note of lv-beat" in beat and "a note of niederer" not in beat
     assert "ventricle page" in beat and "benchmarks page" not in beat
     h2 = re.findall(r"<h2>(.*?)</h2>", page)
-    assert h2 == ["Community benchmarks", "A beating left ventricle"], h2
+    assert h2 == ["What this folder holds", "Community benchmarks", "A beating left ventricle"], h2
 
 
 def test_a_report_of_the_ventricle_alone_is_titled_for_it(tmp_path):

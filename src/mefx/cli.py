@@ -81,7 +81,9 @@ def _report(result: dict, as_json: bool, out: Path | None) -> None:
 
 
 def _mb(n: int) -> str:
-    return f"{n / 1e6:.1f} MB" if n >= 1e5 else f"{n / 1e3:.0f} kB"
+    from mefx.io.sizes import size_text
+
+    return size_text(n)
 
 
 def _run_cli(sc, out: Path, as_json: bool, source: str, force: bool = False,

@@ -649,3 +649,44 @@ def ecg(path: Path, t, signals: dict, unit: str = "units of the potential"):
     for ax in axes[:, 0]:
         ax.set_ylabel(f"φ ({unit})", fontsize=8)
     return _save(fig, path)
+
+
+# -- differences from a reference run ----------------------------------------------------------
+
+def differences_by_case(path: Path, cases: list[str], panels: dict, title: str,
+                        reference: str = "none"):
+    """Per case, a quantity's per-node difference from the ``reference`` run (this run
+    minus it), one panel per quantity: ``panels`` maps its label (with unit) to one entry
+    per case, ``(mean, max_abs)`` over the nodes or None (not measured). A bar at the mean,
+    a line over ± the largest |difference| (every node's lies on it); each panel's axis
+    symmetric about 0."""
+    fig = _figure(title, (1.2 + 3.4 * len(panels), 3.8))
+    axes = fig.subplots(1, len(panels), squeeze=False)[0]
+    x = np.arange(len(cases))
+    for ax, (label, values) in zip(axes, panels.items()):
+        got = [abs(float(a)) for v in values if v is not None for a in v]
+        m = 1.1 * max(got) if got and max(got) > 0 else 1.0
+        first = next((k for k, v in enumerate(values) if v is not None), None)
+        for k, v in enumerate(values):
+            if v is None:
+                ax.text(k, 0.0, "not\nmeasured", ha="center", va="center", fontsize=7,
+                        color="0.4")
+                continue
+            mean, big = float(v[0]), abs(float(v[1]))
+            ax.bar(k, mean, width=0.55, color="tab:red" if mean > 0 else "tab:blue",
+                   label="mean over the nodes" if k == first else None)
+            ax.annotate(f"{mean:.2g}", (k, mean), xytext=(9, 0), textcoords="offset points",
+                        fontsize=7, va="center")
+            ax.errorbar(k, 0.0, yerr=big, fmt="none", ecolor="0.25", capsize=4, lw=1.0,
+                        label="± largest |difference| at a node" if k == first else None)
+        ax.axhline(0.0, color="0.5", lw=0.6)
+        ax.set_ylim(-m, m)
+        ax.set_xticks(x, cases, fontsize=8)
+        ax.set_xlim(-0.6, len(cases) - 0.4)
+        ax.set_ylabel(label)
+        ax.set_title(f"{label.split(' (')[0]}", fontsize=9)
+    handles, labels = max((a.get_legend_handles_labels() for a in axes), key=lambda h: len(h[0]))
+    if handles:
+        fig.legend(handles, labels, loc="outside lower center", ncols=2, fontsize=8,
+                   frameon=False)
+    return _save(fig, path)
