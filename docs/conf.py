@@ -1,8 +1,10 @@
 """Sphinx configuration: the site is built offline from the sources in this repository
 (``make docs``) and reads offline: MathJax is the copy bundled by sphinx-mathjax-offline,
 copied into ``_static/mathjax``. The demos in ../demos are executed by sphinx-gallery
-(which writes nothing into the tracked sources: no execution-times page); the scenario
-reference is generated from the pydantic schema on every build."""
+(which writes nothing into the tracked sources: no execution-times page). The pages under
+``_generated/`` (the scenario reference from the pydantic schema, the API's names, the
+module index) are written by a ``builder-inited`` hook, so every build — whatever runs
+it — makes them before a page includes them; they are not committed."""
 
 import os
 from pathlib import Path
@@ -14,9 +16,12 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 import mefx  # noqa: E402  (MPI before dolfinx)
 from mefx import scenario_reference  # noqa: E402
 
-def _write(name: str, text: str) -> None:
+GENERATED = "_generated"
+
+
+def _write(srcdir: Path, name: str, text: str) -> None:
     """Generated pages are rewritten only when they change (Sphinx rebuilds on mtime)."""
-    target = HERE / "_generated" / name
+    target = Path(srcdir) / GENERATED / name
     target.parent.mkdir(exist_ok=True)
     if not target.exists() or target.read_text() != text:
         target.write_text(text)
@@ -59,9 +64,12 @@ def _modules() -> str:
     return "\n".join(lines)
 
 
-_write("scenario-reference.rst", scenario_reference.rst())
-_write("api-names.rst", _public_api())
-_write("modules.rst", _modules())
+def generate(app) -> None:
+    """builder-inited: the generated pages, in the source folder's ``_generated/``."""
+    for name, text in (("scenario-reference.rst", scenario_reference.rst()),
+                       ("api-names.rst", _public_api()), ("modules.rst", _modules())):
+        _write(app.srcdir, name, text)
+
 
 project = "mefx"
 author = "the mefx developers"
@@ -113,6 +121,7 @@ def _formulas_as_literal(app, what, name, obj, options, lines):
 
 
 def setup(app):
+    app.connect("builder-inited", generate)
     app.connect("autodoc-process-docstring", _formulas_as_literal)
 suppress_warnings = ["config.cache"]
 
