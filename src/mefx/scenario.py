@@ -11,7 +11,7 @@ import re
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal, Sequence, Union
 
 import numpy as np
 from pydantic import (BaseModel, ConfigDict, Discriminator, Field, PrivateAttr, Tag,
@@ -1403,7 +1403,9 @@ def from_dict(data: dict, source: str = "scenario") -> Scenario:
         raise ScenarioError("\n".join(f"{source}: {_message(err)}" for err in e.errors())) from None
 
 
-def load(path: str | Path) -> Scenario:
+def load(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
+    """The scenario of a TOML file, with ``overrides`` (``section.key=value`` lines, see
+    :mod:`mefx.overrides`) applied to it before it is validated."""
     path = Path(path)
     try:
         text = path.read_text()
@@ -1413,6 +1415,10 @@ def load(path: str | Path) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path}: invalid TOML: {e}") from None
+    if overrides:
+        from mefx.overrides import apply_overrides
+
+        data = apply_overrides(data, overrides)
     for section, key in (("ionic", "model"), ("mesh", "path")):
         value = data.get(section, {}).get(key) if isinstance(data.get(section), dict) else None
         if isinstance(value, str) and (path.parent / value).is_file():
