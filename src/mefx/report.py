@@ -275,10 +275,10 @@ def _files_line(out: Path, name: str) -> str:
     folder = out / name
     if not folder.is_dir():
         return f"Its folder `{name}/` is not here."
-    parts = sorted(((size_text(tree_bytes(p)), p.name + ("/" if p.is_dir() else ""))
+    parts = sorted(((tree_bytes(p), p.name + ("/" if p.is_dir() else ""))
                     for p in folder.iterdir() if not p.name.startswith(".")),
-                   key=lambda sp: -tree_bytes(folder / sp[1].rstrip("/")))
-    shown = ", ".join(f"{n} {s}" for s, n in parts[:4])
+                   key=lambda part: -part[0])
+    shown = ", ".join(f"{n} {size_text(b)}" for b, n in parts[:4])
     more = f" and {len(parts) - 4} more" if len(parts) > 4 else ""
     return f"Its folder `{name}/`: {size_text(tree_bytes(folder))} ({shown}{more})."
 

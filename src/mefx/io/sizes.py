@@ -20,8 +20,15 @@ def size_text(n_bytes: int | float) -> str:
 
 
 def tree_bytes(path: Path) -> int:
-    """The bytes of a file, or of every file under a folder."""
+    """The bytes of a file, or of every file under a folder (0 for what is not there, or
+    vanishes while counted: a run writing beside the count renames its files)."""
     path = Path(path)
-    if path.is_dir():
-        return sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
-    return path.stat().st_size if path.exists() else 0
+    files = path.rglob("*") if path.is_dir() else [path]
+    total = 0
+    for f in files:
+        try:
+            if f.is_file():
+                total += f.stat().st_size
+        except OSError:
+            pass
+    return total
