@@ -100,6 +100,7 @@ def dof_keys(V) -> np.ndarray:
     nv = dolfinx.cpp.mesh.cell_num_entities(top.cell_type, 0)
     imap0 = top.index_map(0)
     vertices = np.arange(imap0.size_local + imap0.num_ghosts, dtype=np.int32)
+    top.create_connectivity(0, tdim)             # entities_to_geometry goes vertex -> cell
     nodes = dolfinx.mesh.entities_to_geometry(mesh, 0, vertices).reshape(-1)
     inputs = np.asarray(mesh.geometry.input_global_indices, dtype=np.int64)[nodes]
     n_blocks = dm.index_map.size_local + dm.index_map.num_ghosts
@@ -437,10 +438,7 @@ class Checkpointer:
 
     def start(self, sim):
         self._every = max(1, int(round(self.interval / sim.dt)))
-        self._t0 = time.perf_counter()
-        if sim.comm.rank == 0:
-            self.folder.mkdir(parents=True, exist_ok=True)
-        sim.comm.barrier()
+        self._t0 = time.perf_counter()        # the folder is made by the first write
 
     def after_step(self, sim):
         if sim.n % self._every == 0 and sim.stopped is None:
@@ -452,6 +450,8 @@ class Checkpointer:
                 "observers": [{"kind": type(o).__name__, "state": o.checkpoint_state()}
                               for o in self.observers]}
         name = f"step-{sim.n:09d}"
+        if comm.rank == 0:
+            self.folder.mkdir(parents=True, exist_ok=True)
         if comm.rank == 0 and (self.folder / name).exists():   # never replace a named one
             name += f"-{time.time_ns()}"
         write_state(self.folder / name, tree, comm, self._spaces)

@@ -70,23 +70,40 @@ class DeformedGeometry:
     """Moves the mesh geometry to x = X + φ(X) for the duration of a ``with`` block (to
     write fields on the deformed slab), and back to X afterwards.
 
-    φ is a P1 vector field on the mesh; the geometry is P1, so each geometry node is a
-    vertex and gets φ at its dof.
+    φ is a P1 vector field on the mesh. On straight cells (a P1 geometry) each geometry
+    node is a vertex and gets φ at its dof; on curved cells (a P2 geometry: the
+    lv-ellipsoid's ``order = 2``) φ is interpolated onto the geometry's own element, whose
+    dofs are the geometry nodes cell by cell, so an edge's middle node moves with the
+    P1 φ there (the mean of its vertices' φ).
     """
 
     def __init__(self, displacement: dolfinx.fem.Function):
         self.phi = displacement
         mesh = displacement.function_space.mesh
         self.x = mesh.geometry.x
-        dofmap = displacement.function_space.dofmap.list
+        self.gdim = mesh.geometry.dim
+        self._on_nodes = None
+        space = displacement.function_space
+        if mesh.geometry.cmaps[0].degree != 1:
+            coordinate = mesh.ufl_domain().ufl_coordinate_element()
+            self._on_nodes = dolfinx.fem.Function(dolfinx.fem.functionspace(mesh, coordinate))
+            space = self._on_nodes.function_space
+        dofmap = space.dofmap.list
         geo = mesh.geometry.dofmaps[0]
+        if dofmap.shape != geo.shape:
+            raise ValueError(f"DeformedGeometry: {space.ufl_element()} does not sit on the "
+                             f"geometry nodes ({dofmap.shape[1]} dofs a cell, "
+                             f"{geo.shape[1]} nodes)")
         self.geo_to_dof = np.empty(len(self.x), dtype=np.int64)
         self.geo_to_dof[geo.reshape(-1)] = dofmap.reshape(-1)
-        self.gdim = mesh.geometry.dim
         self._reference = self.x[:, : self.gdim].copy()
 
     def __enter__(self):
-        shift = self.phi.x.array.reshape(-1, self.gdim)[self.geo_to_dof]
+        phi = self.phi
+        if self._on_nodes is not None:
+            self._on_nodes.interpolate(phi)
+            phi = self._on_nodes
+        shift = phi.x.array.reshape(-1, self.gdim)[self.geo_to_dof]
         self.x[:, : self.gdim] = self._reference + shift
         return self
 
