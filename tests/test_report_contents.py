@@ -11,11 +11,7 @@ not against the rows the tables are made from."""
 
 import json
 import re
-import shutil
 from pathlib import Path
-
-import numpy as np
-import pytest
 
 from mefx import report
 from mefx.io import figures
