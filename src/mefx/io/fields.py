@@ -13,7 +13,8 @@ class FieldWriter:
     """Observer writing the named P1 fields every ``interval`` ms (and at the start). On a
     mesh that does not move the mesh is written once, in the first frame; with mechanics
     every frame is on the deformed mesh, with the displacement ``u`` beside the fields (names:
-    :mod:`mefx.io.names`)."""
+    :mod:`mefx.io.names`). On curved cells (a P2 geometry) the P1 fields are written at
+    their dofs, the vertices: ParaView shows straight cells through the deformed vertices."""
 
     category = "output"
 
