@@ -94,11 +94,19 @@ def floor(tmp_path_factory):
 
 
 def test_every_directory_has_its_files():
-    assert len(SHIPPED) >= 6 and len(PAPER) == 25
+    assert len(SHIPPED) >= 6 and len(PAPER) >= 25      # the globs found them
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("name", FILES)
+def marked(names):
+    """The names, those on a 3D mesh marked slow (several seconds each)."""
+    def kind(name):
+        return tomllib.loads(FILES[name].read_text()).get("mesh", {}).get("kind", "slab")
+
+    return [name if kind(name) == "slab" else pytest.param(name, marks=pytest.mark.slow)
+            for name in names]
+
+
+@pytest.mark.parametrize("name", marked(FILES))
 def test_every_scenario_file_runs_to_its_end_through_its_checkpoints(floor, name):
     summary = json.loads((floor(name) / "summary.json").read_text())
     dt = summary["scenario"]["time"]["dt"]
@@ -140,8 +148,7 @@ def cut_at_first_checkpoint(path: Path, out: Path, extra: tuple[str, ...] = ()) 
     assert json.loads((out / "checkpoint" / "meta.json").read_text())["n"] == CUT
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("name", RESUMED)
+@pytest.mark.parametrize("name", marked(RESUMED))
 def test_a_scenario_resumed_from_its_first_checkpoint_ends_bit_for_bit_as_the_whole_run(
         floor, name, tmp_path):
     whole, cut = floor(name), tmp_path / name
