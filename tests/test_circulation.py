@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from mefx.beat import pv_metrics
 from mefx.circulation import (EJECTION, FILLING, ISOVOLUMIC_CONTRACTION, CirculationState,
                               ISOVOLUMIC_RELAXATION, MMHG, Circulation, CirculationError,
                               Windkessel)
@@ -183,24 +184,113 @@ def test_the_pv_loop_matches_the_circuits_odes_to_first_order(beats):
     for key in ("V_es", "p_max"):
         ratio = errors[0.1][key] / errors[0.05][key]
         assert ratio == pytest.approx(2.0, rel=0.15), (key, errors)     # first order in Δt
-    # a sensible loop: ejection fraction and pressures of a human left ventricle
-    ef = 1 - ref["V_es"] / ref["V_ed"]
-    assert 0.5 < ef < 0.75
-    assert 90 * MMHG < ref["p_max"] < 160 * MMHG
+    # mefx's own numbers of its loop (pv_metrics of the states) against the reference's,
+    # also first order (2.4e-5 relative at Δt = 0.05 ms, twice that at 0.1), and a sensible
+    # loop: the ejection fraction and pressures of a human left ventricle
+    ef_ref = 1 - ref["V_es"] / ref["V_ed"]
+    mine = {dt: pv_metrics(records(states)) for dt, (_, states) in beats.items()}
+    for key, exact in (("EF", ef_ref), ("peak_pressure_kPa", ref["p_max"])):
+        e = {dt: abs(m[key] / exact - 1) for dt, m in mine.items()}
+        assert e[0.05] < 1e-4, (key, e)
+        assert e[0.1] / e[0.05] == pytest.approx(2.0, rel=0.15), (key, e)
+    m = mine[0.05]
+    assert m["EDV_mL"] == pytest.approx(ref["V_ed"], rel=1e-9)
+    assert 0.5 < m["EF"] < 0.75
+    assert 90 * MMHG < m["peak_pressure_kPa"] < 160 * MMHG
+    assert m["peak_pressure_mmHg"] == pytest.approx(m["peak_pressure_kPa"] / 0.13332237, rel=1e-6)
 
 
-def test_stroke_work_is_the_loops_area(beats):
-    """∮ p dV over the beat (trapezoid in the steps) equals the ejection's work minus the
-    filling's: both isovolumic legs contribute nothing (dV = 0 there)."""
-    _, states = beats[0.05]
-    p = np.array([s.pressure for s in states])
-    V = np.array([s.volume for s in states])
-    work = -np.sum(0.5 * (p[1:] + p[:-1]) * np.diff(V))
-    ph = [s.phase for s in states]
-    legs = [i for i in range(1, len(states)) if ph[i] in (EJECTION, FILLING)]
-    assert work == pytest.approx(-sum(0.5 * (p[i] + p[i - 1]) * (V[i] - V[i - 1]) for i in legs),
-                                 rel=1e-6)
-    assert work > 0
+def records(states) -> list[dict]:
+    """The states as the beat's record rows (what mefx.beat.pv_metrics reads)."""
+    return [{"t": s.t, "p": s.pressure, "V": s.volume, "phase": s.phase} for s in states]
+
+
+def reference_work(circ, t_end=900.0):
+    """The loop's work −∮p dV from end-diastole to ``t_end`` on the circuit's own equations,
+    not on mefx's steps: over the ejection ∫ p Q dt integrated by LSODA beside the ODEs
+    (Q = (p − p_a)/R_c), over the refilling −∫ p dV/dt dt by quad, with the filling law
+    p(t) = p_atrial + (p_ed − p_atrial) min(1, (t − t_m)/filling_ms) from the mitral valve's
+    opening t_m and V = V0 + p/E(t); the isovolumic legs give nothing. Also the largest
+    dp/dt over the contraction and the ejection (the ODE's p = E(t)(V − V0) differentiated:
+    E'(t)(V − V0) + E(t) dV/dt), kPa/ms."""
+    from scipy.integrate import quad
+
+    wk = circ.windkessel
+
+    def dE(t):
+        s = (t - T_ON) / T_TWITCH
+        return (E_MAX - E_MIN) * math.pi / T_TWITCH * math.sin(2 * math.pi * s) if 0 <= s <= 1 \
+            else 0.0
+
+    def closed(t, y):
+        return [0.0, -(y[1] - wk.p_venous) / (wk.R_p * wk.C), 0.0]
+
+    def ejecting(t, y):
+        p = elastance(t) * (y[0] - V0)
+        Q = (p - y[1]) / wk.R_c
+        return [-Q, (Q - (y[1] - wk.p_venous) / wk.R_p) / wk.C, p * Q]
+
+    def opens(t, y):
+        return elastance(t) * (y[0] - V0) - y[1]
+    opens.terminal, opens.direction = True, 1
+
+    def reverses(t, y):
+        return elastance(t) * (y[0] - V0) - y[1]
+    reverses.terminal, reverses.direction = True, -1
+
+    def mitral(t, y):
+        return elastance(t) * (y[0] - V0) - circ.p_atrial
+    mitral.terminal, mitral.direction = True, -1
+
+    kw = dict(method="LSODA", rtol=1e-10, atol=1e-10, max_step=0.5)
+    V_ed = V0 + circ.p_ed / E_MIN
+    p_a_on = wk.p_venous + (P_A0 - wk.p_venous) * math.exp(-T_ON / wk.tau)
+    ivc = solve_ivp(closed, (T_ON + 1e-9, t_end), [V_ed, p_a_on, 0.0], events=opens, **kw)
+    ej = solve_ivp(ejecting, (ivc.t[-1], t_end), ivc.y[:, -1], events=reverses,
+                   dense_output=True, **kw)
+    ivr = solve_ivp(closed, (ej.t[-1], t_end), ej.y[:, -1], events=mitral, **kw)
+    t_m, p_at, ramp = ivr.t[-1], circ.p_atrial, circ.filling_ms
+
+    def p_fill(t):
+        return p_at + (circ.p_ed - p_at) * min(1.0, (t - t_m) / ramp)
+
+    def power(t):
+        dp = (circ.p_ed - p_at) / ramp if t < t_m + ramp else 0.0
+        E = elastance(t)
+        return -p_fill(t) * (dp / E - p_fill(t) * dE(t) / E ** 2)
+
+    kinks = [x for x in (T_ON + T_TWITCH, t_m + ramp) if t_m < x < t_end]
+    refill, _ = quad(power, t_m, t_end, points=kinks, epsabs=0, epsrel=1e-12, limit=200)
+    t_ivc = np.linspace(T_ON, ivc.t[-1], 2001)
+    rise = [dE(t) * (V_ed - V0) for t in t_ivc]
+    t_ej = np.linspace(ej.t[0], ej.t[-1], 20001)
+    V, p_a = ej.sol(t_ej)[:2]
+    E = np.array([elastance(t) for t in t_ej])
+    Q = (E * (V - V0) - p_a) / wk.R_c
+    rise_ej = np.array([dE(t) for t in t_ej]) * (V - V0) - E * Q
+    return {"ejection": ej.y[2, -1], "refilling": refill, "t_mitral": t_m,
+            "dpdt_max": max(max(rise), rise_ej.max())}
+
+
+def test_stroke_work_and_dpdt_max_of_the_loop_against_the_circuits_equations(beats):
+    """mefx's stroke work (pv_metrics: −∫p dV from end-diastole, trapezoid over the steps)
+    against reference_work (the ejection's ∫ p Q dt by LSODA, the refilling's −∫ p dV by
+    quad on the filling law): 1.3e-4 relative at Δt = 0.05 ms, 3.4e-4 at 0.1 (first order:
+    the valves move at a step's end). The refilling gives back 5 % of the ejection's work
+    (the loop closes on the way to p_ed). dP/dt max against the ODE's largest dp/dt
+    (kPa/ms = 1000 kPa/s): 2.6e-4 relative at Δt = 0.05 ms, 5.3e-4 at 0.1."""
+    ref = reference_work(beats[0.05][0])
+    work = ref["ejection"] + ref["refilling"]
+    assert ref["ejection"] > 0 > ref["refilling"] > -0.1 * ref["ejection"]
+    mine = {dt: pv_metrics(records(states)) for dt, (_, states) in beats.items()}
+    e = {dt: abs(m["stroke_work_mJ"] / work - 1) for dt, m in mine.items()}
+    print(f"\nstroke work: reference {work:.6g} mJ (ejection {ref['ejection']:.6g}, refilling "
+          f"{ref['refilling']:.6g}); relative error {e}")
+    assert e[0.05] < 3e-4 and e[0.1] > 1.5 * e[0.05], e
+    d = {dt: abs(m["dPdt_max_kPa_per_s"] / (1000.0 * ref["dpdt_max"]) - 1)
+         for dt, m in mine.items()}
+    print(f"dP/dt max: reference {1000 * ref['dpdt_max']:.6g} kPa/s; relative error {d}")
+    assert d[0.05] < 1e-3, d
 
 
 def test_residual_interface_agrees_with_step():
