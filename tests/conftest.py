@@ -10,6 +10,11 @@ import mefx  # noqa: F401  (MPI before dolfinx)
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 
+# Under `make test` the MPI tests' ranks share the 2 cores with the other pytest worker;
+# MPICH's waiting ranks spin by default, and yielding instead made an oversubscribed
+# 4-rank EP run 8x faster (102 s -> 12 s of stepping, tests/test_parallel.py)
+os.environ.setdefault("MPIR_CVAR_ENABLE_HEAVY_YIELD", "1")
+
 
 def assert_run_rejects(tmp_path, section: str, text: str, message: str) -> str:
     """``mefx run`` on a scenario of ``[section]`` + ``text`` (and an S1 strip) exits 2 with
