@@ -177,6 +177,58 @@ def test_a_signal_during_the_set_up_stops_before_the_first_step_with_a_summary(t
     _assert_same_fields(tmp_path / "whole", cut)
 
 
+class SignalAtStep:
+    """Observer: sends this process ``signum`` after step ``n``."""
+
+    def __init__(self, n: int, signum: int):
+        self.n, self.signum = n, signum
+
+    def start(self, sim):
+        pass
+
+    def after_step(self, sim):
+        if sim.n == self.n:
+            os.kill(os.getpid(), self.signum)
+
+    def finish(self, sim):
+        return {}
+
+
+def test_the_python_api_stops_at_the_next_step_and_a_run_without_checkpoints_says_so(tmp_path):
+    """``mefx.run`` inside ``stop_on_signals``: SIGINT after step 3 stops it after step 4
+    (the whole step in progress), RunInterrupted carries the summary written to the folder;
+    without checkpoints (checkpoint_interval unset) the record says none was written and a
+    rerun is told to use --force, not --resume."""
+    import tomllib
+
+    from mefx import runner, scenario
+    from mefx.signals import RunInterrupted, stop_on_signals
+
+    data = tomllib.loads(SCENARIO.format(duration=6.0, interval=1.0))
+    data["output"]["checkpoint_interval"] = None
+    sc = scenario.from_dict(data, "api")
+    out = tmp_path / "api"
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)   # as at a terminal
+    try:
+        with pytest.raises(RunInterrupted) as got, stop_on_signals():
+            runner.run(sc, out, show_progress=False,
+                       extra_observers=[SignalAtStep(3, signal.SIGINT)])
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    e = got.value
+    assert (e.signum, e.exit_code, e.checkpoint) == (signal.SIGINT, 130, False)
+    assert e.t == pytest.approx(0.4)
+    stopped = json.loads((out / "summary.json").read_text())["stopped"]
+    assert stopped == e.summary["stopped"]
+    assert (stopped["signal"], stopped["steps"], stopped["checkpoint"]) == ("SIGINT", 4, None)
+    assert not (out / "checkpoint").exists()
+    with pytest.raises(runner.RunFolderError, match="stopped by a signal before any "
+                       "checkpoint .*--force to start over"):
+        runner.prepare_folder(out)
+    runner.prepare_folder(out, force=True)
+    assert not (out / "summary.json").exists()
+
+
 # -- a sweep never takes a stopped case as done -------------------------------------------
 
 def returns_a_stopped_summary(params: dict, case_dir: Path) -> dict:

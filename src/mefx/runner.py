@@ -104,7 +104,8 @@ def prepare_folder(out: Path, force: bool = False, resume: bool = False,
                    comm: MPI.Comm = MPI.COMM_WORLD) -> None:
     """The guards of a run folder, for the command line and the Python API alike: a
     finished run is replaced only with ``force`` (its outputs removed first), a killed one
-    is continued with ``resume`` or replaced with ``force``."""
+    or one stopped by a signal (its summary.json says so) is continued with ``resume`` or
+    replaced with ``force``."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise RunFolderError(f"{out}: exists and is not a folder")
@@ -118,10 +119,13 @@ def prepare_folder(out: Path, force: bool = False, resume: bool = False,
             raise RunFolderError(f"{out}: holds a finished run (summary.json); use --force "
                                  "(force=True) to replace it")
         meta = checkpoint.read_meta(out)
-        if meta is not None or (out / "summary.json").exists():
-            at = "no checkpoint" if meta is None else f"checkpoint at t = {meta['t_ms']:g} ms"
-            raise RunFolderError(f"{out}: holds an unfinished run ({at}): --resume to "
-                                 "continue it, --force to start over")
+        if meta is not None:
+            raise RunFolderError(f"{out}: holds an unfinished run (checkpoint at t = "
+                                 f"{meta['t_ms']:g} ms): --resume to continue it, --force to "
+                                 "start over")
+        if (out / "summary.json").exists():      # stopped by a signal (else finished)
+            raise RunFolderError(f"{out}: holds a run stopped by a signal before any "
+                                 "checkpoint (output.checkpoint_interval): --force to start over")
         return
     if comm.rank == 0 and out.is_dir():
         clear_outputs(out)
