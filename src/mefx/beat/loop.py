@@ -615,8 +615,9 @@ class Beat:
         observers' results come with the call that ends the beat.
 
         SIGINT/SIGTERM (:func:`mefx.signals.stop_on_signals`, all ranks agreeing) stop it
-        at the end of the mechanics step in progress (before the first one if the signal
-        came earlier): the beat is saved to the folder ``checkpoint`` (:meth:`save`, a
+        at the end of the mechanics step in progress (before the first one where a
+        ``stop_on_signals`` block around the Beat's construction recorded the signal
+        there): the beat is saved to the folder ``checkpoint`` (:meth:`save`, a
         previous save there replaced; :meth:`load` continues it) with ``stopped.json``
         beside it, rank 0 says one line on stderr, and
         :class:`mefx.signals.RunInterrupted` is raised, its ``summary`` this call's result
