@@ -332,3 +332,25 @@ def test_a_beat_run_from_python_stops_on_a_signal_with_a_checkpoint_and_one_line
     for key in ("p", "V", "lambda_max", "Ta_max", "u_max"):
         x, y = np.array([r[key] for r in out["record"]]), np.array([r[key] for r in again["record"]])
         assert np.abs(x - y).max() <= 1e-10 * np.abs(x).max(), key
+
+
+@pytest.mark.slow
+def test_a_signal_while_the_beat_is_built_stops_it_before_its_first_step(tmp_path):
+    """SIGTERM while the Beat is built, inside a stop_on_signals block: Beat.run stops
+    before the first mechanics step (t = 0, the begun state saved); outside the block the
+    same Beat then runs its whole 2 ms."""
+    from mefx.beat import Beat
+    from mefx.signals import RunInterrupted, stop_on_signals
+
+    with stop_on_signals():
+        os.kill(os.getpid(), signal.SIGTERM)
+        beat = Beat(small_beat())
+        with pytest.raises(RunInterrupted) as got:
+            beat.run(checkpoint=tmp_path / "saved")
+    stopped = got.value.summary["stopped"]
+    assert (stopped["t_ms"], stopped["steps"], stopped["mechanics_steps"]) == (0.0, 0, 0)
+    assert json.loads((tmp_path / "saved" / "stopped.json").read_text()) == stopped
+    assert (tmp_path / "saved" / "state.json").exists() and len(beat.record) == 1
+    with beat:
+        out = beat.run()
+    assert out["stopped"] is None and out["mechanics_steps"] == 2
