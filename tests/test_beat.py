@@ -93,9 +93,11 @@ def test_isovolumic_contraction_holds_the_volume_while_the_pressure_rises(contra
     V = np.array([r["V"] for r in ivc])
     p = np.array([r["p"] for r in ivc])
     assert np.abs(V / held - 1).max() <= 1e-6
-    # kPa: the pressure moves (by 0.27 with the rate in the solid, the default; by 0.61
-    # with λ alone: the distortions resist the fibres' shortening, T_a max 3.7 vs 8.6 kPa)
-    assert p.max() - p.min() > 0.2
+    # kPa: the pressure moves, by 0.270 with the rate in the solid (the default), by 0.606
+    # with λ alone (land-no-rate; measured 2026-12-25): the distortions resist the fibres'
+    # shortening, T_a max 3.66 vs 8.63 kPa. The bound was 0.3 when λ alone was the model;
+    # the band holds the default's 0.27 and fails λ alone (or no contraction).
+    assert 0.2 < p.max() - p.min() < 0.4
     assert np.all(np.diff(p) > -1e-9)                # and only up while T_a rises
     if rec[-1]["phase"] == "isovolumic contraction":  # recomputed from the state itself
         assert abs(out["final_volume"] / held - 1) <= 1e-6
@@ -245,8 +247,11 @@ def test_the_monolithic_step_equals_the_secant_over_whole_solid_solves():
             runs[coupling] = beat.run()
     a, b = runs["monolithic"]["record"], runs["secant"]["record"]
     assert [r["phase"] for r in a] == [r["phase"] for r in b]
-    # the contraction loads it (p 1.07 -> 1.88 kPa by 60 ms with the rate in the solid)
-    assert a[-1]["phase"] == "isovolumic contraction" and a[-1]["p"] > 1.5 * a[2]["p"]
+    # the contraction loads it: p 1.068 -> 1.882 kPa by 60 ms, 1.76x, with the rate in the
+    # solid (measured 2026-12-25); 2.47x with λ alone (1.071 -> 2.641), the model when the
+    # bound was 2x. The band holds the default's 1.76 and fails λ alone.
+    assert a[-1]["phase"] == "isovolumic contraction"
+    assert 1.6 * a[2]["p"] < a[-1]["p"] < 2.0 * a[2]["p"]
     for key in ("p", "V"):
         x, y = np.array([r[key] for r in a]), np.array([r[key] for r in b])
         assert np.abs(x - y).max() <= 1e-6 * np.abs(x).max(), key
