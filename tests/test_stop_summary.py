@@ -264,6 +264,24 @@ def test_a_sweep_never_takes_a_case_stopped_by_a_signal_as_done(tmp_path):
     assert not (tmp_path / "t" / "c" / RESULT_FILE).exists()
 
 
+def test_inside_a_sweep_a_cases_own_stop_on_signals_defers_to_the_sweep():
+    """The sweep ends its cases itself (one line for the whole sweep): a run or beat inside
+    interrupt_on_signals leaves its handlers alone; outside it they are swapped."""
+    from mefx import signals
+    from mefx.experiments.sweep import interrupt_on_signals
+
+    with interrupt_on_signals():
+        sweeps = signal.getsignal(signal.SIGTERM)
+        with signals.stop_on_signals():
+            assert signal.getsignal(signal.SIGTERM) is sweeps
+    with signals.stop_on_signals():
+        assert signal.getsignal(signal.SIGTERM) is signals._record
+        with signals.stop_on_signals():                     # nested: the outer one's
+            assert signal.getsignal(signal.SIGTERM) is signals._record
+        assert signal.getsignal(signal.SIGTERM) is signals._record
+    assert signal.getsignal(signal.SIGTERM) is not signals._record
+
+
 # -- a beat driven from Python ------------------------------------------------------------
 
 #: A 2 ms beat (2 mechanics steps) whose first mechanics step sends it ``argv[2]``; saved

@@ -18,6 +18,7 @@ from mpi4py import MPI
 
 _requested = 0
 _depth = 0            # stop_on_signals blocks open (nested ones share the first one's handlers)
+_elsewhere = 0        # > 0: another owner handles the signals (a sweep): stop_on_signals is a no-op
 
 KIND = "signal"
 """``stopped["kind"]`` of a run stopped by SIGINT/SIGTERM (resumable, not finished)."""
@@ -89,12 +90,34 @@ def _record(signum, frame):
 
 
 @contextlib.contextmanager
+def handled_elsewhere():
+    """Inside the block SIGINT/SIGTERM are someone else's to handle (a sweep ends its
+    cases its own way, :func:`mefx.experiments.sweep.interrupt_on_signals`):
+    :func:`stop_on_signals` in it does nothing, so a case neither swaps the handlers nor
+    says a line of its own."""
+    global _elsewhere
+    _elsewhere += 1
+    try:
+        yield
+    finally:
+        _elsewhere -= 1
+
+
+def leave_to_the_parent() -> None:
+    """For a worker process whose parent ends it (a sweep's pool): from now on
+    :func:`stop_on_signals` does nothing here and SIGTERM keeps its default."""
+    global _elsewhere
+    _elsewhere += 1
+
+
+@contextlib.contextmanager
 def stop_on_signals():
     """Record SIGINT/SIGTERM while the block runs (main thread only; elsewhere a no-op).
     Nested blocks share the outer one's request. A signal the process ignores (a sweep's
-    pool workers ignore SIGINT, ``nohup`` SIGHUP's kin) stays ignored."""
+    pool workers ignore SIGINT, ``nohup`` SIGHUP's kin) stays ignored; inside
+    :func:`handled_elsewhere` (a sweep) the block does nothing."""
     global _requested, _depth
-    if threading.current_thread() is not threading.main_thread() or _depth:
+    if threading.current_thread() is not threading.main_thread() or _depth or _elsewhere:
         yield
         return
     _requested = 0

@@ -134,7 +134,8 @@ def interrupt_on_signals():
     thread (a waiting sweep then ends its cases and raises :class:`Interrupted`); a second
     signal while that stop is under way is ignored, so that it finishes quietly. Yields a
     dict whose ``"signum"`` is the signal that came (0: none); the exit code is then
-    ``128 + signum``. Outside the main thread: a no-op."""
+    ``128 + signum``. A case's :func:`mefx.signals.stop_on_signals` (a beat's) defers to
+    this block. Outside the main thread: a no-op."""
     got = {"signum": 0}
     if threading.current_thread() is not threading.main_thread():
         yield got
@@ -148,7 +149,8 @@ def interrupt_on_signals():
 
     previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        yield got
+        with signals.handled_elsewhere():      # a case's own stop_on_signals defers to this
+            yield got
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
@@ -157,8 +159,10 @@ def interrupt_on_signals():
 def ignore_sigint() -> None:
     """A pool worker's initializer: SIGINT (a Ctrl-C reaches the whole process group) is
     the parent's to handle; it ends the workers itself. Without this every worker prints
-    its own KeyboardInterrupt traceback."""
+    its own KeyboardInterrupt traceback. A case's :func:`mefx.signals.stop_on_signals`
+    (a beat's) does nothing here either: the parent ends the workers (SIGTERM)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signals.leave_to_the_parent()
 
 
 def terminate_pool(pool: cf.ProcessPoolExecutor) -> None:
