@@ -13,6 +13,8 @@
   their small amount, the SAC brings it earlier again; with a feedback switched off its
   difference vanishes. The differences are the
   ones docs/ventricle.rst and lv_beat's docstring give for ``--quick``.
+
+The file takes 36 s on one idle core (2026-12-25): the five 60 ms beats, built once.
 """
 
 from dataclasses import replace

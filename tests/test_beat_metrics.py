@@ -160,7 +160,8 @@ QUICK_ROW = {"EDV_mL": 3.1417, "ESV_mL": 2.4220, "EF": 0.2291, "peak_pressure_mm
 def whole_beat():
     """The quick reproduction without feedback (mefx.experiments.lv_beat.SIZES["quick"]:
     h = 0.4 cm, the solid every 10 ms, the EP refined once, the endocardium excited at
-    20 ms) run on to 500 ms, past the mitral valve's opening (about 1 min on one core)."""
+    20 ms) run on to 500 ms, past the mitral valve's opening (40 s on one idle core,
+    2026-12-25; 111 s with the machine shared)."""
     from mefx.beat import Beat, BeatSetup
     from mefx.experiments.lv_beat import SIZES, setup_for
 
