@@ -114,8 +114,9 @@ def _run_cli(sc, out: Path, as_json: bool, source: str, force: bool = False,
             raise
         _fail(f"{type(e).__name__}: {e} (MEFX_TRACEBACK=1 shows the traceback)", code=1)
     except RunInterrupted as e:
-        how = (f"continue with --resume (checkpoint at t = {e.t:g} ms)" if e.checkpoint else
-               "no checkpoint was written (output.checkpoint_interval): rerun with --force")
+        at = ((e.summary or {}).get("stopped") or {}).get("checkpoint") or {"t_ms": e.t}
+        how = (f"continue with --resume (checkpoint at t = {at['t_ms']:g} ms)" if e.checkpoint
+               else "no checkpoint was written (output.checkpoint_interval): rerun with --force")
         if _root:
             typer.echo(f"mefx: {e} (summary.json says so); {how}" if out is not None else
                        f"mefx: {e}; {how}", err=True)
