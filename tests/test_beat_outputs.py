@@ -127,6 +127,15 @@ def test_vtx_holds_every_step_and_the_beats_last_state(run):
     assert out["frames"] == STEPS + 1 and out["names"] == list(FIELDS)
 
 
+def test_vtx_names_its_fields_by_the_outputs_convention(run):
+    """The beat's VTX (beat.bp in lv-beat) holds only names of mefx.io.names's table."""
+    from mefx.io import names
+    from mefx.io.fields import read_fields
+
+    written = set(read_fields(run["folder"] / "fields.bp")[0]) - {"t", "coords"}
+    assert {"u", "V"} <= written and names.unknown("beat.bp", written) == []
+
+
 def test_vtx_sigma_ff_integrates_to_the_fibre_stress_written_from_S(run):
     *_, last, _ = frames(run["folder"] / "fields.bp")
     sigma = last["sigma_ff"].reshape(-1)

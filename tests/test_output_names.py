@@ -52,7 +52,7 @@ def test_a_coupled_run_writes_only_the_tables_names(coupled_run):
     written = set(frame) - {"t", "coords"}
     assert {"V", "u", "T_a", "lambda", "p", "J"} <= written
     assert names.unknown("fields.bp", written, states) == []
-    assert set(summary["fields"]["names"]) <= written
+    assert sorted(summary["fields"]["names"]) == sorted(written)     # the summary says what is there
     final = np.load(out / "final.npz")
     assert {"V", "v", "w", "T_a", "lambda"} <= set(final.files)
     assert names.unknown("final.npz", final.files, states) == []

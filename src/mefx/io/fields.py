@@ -55,7 +55,8 @@ class FieldWriter:
         self._writer.close()
         return {"fields" if self.path.name == "fields.bp" else f"fields:{self.path.name}": {
             "path": self.path.name, "format": "VTX (ADIOS2 BP4)", "frames": self.frames,
-            "interval_ms": self.interval, "names": list(self.names),
+            "interval_ms": self.interval,
+            "names": [*self.names, *([self._deformed.phi.name] if self._deformed else [])],
             "geometry": "deformed" if self._deformed else "reference (written once)"}}
 
 
