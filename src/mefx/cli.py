@@ -87,7 +87,7 @@ def _mb(n: int) -> str:
 
 
 def _run_cli(sc, out: Path, as_json: bool, source: str, force: bool = False,
-             resume: bool = False) -> dict:
+             resume: bool = False, overrides=()) -> dict:
     """runner.run under the command line's contract: one ``mefx: error`` line (code 2) for
     a scenario or folder that cannot run, a clean resumable stop on SIGINT/SIGTERM (a
     checkpoint and summary.json saying so, one line, code 128 + the signal), code 4 for a
@@ -102,7 +102,7 @@ def _run_cli(sc, out: Path, as_json: bool, source: str, force: bool = False,
 
             try:
                 result = runner.run(sc, out, show_progress=not as_json, resume=resume,
-                                    force=force, source=source)
+                                    force=force, source=source, overrides=overrides)
             except runner.RunFolderError as e:
                 _fail(f"--out {e}")
             except (CannotResume, GeometryError, scn.ScenarioError) as e:
@@ -126,22 +126,31 @@ def _run_cli(sc, out: Path, as_json: bool, source: str, force: bool = False,
     return result
 
 
+_Sets = Annotated[Optional[list[str]], typer.Option(
+    "--set", metavar="KEY=VALUE",
+    help="change one key of the scenario, e.g. --set mesh.h=0.5 --set stimulus[0].radius=0.2 "
+         "(a TOML value; repeatable, a later one wins)")]
+
+
 @app.command()
 def run(scenario: Annotated[Path, typer.Argument(help="scenario TOML file")],
         out: Annotated[Path, typer.Option("--out", "-o", help="output folder")] = Path("out/run"),
         as_json: Annotated[bool, typer.Option("--json", help="print one JSON line, no progress bar")] = False,
         force: Annotated[bool, typer.Option("--force", help="overwrite a finished run in --out")] = False,
-        resume: Annotated[bool, typer.Option("--resume", help="continue from the last checkpoint in --out")] = False):
+        resume: Annotated[bool, typer.Option("--resume", help="continue from the last checkpoint in --out")] = False,
+        sets: _Sets = None):
     """Run a scenario file and write fields, figures and summary.json to --out.
-    SIGINT/SIGTERM stop it at the next step with a checkpoint: --resume continues."""
+    SIGINT/SIGTERM stop it at the next step with a checkpoint: --resume continues.
+    --set section.key=value changes a key of the file (repeatable; checked as if written
+    there, recorded in summary.json)."""
     from mefx.signals import stop_on_signals
 
     with stop_on_signals():           # from here a signal stops the run cleanly, set-up included
         try:
-            sc = scn.load(scenario)
+            sc = scn.load(scenario, sets or ())
         except scn.ScenarioError as e:
             _fail(str(e))
-        _run_cli(sc, out, as_json, str(scenario), force=force, resume=resume)
+        _run_cli(sc, out, as_json, str(scenario), force=force, resume=resume, overrides=sets or ())
 
 
 def _exit_if_stopped(result: dict) -> None:
@@ -174,13 +183,23 @@ def _resumable(call):
 def demo(out: Annotated[Path, typer.Option("--out", "-o", help="output folder (a previous demo "
                                                              "there is replaced)")] = Path("out/demo"),
          as_json: Annotated[bool, typer.Option("--json", help="print one JSON line, no progress")] = False,
-         show: Annotated[bool, typer.Option("--show", help="print the scenario and exit")] = False):
+         show: Annotated[bool, typer.Option("--show", help="print the scenario and exit")] = False,
+         sets: _Sets = None):
     """The built-in default: unloaded slab, S1 planar wave, then a point stimulus."""
     if show:
         typer.echo(scn.builtin_text("demo"))
         return
+    import tomllib
+
+    from mefx.overrides import apply_overrides
+
+    try:
+        sc = scn.from_dict(apply_overrides(tomllib.loads(scn.builtin_text("demo")), sets or ()),
+                           "<built-in demo>")
+    except scn.ScenarioError as e:
+        _fail(str(e))
     t0 = time.perf_counter()
-    _run_cli(scn.builtin("demo"), out, as_json, "<built-in demo>", force=True)
+    _run_cli(sc, out, as_json, "<built-in demo>", force=True, overrides=sets or ())
     if _root and not as_json:
         typer.echo(f"demo: {time.perf_counter() - t0:.0f} s all told")
 

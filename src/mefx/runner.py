@@ -6,6 +6,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 from mpi4py import MPI
@@ -155,7 +156,7 @@ def _warn(message: str, show: bool) -> None:
 def run(sc: Scenario, out: Path | None, show_progress: bool = True,
         stop_when_cv_measured: bool = False, comm: MPI.Comm = MPI.COMM_WORLD,
         resume: bool = False, extra_observers=(), start_from: Path | None = None,
-        force: bool = False, source: str | None = None) -> dict:
+        force: bool = False, source: str | None = None, overrides: Sequence[str] = ()) -> dict:
     """Run one scenario. With ``out`` None nothing is written (measurements only). With
     ``resume`` the run continues from the last checkpoint in ``out``; a folder holding a
     finished (or a killed) run is refused unless ``force`` (``RunFolderError``).
@@ -175,7 +176,10 @@ def run(sc: Scenario, out: Path | None, show_progress: bool = True,
     folder holding a checkpoint written by *another* run whose state this scenario shares
     at that time (the S1 wave before S2 starts, the unloaded slab before t2): the run
     starts from that state, not from rest; its observers start fresh. The caller vouches
-    for the sharing (see :mod:`mefx.experiments.prefix`)."""
+    for the sharing (see :mod:`mefx.experiments.prefix`).
+
+    ``overrides``: the ``section.key=value`` lines already applied to ``sc`` (``mefx run
+    --set``), recorded in the summary as ``overrides`` and said before the first step."""
     if out is not None:
         prepare_folder(out, force, resume, comm)
     t0 = time.perf_counter()
@@ -185,7 +189,7 @@ def run(sc: Scenario, out: Path | None, show_progress: bool = True,
             _warn(w, show_progress)
         result = _run(sim, sc, None if out is None else Path(out), time.perf_counter() - t0,
                       show_progress, stop_when_cv_measured, resume, extra_observers, start_from,
-                      warnings)
+                      warnings, list(overrides))
     for w in result.get("warnings", [])[len(warnings):]:    # found during and after the run
         _warn(w, show_progress)
     return result
@@ -222,7 +226,7 @@ def _writers(sc: Scenario, sim: Simulation, out: Path, resumed_from) -> list:
 
 def _run(sim: Simulation, sc: Scenario, out: Path | None, setup_s: float, show_progress: bool,
          stop_when_cv_measured: bool, resume: bool, extra_observers, start_from,
-         warnings: list[str]) -> dict:
+         warnings: list[str], overrides: list[str]) -> dict:
     comm = sim.comm
     fp = checkpoint.fingerprint(sc.model_dump(mode="json"))
     restore_states, resumed_from, shared = _restore(sim, out, fp, resume, start_from)
@@ -270,11 +274,13 @@ def _run(sim: Simulation, sc: Scenario, out: Path | None, setup_s: float, show_p
         checkpointer = checkpoint.Checkpointer(out, sc.output.checkpoint_interval, fp, observers)
         checkpointer.wall_before = setup_s + ((resumed_meta or {}).get("wall_s") or 0.0)
         observers.append(checkpointer)
+    if overrides and show_progress and comm.rank == 0:
+        print(f"{sc.name}: " + " ".join(f"--set {a}" for a in overrides), file=sys.stderr, flush=True)
     with progress_bar(sc.time.duration, sc.name, show_progress, start=sim.t) as update:
         summary = sim.run(sc.time.duration, observers, progress=update, stop=stop,
                           restore_states=restore_states)
     if sim.interrupted:
-        _interrupted(sim, sc, out, checkpointer, summary, setup_s, resumed_meta, warnings)
+        _interrupted(sim, sc, out, checkpointer, summary, setup_s, resumed_meta, warnings, overrides)
     summary["setup_s"] = setup_s
     if resumed_from is not None:     # the wall time of every attempt, to its last checkpoint
         before = resumed_meta.get("wall_s")
@@ -311,8 +317,8 @@ def _run(sim: Simulation, sc: Scenario, out: Path | None, setup_s: float, show_p
             and sim.setup.stimuli:
         summary["warnings"].append(f"no node reached the activation threshold "
                                    f"{sc.analysis.activation_threshold:g} by t = {sim.t:g} ms")
-    result = {"mefx": __version__, "scenario": sc.model_dump(mode="json"), **summary,
-              "h_cm": slab.h if slab is not None else sim.domain.h_min(),
+    result = {"mefx": __version__, "scenario": sc.model_dump(mode="json"), "overrides": overrides,
+              **summary, "h_cm": slab.h if slab is not None else sim.domain.h_min(),
               "geometry": sim.domain.source, "versions": versions(), "machine": machine()}
     if sc.tissue is not None:
         t = sc.tissue.build()
@@ -327,7 +333,8 @@ def _run(sim: Simulation, sc: Scenario, out: Path | None, setup_s: float, show_p
 
 
 def _interrupted(sim: Simulation, sc: Scenario, out: Path | None, checkpointer, summary: dict,
-                 setup_s: float, resumed_meta: dict | None, warnings: list[str]) -> None:
+                 setup_s: float, resumed_meta: dict | None, warnings: list[str],
+                 overrides: list[str]) -> None:
     """A run stopped by a signal: a checkpoint at the stop (one stopped before its first
     step has none of its own yet), summary.json with ``stopped`` (the signal, t, steps,
     this attempt's wall time and all attempts', the checkpoint, the files so far) and no
@@ -344,8 +351,8 @@ def _interrupted(sim: Simulation, sc: Scenario, out: Path | None, checkpointer, 
     stopped = summary["stopped"] | {
         "wall_s": wall, "wall_s_all_attempts": before + wall,
         "checkpoint": None if meta is None else {"t_ms": meta["t_ms"], "n": meta["n"]}}
-    result = {"mefx": __version__, "scenario": sc.model_dump(mode="json"), **summary,
-              "stopped": stopped, "setup_s": setup_s,
+    result = {"mefx": __version__, "scenario": sc.model_dump(mode="json"), "overrides": overrides,
+              **summary, "stopped": stopped, "setup_s": setup_s,
               "warnings": [*warnings, *summary.get("warnings", [])],
               "geometry": sim.domain.source, "versions": versions(), "machine": machine()}
     if resumed_meta is not None:
