@@ -124,3 +124,27 @@ def test_demo_takes_set(tmp_path):
     assert bad.exit_code == 2 and not (tmp_path / "bad").exists()
     assert bad.stderr.strip().splitlines() == [
         "mefx: error: <built-in demo>: mesh.n: Input should be greater than or equal to 2 (got 1)"]
+
+
+def test_the_documented_set_lines_load():
+    """The README's and the getting-started page's ``--set`` command lines name keys their
+    scenario (a shipped file; my.toml is the demo's) has, with values it accepts."""
+    import re
+    import tomllib
+
+    from conftest import ROOT
+    from mefx import scenario
+    from mefx.overrides import apply_overrides
+
+    lines = [line for doc in ("README.md", "docs/getting-started.rst")
+             for line in (ROOT / doc).read_text().splitlines()
+             if "mefx run" in line and "--set" in line]
+    assert len(lines) == 2, lines
+    for line in lines:
+        sets = re.findall(r"--set (\S+)", line)
+        path = re.search(r"mefx run (\S+)", line).group(1)
+        if path == "my.toml":
+            scenario.from_dict(apply_overrides(tomllib.loads(scenario.builtin_text("demo")), sets))
+        else:
+            sc = scenario.load(ROOT / path, sets)
+            assert sc.model_dump() != scenario.load(ROOT / path).model_dump(), line
