@@ -58,7 +58,8 @@ def test_feedback_none_EP_equals_the_EP_alone_on_the_fixed_ventricle():
     with Beat(setup) as beat:
         out = beat.run()
         assert out["stopped"] is None, out["stopped"]
-        assert out["record"][-1]["V"] > 1.05 * out["record"][0]["V"]      # it did fill
+        volumes = [r["cavity_volume_mL"] for r in out["record"]]
+        assert volumes[-1] > 1.05 * volumes[0]                                   # it did fill
         assert out["record"][-1]["lambda_max"] > 1.01
         beat_u = beat.sim.u.x.array.copy()
         beat_states = {k: f.x.array.copy() for k, f in beat.sim.states.items()}
@@ -89,9 +90,9 @@ def test_isovolumic_contraction_holds_the_volume_while_the_pressure_rises(contra
     rec = out["record"]
     ivc = [r for r in rec if r["phase"] == "isovolumic contraction"]
     assert len(ivc) >= 6
-    held = ivc[0]["V"]
-    V = np.array([r["V"] for r in ivc])
-    p = np.array([r["p"] for r in ivc])
+    held = ivc[0]["cavity_volume_mL"]
+    V = np.array([r["cavity_volume_mL"] for r in ivc])
+    p = np.array([r["cavity_pressure_kPa"] for r in ivc])
     assert np.abs(V / held - 1).max() <= 1e-6
     # kPa: the pressure moves, by 0.270 with the rate in the solid (the default), by 0.606
     # with λ alone (land-no-rate; measured 2026-12-25): the distortions resist the fibres'
@@ -120,11 +121,11 @@ def test_unactivated_ventricle_filled_to_land_problem2_equals_the_plain_solid():
     with Beat(setup) as beat:
         out = beat.run()
         assert out["stopped"] is None, out["stopped"]
-        assert out["record"][-1]["p"] == pytest.approx(10.0, rel=1e-14)
+        assert out["record"][-1]["cavity_pressure_kPa"] == pytest.approx(10.0, rel=1e-14)
         assert np.all(beat.Ta == 0.0)
         apex = beat.solid.deformed(np.array([[0.0, 0.0, -1.7]]))[0, 2]
         u_beat = beat.solid.displacement().x.array.copy()
-        V_beat = out["record"][-1]["V"]
+        V_beat = out["record"][-1]["cavity_volume_mL"]
     domain = LV.domain()
     from mefx.feedback import solid_fibres
     plain = Solid(domain, CardiacModel(material, ActiveStress("fibre")),
@@ -184,11 +185,12 @@ def test_a_beat_stopped_mid_ejection_resumes_to_the_same_loop(tmp_path):
         u_again, v_again = resumed.solid.state.x.array, resumed.sim.u.x.array
     assert again["stopped"] is None and out["stopped"] is None
     a, b = out["record"], again["record"]
-    assert [r["t"] for r in a] == [r["t"] for r in b] and len(a) == 17
-    for key in ("p", "V", "p_arterial", "flow", "lambda_max", "Ta_max"):
+    assert [r["t_ms"] for r in a] == [r["t_ms"] for r in b] and len(a) == 17
+    for key in ("cavity_pressure_kPa", "cavity_volume_mL", "arterial_pressure_kPa",
+                "outflow_mL_per_ms", "lambda_max", "T_a_max"):
         x, y = np.array([r[key] for r in a]), np.array([r[key] for r in b])
         assert np.abs(x - y).max() <= 1e-10 * np.abs(x).max(), key
-    assert b[-1]["V"] < b[-3]["V"]                               # still ejecting after it
+    assert b[-1]["cavity_volume_mL"] < b[-3]["cavity_volume_mL"]            # still ejecting after it
     assert np.abs(u_whole - u_again).max() <= 1e-10 * np.abs(u_whole).max()
     assert np.abs(v_whole - v_again).max() <= 1e-10 * np.abs(v_whole).max()
     assert again["maps"]["activation"] == out["maps"]["activation"]
@@ -225,7 +227,8 @@ def test_a_reproduction_case_killed_mid_beat_goes_on_from_its_checkpoint(tmp_pat
     assert len(again["record"]) == len(whole["record"]) == 5
     for a, b in zip(again["record"], whole["record"]):
         assert a["phase"] == b["phase"]
-        for k in ("t", "p", "V", "p_arterial", "lambda_max", "Ta_max"):
+        for k in ("t_ms", "cavity_pressure_kPa", "cavity_volume_mL", "arterial_pressure_kPa",
+                  "lambda_max", "T_a_max"):
             assert a[k] == pytest.approx(b[k], rel=1e-10, abs=1e-14), k
     assert again["maps"] == whole["maps"]
 
@@ -251,8 +254,9 @@ def test_the_monolithic_step_equals_the_secant_over_whole_solid_solves():
     # solid (measured 2026-12-25); 2.47x with λ alone (1.071 -> 2.641), the model when the
     # bound was 2x. The band holds the default's 1.76 and fails λ alone.
     assert a[-1]["phase"] == "isovolumic contraction"
-    assert 1.6 * a[2]["p"] < a[-1]["p"] < 2.0 * a[2]["p"]
-    for key in ("p", "V"):
+    p = [r["cavity_pressure_kPa"] for r in a]
+    assert 1.6 * p[2] < p[-1] < 2.0 * p[2]
+    for key in ("cavity_pressure_kPa", "cavity_volume_mL"):
         x, y = np.array([r[key] for r in a]), np.array([r[key] for r in b])
         assert np.abs(x - y).max() <= 1e-6 * np.abs(x).max(), key
     assert runs["monolithic"]["solid_solves"] < runs["secant"]["solid_solves"] / 2
@@ -310,9 +314,10 @@ def test_serial_and_two_ranks_give_the_same_pv_loop_and_resume_each_other(tmp_pa
     phases = [r["phase"] for r in one]
     assert phases == [r["phase"] for r in two] == [r["phase"] for r in resumed]
     assert phases[1] == "filling" and phases[-1] == "isovolumic contraction"
-    assert one[-1]["p"] > one[1]["p"]                                # the contraction loads it
+    assert one[-1]["cavity_pressure_kPa"] > one[1]["cavity_pressure_kPa"]   # the contraction loads it
     for other in (two, resumed):
-        for key in ("p", "V", "p_arterial", "lambda_min", "lambda_max", "Ta_max", "u_max"):
+        for key in ("cavity_pressure_kPa", "cavity_volume_mL", "arterial_pressure_kPa",
+                    "lambda_min", "lambda_max", "T_a_max", "V_max"):
             x, y = np.array([r[key] for r in one]), np.array([r[key] for r in other])
             assert np.abs(x - y).max() <= 1e-8 * np.abs(x).max(), key
 
@@ -380,7 +385,7 @@ def test_the_implicit_rate_gives_a_smooth_tension_and_resists_shortening(rate_be
     for out in (imp, only):
         assert out["stopped"] is None, out["stopped"]
     a, b = imp["record"], only["record"]
-    Ta_imp, Ta_only = [r["Ta_max"] for r in a], [r["Ta_max"] for r in b]
+    Ta_imp, Ta_only = [r["T_a_max"] for r in a], [r["T_a_max"] for r in b]
     d2 = second_difference(Ta_imp), second_difference(Ta_only)
     m = pv_metrics(a), pv_metrics(b)
     print(f"\nmax T_a second difference / peak: implicit {d2[0]:.4f}, λ only {d2[1]:.4f}; "
@@ -430,7 +435,7 @@ def test_a_beat_on_springs_moves_its_base_and_closes_the_cavity_on_the_bases_cen
         area = integral(1.0, base)
         c = np.array([integral(x[i], base) for i in range(3)]) / area
         cavity = -sum(integral((x[i] - c[i]) * nda[i], endo) for i in range(3)) / 3
-        assert out["record"][-1]["V"] == pytest.approx(cavity, rel=1e-12)
+        assert out["record"][-1]["cavity_volume_mL"] == pytest.approx(cavity, rel=1e-12)
         # the base moved and is no longer planar: u_z minus its best-fit plane in (X, Y)
         basis = [1.0, X[0], X[1]]
         G = np.array([[integral(a * b, base) for b in basis] for a in basis])
@@ -447,7 +452,7 @@ def test_a_beat_on_springs_moves_its_base_and_closes_the_cavity_on_the_bases_cen
     assert moved > 1e-3 and off_plane > 1e-5                    # cm
     assert abs(other / cavity - 1) < 5e-3
     rec = out["record"]
-    ivc = [r["V"] for r in rec if r["phase"] == "isovolumic contraction"]
+    ivc = [r["cavity_volume_mL"] for r in rec if r["phase"] == "isovolumic contraction"]
     assert len(ivc) >= 2 and np.abs(np.array(ivc) / ivc[0] - 1).max() <= 1e-6
 
 

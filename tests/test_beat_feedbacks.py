@@ -96,7 +96,7 @@ def test_geometric_D_is_the_pull_back_of_the_deformed_fibre_tensor(first_step):
     import basix
 
     beat = first_step["geometric"]
-    assert beat.record[-1]["t"] == pytest.approx(10.0) and beat.record[-1]["phase"] == "filling"
+    assert beat.record[-1]["t_ms"] == pytest.approx(10.0) and beat.record[-1]["phase"] == "filling"
     mesh = beat.domain.mesh
     tissue = beat.setup.tissue
     n_local = mesh.topology.index_map(3).size_local
@@ -218,8 +218,10 @@ def test_each_feedback_changes_the_pv_loop_its_own_way(quick):
     """Over the first 60 ms (filling, then isovolumic contraction from 20 ms): the same
     end-diastole in all five (the feedbacks act on the EP only); the earlier activation
     raises the pressure sooner — by 60 ms the SAC beats' pressure is above the others'."""
-    p = {f: np.array([r["p"] for r in run["out"]["record"]]) for f, run in quick.items()}
-    V = {f: np.array([r["V"] for r in run["out"]["record"]]) for f, run in quick.items()}
+    p = {f: np.array([r["cavity_pressure_kPa"] for r in run["out"]["record"]])
+         for f, run in quick.items()}
+    V = {f: np.array([r["cavity_volume_mL"] for r in run["out"]["record"]])
+         for f, run in quick.items()}
     for f in p:
         n_fill = 3                                            # 0, 10, 20 ms
         # to the circulation's volume_rtol 5e-7 (2.6e-8 apart at 20 ms: the SAC's

@@ -279,7 +279,8 @@ def test_feedback_none_EP_on_the_refined_mesh_equals_the_EP_alone_on_it():
     with Beat(setup) as beat:
         out = beat.run()
         assert out["stopped"] is None, out["stopped"]
-        assert out["record"][-1]["V"] > 1.05 * out["record"][0]["V"]      # it did fill
+        volumes = [r["cavity_volume_mL"] for r in out["record"]]
+        assert volumes[-1] > 1.05 * volumes[0]                                   # it did fill
         assert out["dofs"]["ep"] > 4 * beat.lam.function_space.dofmap.index_map.size_global
         beat_u = beat.sim.u.x.array.copy()
         beat_states = {k: f.x.array.copy() for k, f in beat.sim.states.items()}
@@ -325,8 +326,8 @@ def test_refined_once_the_wave_from_the_endocardium_crosses_the_wall(tmp_path):
     assert tri[1] == 4 * tri[0]
     surface = np.load(tmp_path / "r1" / "epicardium.npz")
     assert len(surface["coords"]) == len(surface["activation_ms"]) == runs[1]["dofs"]["ep"]
-    assert np.isfinite(surface["end"]).all()
-    moved = np.linalg.norm(surface["end"] - surface["coords"], axis=1)
+    assert np.isfinite(surface["deformed_coords_end"]).all()
+    moved = np.linalg.norm(surface["deformed_coords_end"] - surface["coords"], axis=1)
     assert moved.max() > 1e-3                               # cm: the EP's surface moved with it
 
 

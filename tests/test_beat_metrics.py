@@ -13,8 +13,10 @@ from mefx.beat import pv_metrics
 MMHG_KPA = 101.325 / 760.0            # written out here, not mefx's constant
 
 
-def rows(t, p, V, phases):
-    return [{"t": float(a), "p": float(b), "V": float(c), "phase": d}
+def rows(t, p, V, phases, names=("t_ms", "cavity_pressure_kPa", "cavity_volume_mL")):
+    """A beat's record: ``names`` of time, cavity pressure and volume (("t", "p", "V") in a
+    record stored before issue 31)."""
+    return [{names[0]: float(a), names[1]: float(b), names[2]: float(c), "phase": d}
             for a, b, c, d in zip(t, p, V, phases)]
 
 
@@ -29,8 +31,8 @@ T_ED, T_IVC, T_EJ, T_IVR, T_FILL = 10, 31, 20, 10, 10      # ms
 OMEGA = math.pi / (2 * T_IVC)
 
 
-@pytest.fixture(scope="module")
-def rectangle():
+def rectangle_loop():
+    """The rectangle's t, p, V and phases."""
     t, p, V, ph = [0.0], [0.0], [V_U], ["filling"]
     # the filling ramp reaches P_LO in one step (1 kPa/ms: steeper than the contraction's
     # rise, which only counts from end-diastole on), then fills at P_LO
@@ -63,7 +65,19 @@ def rectangle():
         p.append(P_LO)
         V.append(V_C + (V_D - V_C) * k / T_FILL)
         ph.append("filling")
-    return pv_metrics(rows(t, p, V, ph))
+    return t, p, V, ph
+
+
+@pytest.fixture(scope="module")
+def rectangle():
+    return pv_metrics(rows(*rectangle_loop()))
+
+
+def test_a_record_stored_under_the_names_before_issue_31_reads_the_same(rectangle):
+    """A case's record written before the record took mefx.io.names's names (``t``, ``p``,
+    ``V``; a stored lv-beat case, an older checkpoint) gives the same metrics."""
+    old = pv_metrics(rows(*rectangle_loop(), names=("t", "p", "V")))
+    assert old == rectangle and old["EF"] == pytest.approx((V_B - V_C) / V_B, rel=1e-12)
 
 
 def test_volumes_and_ejection_fraction_of_a_rectangular_loop(rectangle):
@@ -194,17 +208,18 @@ def test_a_finite_element_beat_goes_through_the_four_phases_and_refills(whole_be
     p_atrial = 6.0 * MMHG_KPA
     for phase, sign in (("isovolumic contraction", 1), ("isovolumic relaxation", -1)):
         held = [r for r in rec if r["phase"] == phase]
-        V = np.array([r["V"] for r in held])
-        p = np.array([r["p"] for r in held])
+        V = np.array([r["cavity_volume_mL"] for r in held])
+        p = np.array([r["cavity_pressure_kPa"] for r in held])
         assert np.ptp(V) <= 1e-6 * V[0], phase
         assert np.all(sign * np.diff(p) > 0), phase
     # the relaxation's last step held p above p_atrial (0.83 > 0.80 kPa); the next fell
     # below it, so the mitral valve opened and the filling ramp took p from there to p_ed
     last = max(k for k, ph in enumerate(phases) if ph == "isovolumic relaxation")
     refill = rec[last + 1:]
-    assert rec[last]["p"] > p_atrial
-    assert refill[-1]["p"] == pytest.approx(8.0 * MMHG_KPA, rel=1e-6)
-    assert np.all(np.diff([rec[last]["V"]] + [r["V"] for r in refill]) > 0)   # it fills
+    assert rec[last]["cavity_pressure_kPa"] > p_atrial
+    assert refill[-1]["cavity_pressure_kPa"] == pytest.approx(8.0 * MMHG_KPA, rel=1e-6)
+    volumes = [rec[last]["cavity_volume_mL"]] + [r["cavity_volume_mL"] for r in refill]
+    assert np.all(np.diff(volumes) > 0)                                     # it fills
 
 
 @pytest.mark.slow
@@ -220,7 +235,7 @@ def test_a_finite_element_beat_has_the_documented_numbers_within_their_bands(who
     sizes, band 1450-1800; the stroke work from end-diastole to 400 ms 9.35 mJ, and less to
     500 ms (the refilling gives some of it back: the loop closes)."""
     rec = whole_beat["record"]
-    first = pv_metrics([r for r in rec if r["t"] <= 400.0 + 1e-9])
+    first = pv_metrics([r for r in rec if r["t_ms"] <= 400.0 + 1e-9])
     print("\nto 400 ms: " + ", ".join(f"{k} {first[k]:.5g}" for k in QUICK_ROW))
     for key, documented in QUICK_ROW.items():
         digits = {"EDV_mL": 5e-5, "ESV_mL": 5e-5, "EF": 5e-5, "peak_pressure_mmHg": 0.05,

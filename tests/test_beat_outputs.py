@@ -91,7 +91,8 @@ def run(tmp_path_factory):
         phases = [(0, "filling", 2.5), (10, "filling", 3.0), (20, "isovolumic contraction", 3.0),
                   (30, "ejection", 2.6), (40, "ejection", 2.2), (50, "isovolumic relaxation", 2.2)]
         for name, rows in (("before", phases), ("at", phases[:-1])):
-            beat.record = [{"t": float(t), "phase": ph, "V": v} for t, ph, v in rows]
+            beat.record = [{"t_ms": float(t), "phase": ph, "cavity_volume_mL": v}
+                           for t, ph, v in rows]
             obs = EpicardialActivation(folder / f"resumed-{name}")
             obs.start(beat)
             got[f"resumed_{name}"] = obs.finish(beat)
@@ -136,6 +137,21 @@ def test_vtx_names_its_fields_by_the_outputs_convention(run):
     assert {"u", "V"} <= written and names.unknown("beat.bp", written) == []
 
 
+def test_the_epicardium_and_the_record_use_the_tables_names(run):
+    """epicardium.npz holds SURFACE_KEYS and the record's rows the table's RECORD names,
+    nothing else; the peak potential of the record is the potential's."""
+    from mefx.beat.outputs import SURFACE_KEYS
+    from mefx.io import names
+
+    s = np.load(run["folder"] / "case" / SURFACE_FILE)
+    assert sorted(s.files) == sorted(SURFACE_KEYS)
+    assert names.unknown(names.EPICARDIUM, s.files) == []
+    rows = run["out"]["record"]
+    assert {"t_ms", "cavity_pressure_kPa", "cavity_volume_mL", "V_max"} <= set(rows[-1])
+    assert all(names.unknown(names.RECORD, r) == [] for r in rows)
+    assert rows[-1]["V_max"] == pytest.approx(float(run["V"].max()), abs=0.0)
+
+
 def test_vtx_sigma_ff_integrates_to_the_fibre_stress_written_from_S(run):
     *_, last, _ = frames(run["folder"] / "fields.bp")
     sigma = last["sigma_ff"].reshape(-1)
@@ -158,7 +174,7 @@ def test_epicardium_saved_and_drawn_at_the_end_when_the_beat_did_not_eject(run):
     assert len(tri) == run["epi_facets"]
     assert on_epicardium(X[np.unique(tri)]).all()
     assert not on_epicardium(X).all()                     # the other nodes are not picked
-    np.testing.assert_allclose(s["end"], run["deformed"], atol=1e-10)
+    np.testing.assert_allclose(s["deformed_coords_end"], run["deformed"], atol=1e-10)
     assert np.isnan(s["t_end_systole_ms"])
     np.testing.assert_array_equal(s["activation_ms"], run["maps"]["activation_ms"])
     assert np.isfinite(s["activation_ms"]).all()          # the whole wall was excited
@@ -214,10 +230,10 @@ def test_a_resumed_beat_reads_the_phases_before_it_from_the_record(run):
     assert before["t_end_systole_ms"] == 40.0                # from the record
     assert "end-systole (t = 40 ms) came before the resume" in before["drawn"]
     s = np.load(run["folder"] / "resumed-before" / SURFACE_FILE)
-    assert np.isnan(s["end_systole"]).all() and s["t_end_systole_ms"] == 40.0
+    assert np.isnan(s["deformed_coords_end_systole"]).all() and s["t_end_systole_ms"] == 40.0
     assert at["drawn"] == "at end-systole (t = 40 ms)"        # the restored state is it
     s = np.load(run["folder"] / "resumed-at" / SURFACE_FILE)
-    np.testing.assert_allclose(s["end_systole"], run["deformed"], atol=1e-10)
+    np.testing.assert_allclose(s["deformed_coords_end_systole"], run["deformed"], atol=1e-10)
 
 
 def test_nonsense_output_settings_are_refused_naming_the_field(tmp_path):
@@ -268,7 +284,8 @@ def test_two_ranks_write_the_same_fields_and_epicardium_as_one(run, tmp_path):
     s1, s2 = (np.load(f / SURFACE_FILE) for f in (run["folder"] / "case", tmp_path))
     a, b = _by_position(s1["coords"]), _by_position(s2["coords"])
     np.testing.assert_allclose(s1["coords"][a], s2["coords"][b], atol=1e-12)
-    np.testing.assert_allclose(s1["end"][a], s2["end"][b], atol=1e-10)
+    np.testing.assert_allclose(s1["deformed_coords_end"][a], s2["deformed_coords_end"][b],
+                               atol=1e-10)
     np.testing.assert_allclose(s1["activation_ms"][a], s2["activation_ms"][b], atol=1e-9)
 
     def triangles(s, order):

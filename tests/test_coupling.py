@@ -208,7 +208,7 @@ def test_resume_after_a_kill_ends_with_the_same_fields(tmp_path):
         np.testing.assert_allclose(b[name], a[name], atol=1e-12, rtol=0, err_msg=name)
     w = json.loads((whole / "summary.json").read_text())
     np.testing.assert_allclose(summary["activation"]["last_ms"], w["activation"]["last_ms"], atol=1e-12)
-    assert len(w["spiral_tips"]["series"]["t"]) == 30 * 10 // 5
+    assert len(w["spiral_tips"]["series"]["t_ms"]) == 30 * 10 // 5
     assert summary["spiral_tips"]["series"] == w["spiral_tips"]["series"]
     assert summary["spiral_tips"]["tracks"] == w["spiral_tips"]["tracks"]
     assert w["wavelength"] is not None and w["wavelength"]["wavelength_cm"] > 0

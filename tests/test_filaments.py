@@ -323,7 +323,7 @@ def test_observer_follows_a_rotating_scroll(tmp_path):
     json.dumps(out)
     assert out["samples"] == len(obs.frames) == 36                 # t = 10, 12, ..., 80
     assert out["filaments_max"] == 1 and out["fraction_with_filaments"] == 1.0
-    t = np.array(out["series"]["t"])
+    t = np.array(out["series"]["t_ms"])
     centroids = np.array([fr["centroid_cm"][0] for fr in obs.frames])
     err = np.linalg.norm(centroids[:, :2] - np.array([front_filament(s, x0) for s in t]), axis=1)
     print(f"rotating scroll: centroid error max {err.max() / h:.4f} h")
@@ -437,7 +437,7 @@ def test_two_ranks_find_the_same_filaments(tmp_path):
         assert all(o == outs[0] for o in outs)
         res[ranks] = outs[0]
     one, two = res[1]["scroll_filaments"], res[2]["scroll_filaments"]
-    assert one["series"]["t"] == two["series"]["t"] and one["samples"] == 15
+    assert one["series"]["t_ms"] == two["series"]["t_ms"] and one["samples"] == 15
     assert one["series"]["filaments"] == two["series"]["filaments"] == [1] * 15
     assert np.allclose(one["series"]["length_cm"], two["series"]["length_cm"], atol=1e-12)
     c1, c2 = ([fr["centroid_cm"] for fr in r["frames_kept"]] for r in (res[1], res[2]))
@@ -487,7 +487,7 @@ checkpoint_interval = 100.0
     assert fil["samples"] == round((260.0 - 180.0) / every_ms) + 1
     assert fil["fraction_with_filaments"] > 0.5
     rows = list(csv.DictReader(open(tmp_path / "out" / "filaments.csv")))
-    assert rows and {float(r["t_ms"]) for r in rows} <= set(fil["series"]["t"])
+    assert rows and {float(r["t_ms"]) for r in rows} <= set(fil["series"]["t_ms"])
     first = [float(r["length_cm"]) for r in rows if r["filament_id"] == "0"]
     assert 0.25 <= np.median(first) < 0.25 * 1.1       # through the thickness, nearly straight
     for name in ("filaments.png", "activation.png"):    # plotted: filaments, faces of the box

@@ -160,7 +160,7 @@ def test_observer_follows_a_rotating_front_as_one_tip(tmp_path):
     obs = SpiralTips(every=2, t_from=10.0, displacement=lambda s: s.coords @ A.T + b)
     out = sim.run(250.0, [obs])["spiral_tips"]
     assert out["tips_max"] == 1 and out["fraction_with_tips"] == 1.0
-    assert out["samples"] == len(out["series"]["t"]) == 241
+    assert out["samples"] == len(out["series"]["t_ms"]) == 241
     assert out["trajectories"] == 1
     (tr,) = obs.trajectories
     err = np.linalg.norm(tr.X - np.array([front_tip(t) for t in tr.t]), axis=1)
@@ -275,7 +275,7 @@ def test_fenton_karma_spiral_keeps_one_tip_inside_the_slab(fk_spiral):
     """
     slab, summary, obs, probes = fk_spiral
     ser = summary["spiral_tips"]["series"]
-    t, n = np.array(ser["t"]), np.array(ser["tips"])
+    t, n = np.array(ser["t_ms"]), np.array(ser["tips"])
     late = t >= FK_TS2 + 60.0
     assert np.all(n[late] == 1)
     (tr,) = [tr for tr in obs.trajectories if tr.t[-1] >= 1100.0]

@@ -53,11 +53,13 @@ def test_window_open_ends_two_runs_and_an_odd_step():
         vulnerable_window(lambda t: True, 100.0, 90.0, 10.0)
 
 
-def series_summary(t_end, tips_on, u_max=1.0):
+def series_summary(t_end, tips_on, V_max=1.0, names=("t_ms", "V_max")):
+    """A spiral_tips summary with tips in ``tips_on``; ``names``: its time and peak
+    potential keys (("t", "u_max") before issue 31)."""
     t = np.arange(0.0, t_end + 0.5, 1.0)
     tips = np.where((t >= tips_on[0]) & (t <= tips_on[1]), 1, 0)
-    return {"spiral_tips": {"series": {"t": t.tolist(), "tips": tips.tolist(),
-                                       "u_max": np.full(len(t), u_max).tolist()}}}
+    return {"spiral_tips": {"series": {names[0]: t.tolist(), "tips": tips.tolist(),
+                                       names[1]: np.full(len(t), V_max).tolist()}}}
 
 
 def test_spiral_criterion_states_its_reasons():
@@ -68,10 +70,20 @@ def test_spiral_criterion_states_its_reasons():
     assert not v.spiral and v.tips == 0 and v.t_check_ms == 1300.0
     assert not SpiralCriterion(hold_ms=80.0)(s, 300.0)             # no tip at 320–329
     assert SpiralCriterion(hold_ms=60.0)(s, 300.0)
-    v = SpiralCriterion().verdict(series_summary(1500.0, (330.0, 700.0), u_max=0.3), 300.0)
+    v = SpiralCriterion().verdict(series_summary(1500.0, (330.0, 700.0), V_max=0.3), 300.0)
     assert not v.spiral and "activity" in v.reason
     v = SpiralCriterion.survival().verdict(series_summary(600.0, (330.0, 600.0)), 300.0)
     assert not v.spiral and "ended" in v.reason
+
+
+@pytest.mark.parametrize("V_max", [1.0, 0.3])
+def test_a_summary_stored_before_the_rename_gives_the_same_verdict(V_max):
+    """Summaries written before issue 31 name the series' time ``t`` and the peak potential
+    ``u_max``: the verdict reads them as it reads ``t_ms`` and ``V_max``."""
+    crit = SpiralCriterion(hold_ms=20.0)
+    new = crit.verdict(series_summary(900.0, (330.0, 700.0), V_max), 300.0)
+    old = crit.verdict(series_summary(900.0, (330.0, 700.0), V_max, ("t", "u_max")), 300.0)
+    assert old == new and new.spiral == (V_max > crit.u_active)
 
 
 def test_window_search_with_the_criterion_as_predicate():

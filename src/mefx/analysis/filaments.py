@@ -38,6 +38,7 @@ from scipy.spatial import cKDTree
 
 from mefx.analysis.base import Outputs, RunFolder
 from mefx.analysis.sampling import FrontSampler
+from mefx.io import names
 from mefx.io.names import FILAMENTS_COLUMNS
 
 # the face opposite each vertex of a tetrahedron
@@ -268,7 +269,7 @@ class ScrollFilaments(FrontSampler, Outputs):
         self.u_iso = u_iso
         self.min_length, self.label = min_length, label
         self.frames: list[dict] = []
-        self.series: dict[str, list] = {"t": [], "filaments": [], "length_cm": [], "u_max": []}
+        self.series: dict[str, list] = {"t_ms": [], "filaments": [], "length_cm": [], "V_max": []}
         self.last: list[Filament] = []
 
     def start(self, sim):
@@ -286,7 +287,8 @@ class ScrollFilaments(FrontSampler, Outputs):
         self._u_old[:] = state["u_old"]
         if self._root:                      # the samples live on rank 0
             self.frames = copy.deepcopy(state["frames"])
-            self.series = {k: list(v) for k, v in state["series"].items()}
+            series = names.upgraded(state["series"], names.FILAMENTS_SERIES)   # older too
+            self.series = {k: list(v) for k, v in series.items()}
 
     def _sample(self, sim, u, dudt):
         gth = sim.gatherer
@@ -300,10 +302,10 @@ class ScrollFilaments(FrontSampler, Outputs):
                             "length_cm": [fl.length for fl in fils],
                             "centroid_cm": [[float(v) for v in fl.centroid] for fl in fils],
                             "closed": [fl.closed for fl in fils]})
-        self.series["t"].append(float(sim.t))
+        self.series["t_ms"].append(float(sim.t))
         self.series["filaments"].append(len(fils))
         self.series["length_cm"].append(float(sum(fl.length for fl in fils)))
-        self.series["u_max"].append(float(ug.max()))
+        self.series["V_max"].append(float(ug.max()))
 
     def finish(self, sim):
         out = None

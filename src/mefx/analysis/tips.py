@@ -25,6 +25,7 @@ from scipy.spatial import cKDTree
 
 from mefx.analysis.base import Outputs, RunFolder
 from mefx.analysis.sampling import FrontSampler
+from mefx.io import names
 from mefx.io.names import TIPS_COLUMNS
 
 
@@ -305,7 +306,7 @@ class SpiralTips(FrontSampler, Outputs):
         self.displacement, self.cluster, self.label = displacement, cluster, label
         self.tracker = TipTracker(max_jump, max_gap)
         self.frames: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []
-        self.series: dict[str, list] = {"t": [], "tips": [], "tips_raw": [], "u_max": []}
+        self.series: dict[str, list] = {"t_ms": [], "tips": [], "tips_raw": [], "V_max": []}
         self.trajectories: list[Trajectory] = []
 
     def start(self, sim):
@@ -337,7 +338,8 @@ class SpiralTips(FrontSampler, Outputs):
         self._u_old[:] = state["u_old"]
         if self._root:                      # the samples live on rank 0
             self.frames = [tuple(f) for f in state["frames"]]
-            self.series = {k: list(v) for k, v in state["series"].items()}
+            series = names.upgraded(state["series"], names.TIPS_SERIES)   # older ones too
+            self.series = {k: list(v) for k, v in series.items()}
             self.tracker.restore(state["tracker"])
 
     def _sample(self, sim, u, dudt):
@@ -352,10 +354,10 @@ class SpiralTips(FrontSampler, Outputs):
         x = loc.deformed(gth.cells, phi)
         self.frames.append((sim.t, loc.reference, x, loc.charge))
         self.tracker.add(sim.t, loc.reference, x, loc.angle, loc.charge)
-        self.series["t"].append(float(sim.t))
+        self.series["t_ms"].append(float(sim.t))
         self.series["tips"].append(len(loc))
         self.series["tips_raw"].append(len(raw))
-        self.series["u_max"].append(float(ug.max()))
+        self.series["V_max"].append(float(ug.max()))
 
     def finish(self, sim):
         out = None

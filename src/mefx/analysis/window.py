@@ -10,6 +10,8 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from mefx.io import names
+
 
 @dataclass(frozen=True)
 class SpiralVerdict:
@@ -57,10 +59,10 @@ class SpiralCriterion:
     def verdict(self, summary: Mapping, t_s2: float) -> SpiralVerdict:
         """``summary``: a run's summary (with the observer's ``label`` key) or that entry."""
         entry = summary.get(self.label, summary)
-        series = entry["series"]
-        t = np.asarray(series["t"], float)
+        series = entry["series"]                    # older summaries' names read too
+        t = np.asarray(names.read(series, "t_ms", names.TIPS_SERIES), float)
         tips = np.asarray(series["tips"], int)
-        umax = np.asarray(series["u_max"], float)
+        umax = np.asarray(names.read(series, "V_max", names.TIPS_SERIES), float)
         t_check = float(t_s2) + self.delay_ms
         if not len(t) or t[-1] < t_check - 1e-6:
             return SpiralVerdict(False, t_check, None, None, "the run ended before t_check")

@@ -84,6 +84,7 @@ from mefx.circulation.monolithic import MonolithicStep, NotConverged
 from mefx.contraction import Land2017
 from mefx.diffusion import IndefiniteDiffusion, StressAssistedDiffusion, check_positive_definite
 from mefx.geometry.ventricle import CavityVolume, LeftVentricle, check_regions
+from mefx.io import names as output_names
 from mefx.kinematics import cell_geometry
 from mefx.mef import ActiveTension, FeedbackStep, StretchActivatedCurrent
 from mefx.projection import CellAverage, LumpedProjection
@@ -354,7 +355,8 @@ class BeatObserver(Protocol):
 
 class Beat:
     """The coupled ventricle of ``setup`` (see the module). :meth:`run` returns the record
-    (per mechanics step: time, phase, p, V, ...) and the run's numbers."""
+    (per mechanics step: ``t_ms``, ``phase``, ``cavity_pressure_kPa``, ``cavity_volume_mL``,
+    ..., the names of :mod:`mefx.io.names`) and the run's numbers."""
 
     def __init__(self, setup: BeatSetup, comm: MPI.Comm = MPI.COMM_WORLD,
                  progress: Callable[[str], None] | None = None,
@@ -583,13 +585,15 @@ class Beat:
         owned = self.lam.function_space.dofmap.index_map.size_local     # the solid's nodes
         lam = self.lam.x.array[:owned]
         c = self.comm
-        return {"t": state.t, "phase": state.phase, "p": state.pressure, "V": state.volume,
-                "p_arterial": state.p_arterial, "flow": state.flow,
+        # the names of mefx.io.names (RECORD)
+        return {"t_ms": state.t, "phase": state.phase, "cavity_pressure_kPa": state.pressure,
+                "cavity_volume_mL": state.volume, "arterial_pressure_kPa": state.p_arterial,
+                "outflow_mL_per_ms": state.flow,
                 "solves": self.solves, "newton_iterations": self.newton_iterations,
                 "lambda_min": c.allreduce(float(lam.min(initial=np.inf)), op=MPI.MIN),
                 "lambda_max": c.allreduce(float(lam.max(initial=-np.inf)), op=MPI.MAX),
-                "Ta_max": c.allreduce(float(self.Ta[:owned].max(initial=0.0)), op=MPI.MAX),
-                "u_max": c.allreduce(float(np.max(self.sim.u.x.array[:self.sim.gatherer.n_owned],
+                "T_a_max": c.allreduce(float(self.Ta[:owned].max(initial=0.0)), op=MPI.MAX),
+                "V_max": c.allreduce(float(np.max(self.sim.u.x.array[:self.sim.gatherer.n_owned],
                                                   initial=-np.inf)), op=MPI.MAX)}
 
     def _say(self, text: str) -> None:
@@ -663,8 +667,8 @@ class Beat:
                 if changed or state.t >= self._next_say - 1e-9 or k == n_mech - 1:
                     r = self.record[-1]
                     self._say(f"lv-beat {s.feedback}: t = {state.t:6.1f} ms  {state.phase:<22} "
-                              f"p = {state.pressure:6.2f} kPa ({state.pressure / MMHG:5.1f} mmHg)"
-                              f"  V = {state.volume:.4f} mL  T_a max {r['Ta_max']:.1f} kPa")
+                              f"cavity {state.pressure:6.2f} kPa ({state.pressure / MMHG:5.1f} "
+                              f"mmHg), {state.volume:.4f} mL  T_a max {r['T_a_max']:.1f} kPa")
                     self._next_say = state.t + s.progress_every_ms
                 asked = signals.agree(self.comm)       # after a whole step: stop here
         except BeatStopped as e:
@@ -773,7 +777,8 @@ class Beat:
         else:
             self.solid.Ta.x.array[:] = self.Ta
         self.circ_state = CirculationState(**state["circulation"])
-        self.record = [dict(r) for r in state["record"]]
+        self.record = [output_names.upgraded(r, output_names.RECORD)     # older checkpoints too
+                       for r in state["record"]]
         c = state["counters"]
         self.solves, self.newton_iterations = c["solves"], c["newton_iterations"]
         self.cuts, self.fallbacks, self._next_say = c["cuts"], c["fallbacks"], c["next_say"]

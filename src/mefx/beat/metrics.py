@@ -18,12 +18,16 @@ from __future__ import annotations
 import numpy as np
 
 from mefx.circulation import MMHG
+from mefx.io import names
 
 
 def pv_metrics(record: list[dict]) -> dict:
-    t = np.array([r["t"] for r in record])
-    p = np.array([r["p"] for r in record])
-    V = np.array([r["V"] for r in record])
+    """The metrics of the module's docstring from ``record``, rows of the beat's record
+    (:data:`mefx.io.names.RECORD`: ``t_ms``, ``phase``, ``cavity_pressure_kPa``,
+    ``cavity_volume_mL``; a stored record's older names read too)."""
+    t = np.array([names.read(r, "t_ms", names.RECORD) for r in record])
+    p = np.array([names.read(r, "cavity_pressure_kPa", names.RECORD) for r in record])
+    V = np.array([names.read(r, "cavity_volume_mL", names.RECORD) for r in record])
     phases = [r["phase"] for r in record]
     ivc = [k for k in range(1, len(phases))
            if phases[k] != "filling" and phases[k - 1] == "filling"]

@@ -24,11 +24,15 @@ import ufl
 
 import dolfinx
 
+from mefx.io import names
 from mefx.io.names import DISPLACEMENT, POTENTIAL
 
 FIELDS = (DISPLACEMENT, POTENTIAL, "T_a", "lambda", "sigma_ff")
 """What beat.bp holds, by the names of :mod:`mefx.io.names`."""
-SURFACE_FILE = "epicardium.npz"
+SURFACE_FILE = names.EPICARDIUM
+SURFACE_KEYS = ("coords", "triangles", "deformed_coords_end", "deformed_coords_end_systole",
+                "t_end_ms", "t_end_systole_ms", "activation_ms")
+"""What epicardium.npz holds, by the names of :mod:`mefx.io.names`."""
 ACTIVATION_FIGURE = "activation_deformed.png"
 
 
@@ -143,8 +147,9 @@ class EpicardialActivation:
     end-diastole on, as :func:`mefx.beat.pv_metrics` reads ESV; a beat that never ejected
     has none) and at the end; ``finish`` (rank 0) saves them in ``folder``/epicardium.npz —
     ``coords`` (N, 3) reference positions (cm) in the maps' order, ``triangles``,
-    ``end``/``end_systole`` deformed positions, their times ``t_end_ms``/
-    ``t_end_systole_ms`` (NaN when none), ``activation_ms`` — and draws the activation
+    ``deformed_coords_end``/``deformed_coords_end_systole`` deformed positions, their times
+    ``t_end_ms``/``t_end_systole_ms`` (NaN when none), ``activation_ms``: the names of
+    :mod:`mefx.io.names`, :data:`SURFACE_KEYS` — and draws the activation
     map on the deformed epicardium ``at`` end-systole (or at the end when the beat did not
     eject, said in the title), or ``at="end"``. In a beat resumed from a checkpoint the
     phases before it come from the record; where end-systole fell before the resume its
@@ -175,14 +180,15 @@ class EpicardialActivation:
         self._triangles = epicardial_triangles(beat)
         self._filled = False            # past end-diastole
         self._ejected = False
-        self._es = None                 # (t, V, local displacement at the vertices or None)
+        self._es = None     # (t, cavity volume, local displacement at the vertices or None)
         rows = beat.record[1:] if _resumed(beat) else []
         for k, r in enumerate(rows):
             self._filled |= r["phase"] != "filling"
             self._ejected |= r["phase"] == "ejection"
-            if self._filled and (self._es is None or r["V"] < self._es[1]):
+            volume = r["cavity_volume_mL"]
+            if self._filled and (self._es is None or volume < self._es[1]):
                 last = k == len(rows) - 1       # the restored state itself: its positions
-                self._es = (r["t"], r["V"], self._positions(beat) if last else None)
+                self._es = (r["t_ms"], volume, self._positions(beat) if last else None)
 
     def after_mechanics(self, beat, state) -> None:
         if state.phase != "filling":
@@ -207,8 +213,8 @@ class EpicardialActivation:
         at_es = coords + es if es is not None else np.full_like(coords, np.nan)
         # t_end_systole_ms is kept where only the positions are unknown (a resume after it)
         np.savez_compressed(self.folder / SURFACE_FILE, coords=coords, triangles=self._triangles,
-                            end=coords + end, end_systole=at_es, t_end_ms=t_end,
-                            t_end_systole_ms=t_es, activation_ms=act)
+                            deformed_coords_end=coords + end, deformed_coords_end_systole=at_es,
+                            t_end_ms=t_end, t_end_systole_ms=t_es, activation_ms=act)
         if self.at == "end-systole" and es is not None:
             where, when = coords + es, f"at end-systole (t = {t_es:g} ms)"
         else:
@@ -278,10 +284,12 @@ def activation_difference(path: Path, run: Path, reference: Path,
     s = np.load(run / SURFACE_FILE)
     diff = a - b
     tri = s["triangles"]
-    known = bool(np.isfinite(s["end_systole"]).all())       # it ejected, not before a resume
-    key, when = (("end_systole", f"end-systole, t = {float(s['t_end_systole_ms']):g} ms")
-                 if at == "end-systole" and known else
-                 ("end", f"the end, t = {float(s['t_end_ms']):g} ms"))
+    at_es = names.read(s, "deformed_coords_end_systole", SURFACE_FILE)   # older files' too
+    known = bool(np.isfinite(at_es).all())       # it ejected, not before a resume
+    where, when = ((at_es, f"end-systole, t = {float(s['t_end_systole_ms']):g} ms")
+                   if at == "end-systole" and known else
+                   (names.read(s, "deformed_coords_end", SURFACE_FILE),
+                    f"the end, t = {float(s['t_end_ms']):g} ms"))
     epi = diff[np.unique(tri)]
 
     def stats(d):
@@ -291,7 +299,7 @@ def activation_difference(path: Path, run: Path, reference: Path,
 
     out = {"epicardium": stats(epi), "all_nodes": stats(diff)}
     big = out["epicardium"]["max_abs_ms"] if out["epicardium"] else 0.0
-    activation_on_surface(path, s[key], tri, diff,
+    activation_on_surface(path, where, tri, diff,
                           f"Activation time, {labels[0]} − {labels[1]}, on the epicardium "
                           f"deformed at {when} (max |difference| {big:.3g} ms)",
                           label=f"activation time {labels[0]} − {labels[1]} (ms)",

@@ -57,15 +57,18 @@ def field_times(ctx: Context) -> tuple[float, float]:
 
 
 def field_asymmetry(dir_a, dir_b, mapping, t: float) -> float | None:
-    """max abs(u_a(X) − u_b(g(X))) over the nodes, g the symmetry taking protocol a onto b."""
-    pa, pb = snapshots.path(dir_a, t), snapshots.path(dir_b, t)
-    if not (pa.exists() and pb.exists()):
+    """max abs(V_a(X) − V_b(g(X))) over the nodes, g the symmetry taking protocol a onto b."""
+    from mefx.io import names
+
+    pa, pb = snapshots.stored(dir_a, t), snapshots.stored(dir_b, t)
+    if pa is None or pb is None:
         return None
     a, b = np.load(pa), np.load(pb)
     dist, idx = cKDTree(b["coords"]).query(mapping(a["coords"]))
     if dist.max() > 1e-9:
         raise ValueError("the mesh is not mapped onto itself by this symmetry")
-    return float(np.max(np.abs(a["u"] - b["u"][idx])))
+    Va, Vb = (names.read(x, names.POTENTIAL, names.SNAPSHOT) for x in (a, b))
+    return float(np.max(np.abs(Va - Vb[idx])))
 
 
 def mef_case(mode) -> dict:

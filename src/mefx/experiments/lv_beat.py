@@ -213,6 +213,14 @@ def _map_differences(folder: Path, feedbacks) -> dict:
     return out
 
 
+def _series(run: dict, name: str) -> list:
+    """``name`` over a case's record (the names of mefx.io.names; a case stored before them
+    read too)."""
+    from mefx.io import names
+
+    return [names.read(x, name, names.RECORD) for x in run["record"]]
+
+
 def _figures(folder: Path, runs: list[dict]) -> list[dict]:
     import matplotlib
     matplotlib.use("Agg")
@@ -223,8 +231,8 @@ def _figures(folder: Path, runs: list[dict]) -> list[dict]:
     figs = []
     fig, ax = plt.subplots(figsize=(6, 4.5))
     for r in runs:
-        V = [x["V"] for x in r["record"]]
-        p = [x["p"] / MMHG for x in r["record"]]
+        V = _series(r, "cavity_volume_mL")
+        p = [x / MMHG for x in _series(r, "cavity_pressure_kPa")]
         ax.plot(V, p, label=f"{r['feedback']} (EF {100 * (r['EF'] or 0):.1f} %)")
     ax.set_xlabel("cavity volume (mL)")
     ax.set_ylabel("cavity pressure (mmHg)")
@@ -239,17 +247,16 @@ def _figures(folder: Path, runs: list[dict]) -> list[dict]:
                "ejection": "#f5cccc", "isovolumic relaxation": "#e0f0d8"}
     fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5.5))
     ref = next((r for r in runs if r["feedback"] == "none"), runs[0])
-    rec = ref["record"]
+    rec, t_ref = ref["record"], _series(ref, "t_ms")
     for k in range(1, len(rec)):
         for a in (a1, a2):
-            a.axvspan(rec[k - 1]["t"], rec[k]["t"], color=colours.get(rec[k]["phase"], "w"),
-                      lw=0)
+            a.axvspan(t_ref[k - 1], t_ref[k], color=colours.get(rec[k]["phase"], "w"), lw=0)
     for r in runs:
-        t = [x["t"] for x in r["record"]]
-        a1.plot(t, [x["p"] / MMHG for x in r["record"]], label=r["feedback"])
-        a2.plot(t, [x["V"] for x in r["record"]], label=r["feedback"])
-    a1.set_ylabel("p (mmHg)")
-    a2.set_ylabel("V (mL)")
+        t = _series(r, "t_ms")
+        a1.plot(t, [x / MMHG for x in _series(r, "cavity_pressure_kPa")], label=r["feedback"])
+        a2.plot(t, _series(r, "cavity_volume_mL"), label=r["feedback"])
+    a1.set_ylabel("cavity pressure (mmHg)")
+    a2.set_ylabel("cavity volume (mL)")
     a2.set_xlabel("t (ms)")
     handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in colours.values()]
     a1.legend(loc="upper right", fontsize=7)
@@ -259,7 +266,7 @@ def _figures(folder: Path, runs: list[dict]) -> list[dict]:
     fig.savefig(folder / "pressure_volume_time.png", dpi=120)
     plt.close(fig)
     figs.append({"file": "pressure_volume_time.png",
-                 "caption": "p and V against time, the phases shaded"})
+                 "caption": "Cavity pressure and volume against time, the phases shaded"})
     return figs
 
 

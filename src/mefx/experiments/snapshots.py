@@ -1,5 +1,8 @@
-"""Nodal fields at chosen times, kept as arrays (``u_at_<t>ms.npz``: reference coordinates
-and u, gathered on rank 0) so that runs can be compared node by node afterwards."""
+"""Nodal fields at chosen times, kept as arrays (``V_at_<t>ms.npz``: reference coordinates
+``coords``, the potential ``V`` and ``t_ms``, the names of :mod:`mefx.io.names`, gathered on
+rank 0) so that runs can be compared node by node afterwards. Folders written before
+issue 31 hold ``u_at_<t>ms.npz`` with the potential as ``u``: :func:`stored` finds either
+and ``names.read(npz, "V", names.SNAPSHOT)`` reads either."""
 
 from __future__ import annotations
 
@@ -7,13 +10,25 @@ from pathlib import Path
 
 import numpy as np
 
+from mefx.io.names import POTENTIAL
+
 
 def path(case_dir: Path, t: float) -> Path:
-    return Path(case_dir) / f"u_at_{t:.6g}ms.npz"
+    """Where the snapshot at t (ms) is written."""
+    return Path(case_dir) / f"{POTENTIAL}_at_{t:.6g}ms.npz"
+
+
+def stored(case_dir: Path, t: float) -> Path | None:
+    """The snapshot at t in ``case_dir`` under its name or its name before issue 31 (None:
+    neither)."""
+    for p in (path(case_dir, t), Path(case_dir) / f"u_at_{t:.6g}ms.npz"):
+        if p.exists():
+            return p
+    return None
 
 
 class FieldSnapshots:
-    """Observer: u at each of ``times`` (the nearest step)."""
+    """Observer: the potential at each of ``times`` (the nearest step)."""
 
     category = "output"
 
@@ -31,7 +46,8 @@ class FieldSnapshots:
         g = sim.gatherer
         u = g.gather(sim.u.x.array)
         if g.is_root:
-            np.savez_compressed(path(self.case_dir, t), coords=g.coords, u=u, t_ms=sim.t)
+            np.savez_compressed(path(self.case_dir, t), coords=g.coords, **{POTENTIAL: u},
+                                t_ms=sim.t)
 
     def finish(self, sim):
         return {}

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from mefx.analysis.tips import Trajectory, read_tips_csv
+from mefx.io import names
 
 
 def load_tracks(case_dir: Path) -> list[Trajectory]:
@@ -36,8 +37,9 @@ def stats(summary: dict, tracks: list[Trajectory], t_from: float, label: str = "
     sample (the spiral left, or died); ``chirality``: the sign of the tips' charge summed
     over every sample (+1: counter-clockwise), the rotation of a spiral whose tracker
     splits its tip into many short tracks."""
-    series = (summary.get(label) or {}).get("series") or {"t": [], "tips": []}
-    t, n = np.asarray(series["t"], float), np.asarray(series["tips"], int)
+    series = (summary.get(label) or {}).get("series") or {"t_ms": [], "tips": []}
+    t = np.asarray(names.read(series, "t_ms", names.TIPS_SERIES), float)    # older ones' too
+    n = np.asarray(series["tips"], int)
     on = t[(n > 0) & (t >= t_from - 1e-9)]
     tp, X = points(tracks, t_from)
     longest = max(tracks, key=lambda tr: tr.duration_ms, default=None)

@@ -551,7 +551,7 @@ def filaments(path: Path, series: dict, frames: list[dict], lo, hi):
     """Scroll filaments over a run: their number and total length against time, and the
     centroid of each one sampled, projected on the x–y plane and coloured by time."""
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10.0, 4.2), dpi=120, layout="constrained")
-    t = np.asarray(series["t"])
+    t = np.asarray(series["t_ms"])
     a1.step(t, series["length_cm"], where="post", color="C0", label="total length (cm)")
     a1.set_xlabel("t (ms)")
     a1.set_ylabel("total filament length (cm)")

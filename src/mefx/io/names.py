@@ -2,7 +2,10 @@
 
 Every writer — ``fields.bp`` (and ``fields-<k>ms.bp``), the beat's ``beat.bp``, ``final.npz``,
 ``activation.npz``, ``maps.npz``/``maps.bp``, ``state.npz``/``state.bp`` of ``mefx static``,
-the CSVs — names what it writes from :data:`QUANTITIES`, and the table in
+the CSVs, the beat's record (``Beat.run``'s ``record``, each case's result in ``mefx
+reproduce lv-beat``), the ``series`` of the ``spiral_tips`` and ``scroll_filaments``
+summaries, the beat's ``epicardium.npz`` and the experiments' ``V_at_<t>ms.npz`` —
+names what it writes from :data:`QUANTITIES`, and the table in
 ``docs/outputs.rst`` is :func:`rst_table` (a test checks it is current; ``python -m
 mefx.io.names`` prints it). Names in angle brackets stand for a family: the cell model's
 own state names, the electrodes the scenario names and the leads made from them.
@@ -11,7 +14,9 @@ The potential is ``V`` whatever the cell model calls it in its equations (Fenton
 ``u``): nondimensional (rest 0, peak about 1) for Fenton–Karma and the other
 nondimensional models, mV for ten Tusscher–Panfilov and models in mV. ``u`` is the
 displacement. Internal checkpoint keys keep their old names (``u`` for the potential), so
-older checkpoints resume.
+older checkpoints resume. Stored outputs written before a rename are read through
+:func:`read` (one value) and :func:`upgraded` (a whole row), which know the old names
+(:data:`OLD_NAMES`).
 """
 
 from __future__ import annotations
@@ -35,12 +40,22 @@ STATE = "<state>"
 ELECTRODE = "<electrode>"
 LEAD = "<lead>"
 
+RECORD = "beat record"
+"""A row of the beat's record, one per mechanics step (``Beat.run``'s ``record``)."""
+TIPS_SERIES = "spiral_tips series"
+FILAMENTS_SERIES = "scroll_filaments series"
+"""The ``series`` of the ``spiral_tips``/``scroll_filaments`` entries of summary.json."""
+EPICARDIUM = "epicardium.npz"
+SNAPSHOT = "V_at_<t>ms.npz"
+"""A nodal snapshot of the experiments (:mod:`mefx.experiments.snapshots`)."""
+
 _RUN = ("fields.bp", "final.npz")
 _BEAT = ("beat.bp",)
+_SERIES = (TIPS_SERIES, FILAMENTS_SERIES)
 
 QUANTITIES: tuple[Quantity, ...] = (
     Quantity(POTENTIAL, "transmembrane potential", "1 (Fenton–Karma) or mV (TP06)",
-             (*_RUN, *_BEAT)),
+             (*_RUN, *_BEAT, SNAPSHOT)),
     Quantity(STATE, "the cell model's other states by its names (FK: v, w)", "the model's",
              _RUN),
     Quantity(DISPLACEMENT, "displacement, x = X + u(X)", "cm", ("fields.bp", *_BEAT, "state.bp",
@@ -63,17 +78,44 @@ QUANTITIES: tuple[Quantity, ...] = (
     Quantity("s0", "sheet direction (reference)", "1", ("fibres.bp", "fields.bp")),
     Quantity("n0", "sheet-normal direction (reference)", "1", ("fibres.bp", "fields.bp")),
     Quantity("activation_ms", "activation time (upward crossing of the threshold)", "ms",
-             ("activation.npz", "maps.npz", "maps.bp")),
+             ("activation.npz", "maps.npz", "maps.bp", EPICARDIUM)),
     Quantity("repolarisation_ms", "90 % repolarisation time", "ms", ("maps.npz", "maps.bp")),
     Quantity("apd90_ms", "APD90", "ms", ("maps.npz", "maps.bp")),
     Quantity("apd_ms", "APD at the fixed threshold", "ms", ("maps.npz", "maps.bp")),
     Quantity("coords", "node positions X on the reference mesh", "cm",
-             ("final.npz", "activation.npz", "maps.npz", "state.npz")),
+             ("final.npz", "activation.npz", "maps.npz", "state.npz", EPICARDIUM, SNAPSHOT)),
     Quantity("deformed_coords", "node positions x = X + u (None without mechanics)", "cm",
              ("final.npz", "activation.npz")),
     Quantity("cells", "the mesh's cells as node indices", "—",
              ("activation.npz", "maps.npz", "state.npz")),
-    Quantity("t_ms", "time", "ms", ("final.npz", "ecg.csv", "tips.csv", "filaments.csv")),
+    Quantity("deformed_coords_end", "node positions x = X + u at the end of the beat", "cm",
+             (EPICARDIUM,)),
+    Quantity("deformed_coords_end_systole", "node positions x = X + u at end-systole (NaN "
+             "where not known)", "cm", (EPICARDIUM,)),
+    Quantity("triangles", "the epicardium's triangles as node indices (the maps' order)", "—",
+             (EPICARDIUM,)),
+    Quantity("t_end_ms", "the time of the beat's end", "ms", (EPICARDIUM,)),
+    Quantity("t_end_systole_ms", "the time of end-systole (NaN where the beat did not eject)",
+             "ms", (EPICARDIUM,)),
+    Quantity("t_ms", "time", "ms", ("final.npz", "ecg.csv", "tips.csv", "filaments.csv",
+                                     RECORD, *_SERIES, SNAPSHOT)),
+    Quantity("phase", "the circulation's phase: filling, isovolumic contraction, ejection, "
+             "isovolumic relaxation", "—", (RECORD,)),
+    Quantity("cavity_pressure_kPa", "the ventricle's cavity pressure", "kPa", (RECORD,)),
+    Quantity("cavity_volume_mL", "the ventricle's cavity volume", "mL", (RECORD,)),
+    Quantity("arterial_pressure_kPa", "the Windkessel's arterial pressure", "kPa", (RECORD,)),
+    Quantity("outflow_mL_per_ms", "the outflow over the step: the cavity volume it lost over Δt",
+             "mL/ms", (RECORD,)),
+    Quantity("solves", "solid solves so far", "—", (RECORD,)),
+    Quantity("newton_iterations", "the solid's Newton iterations so far", "—", (RECORD,)),
+    Quantity("lambda_min", "the smallest fibre stretch over the solid's nodes", "1", (RECORD,)),
+    Quantity("lambda_max", "the largest fibre stretch over the solid's nodes", "1", (RECORD,)),
+    Quantity("T_a_max", "the largest active tension over the solid's nodes", "kPa", (RECORD,)),
+    Quantity("V_max", "the largest potential over the nodes", "the potential's",
+             (RECORD, *_SERIES)),
+    Quantity("tips", "spiral tips (after clustering)", "—", (TIPS_SERIES,)),
+    Quantity("tips_raw", "spiral tips before clustering", "—", (TIPS_SERIES,)),
+    Quantity("filaments", "scroll-wave filaments", "—", (FILAMENTS_SERIES,)),
     Quantity(ELECTRODE, "pseudo-ECG at a named electrode", "the potential's", ("ecg.csv",)),
     Quantity(LEAD, "a lead: lead I, II, III, aVR, aVL, aVF (and V1–V6 − W)", "the potential's",
              ("ecg.csv",)),
@@ -83,7 +125,8 @@ QUANTITIES: tuple[Quantity, ...] = (
     Quantity("Y", "tip position (reference), Y", "cm", ("tips.csv",)),
     Quantity("tip_id", "the tip's trajectory", "—", ("tips.csv",)),
     Quantity("filament_id", "the filament", "—", ("filaments.csv",)),
-    Quantity("length_cm", "filament length", "cm", ("filaments.csv",)),
+    Quantity("length_cm", "filament length (the series: all filaments' total)", "cm",
+             ("filaments.csv", FILAMENTS_SERIES)),
     Quantity("cx", "filament centroid, x", "cm", ("filaments.csv",)),
     Quantity("cy", "filament centroid, y", "cm", ("filaments.csv",)),
     Quantity("cz", "filament centroid, z", "cm", ("filaments.csv",)),
@@ -98,6 +141,33 @@ RENAMED = {"u": POTENTIAL}
 with a one-line error naming the new name (``u`` now names the displacement)."""
 
 BY_NAME = {q.name: q for q in QUANTITIES}
+
+OLD_NAMES: dict[str, dict[str, str]] = {
+    RECORD: {"t_ms": "t", "cavity_pressure_kPa": "p", "cavity_volume_mL": "V",
+             "arterial_pressure_kPa": "p_arterial", "outflow_mL_per_ms": "flow",
+             "T_a_max": "Ta_max", "V_max": "u_max"},
+    TIPS_SERIES: {"t_ms": "t", "V_max": "u_max"},
+    FILAMENTS_SERIES: {"t_ms": "t", "V_max": "u_max"},
+    EPICARDIUM: {"deformed_coords_end": "end", "deformed_coords_end_systole": "end_systole"},
+    SNAPSHOT: {POTENTIAL: "u"},
+}
+"""Per output, the names it had before issue 31 (new: old), so that folders and
+checkpoints written before still read."""
+
+
+def read(stored, name: str, file: str):
+    """``stored[name]`` (a row, a dict, an npz), or the value under the name ``name`` had in
+    ``file`` before it was renamed (:data:`OLD_NAMES`)."""
+    old = OLD_NAMES.get(file, {}).get(name)
+    if name not in stored and old is not None and old in stored:
+        return stored[old]
+    return stored[name]
+
+
+def upgraded(row: dict, file: str) -> dict:
+    """``row`` with its old names (:data:`OLD_NAMES` of ``file``) renamed to the new ones."""
+    back = {old: new for new, old in OLD_NAMES.get(file, {}).items()}
+    return {back.get(k, k): v for k, v in row.items()}
 
 
 def snapshot_name(t: float) -> str:
