@@ -148,3 +148,35 @@ def test_the_documented_set_lines_load():
         else:
             sc = scenario.load(ROOT / path, sets)
             assert sc.model_dump() != scenario.load(ROOT / path).model_dump(), line
+
+
+def test_a_run_stopped_by_a_signal_records_its_overrides(tmp_path, tiny):
+    """The summary a SIGINT leaves (mefx.runner's stopped path) names the overrides too."""
+    import os
+    import signal
+
+    from mefx import runner, scenario
+    from mefx.signals import RunInterrupted, stop_on_signals
+
+    class SignalAtStep:
+        def start(self, sim):
+            pass
+
+        def after_step(self, sim):
+            if sim.n == 3:
+                os.kill(os.getpid(), signal.SIGINT)
+
+        def finish(self, sim):
+            return {}
+
+    sets = ["mesh.n=6", "time.duration=2"]
+    out = tmp_path / "stopped"
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(RunInterrupted), stop_on_signals():
+            runner.run(scenario.load(tiny, sets), out, show_progress=False, overrides=sets,
+                       extra_observers=[SignalAtStep()])
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["stopped"]["kind"] == "signal" and summary["overrides"] == sets
