@@ -46,6 +46,7 @@ from typing import Mapping
 import numpy as np
 
 from mefx.cells.ode import CellModelError, _arg, _parse, _printer, cache_dir, gates
+from mefx.checks import finite, name
 
 # beside the cell models, not among them: an [ionic] model must have a potential
 LAND2017 = Path(__file__).parent / "cells" / "contraction" / "land2017.ode"
@@ -87,6 +88,11 @@ class Distortion:
     A: float
     c: float
 
+    def __post_init__(self):
+        name("Distortion", "state", self.state)
+        finite("Distortion", "A", self.A)
+        finite("Distortion", "c", self.c)
+
     def coefficients(self, dt: float) -> tuple[float, float]:
         """(e^(−cΔt), A (1 − e^(−cΔt))/(cΔt)); the gain's limit A as cΔt → 0."""
         x = self.c * dt
@@ -106,6 +112,19 @@ class Land2017:
 
     source: str = str(LAND2017)
     parameters: tuple[tuple[str, float], ...] = ()
+
+    def __post_init__(self):
+        if not (isinstance(self.source, (str, Path)) and str(self.source)):
+            raise ValueError(f"Land2017.source must be a model file (got {self.source!r})")
+        if not isinstance(self.parameters, (tuple, list)):
+            raise ValueError(f"Land2017.parameters must be (name, value) pairs "
+                             f"(got {type(self.parameters).__name__})")
+        for k, pair in enumerate(self.parameters):
+            if not (isinstance(pair, (tuple, list)) and len(pair) == 2 and isinstance(pair[0], str)
+                    and pair[0]):
+                raise ValueError(f"Land2017.parameters[{k}] must be a (name, value) pair "
+                                 f"(got {pair!r})")
+            finite("Land2017", f"parameters[{k}] ({pair[0]})", pair[1])
 
     @classmethod
     def load(cls, parameters: dict | None = None, source: str | Path = LAND2017) -> "Land2017":

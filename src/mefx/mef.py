@@ -21,6 +21,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from mefx.checks import finite, nonnegative, positive
+
 
 @dataclass(frozen=True)
 class StretchActivatedCurrent:
@@ -34,8 +36,9 @@ class StretchActivatedCurrent:
     u_sac: float = 0.4
 
     def __post_init__(self):
-        if self.gs < 0:
-            raise ValueError(f"G_s must be >= 0, got {self.gs}")
+        # G_s < 0 would make the channel pull u away from u_sac: not a conductance
+        nonnegative("StretchActivatedCurrent", "gs", self.gs)
+        finite("StretchActivatedCurrent", "u_sac", self.u_sac)
 
     def current(self, lam: np.ndarray, u: np.ndarray) -> np.ndarray:
         return self.gs * np.maximum(lam - 1.0, 0.0) * (self.u_sac - u)
@@ -47,12 +50,22 @@ class ActiveTension:
 
     k_Ta = 9.58 (stress units), ε0 = 0.1 /ms, u_switch = 0.005, T_a(0) = 0.2. Forward
     Euler from the values at t^n.
+
+    k_Ta ≥ 0 (0: no active tension; a negative one would push where the muscle pulls),
+    ε0 > 0 (a rate: T_a relaxes towards k_Ta u, and blows up for ε0 < 0), u_switch and
+    T_a(0) finite.
     """
 
     k_ta: float = 9.58
     eps0: float = 0.1
     u_switch: float = 0.005
     initial: float = 0.2
+
+    def __post_init__(self):
+        nonnegative("ActiveTension", "k_ta", self.k_ta)
+        positive("ActiveTension", "eps0", self.eps0)
+        finite("ActiveTension", "u_switch", self.u_switch)
+        finite("ActiveTension", "initial", self.initial)
 
 
 @numba.njit(cache=True, nogil=True)

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
+from mefx.checks import finite
 from mefx.diffusion import StressAssistedDiffusion
 from mefx.geometry import Slab
 from mefx.io.gather import P1Gatherer
@@ -30,6 +31,15 @@ class StaticProblem:
     newton: SolverPolicy = SolverPolicy()
     sad: StressAssistedDiffusion = StressAssistedDiffusion()
     t: float | None = None            # None: the full load (factor 1)
+
+    def __post_init__(self):
+        for field, kind in (("loading", Loading), ("slab", Slab), ("model", CardiacModel),
+                            ("newton", SolverPolicy), ("sad", StressAssistedDiffusion)):
+            if not isinstance(getattr(self, field), kind):
+                raise ValueError(f"StaticProblem.{field} must be a {kind.__name__} "
+                                 f"(got {type(getattr(self, field)).__name__})")
+        if self.t is not None:
+            finite("StaticProblem", "t", self.t)
 
     @property
     def load_factor(self) -> float:

@@ -14,6 +14,8 @@ from typing import Protocol
 
 import numpy as np
 
+from mefx.checks import finite, integer, name, nonnegative, not_nan, positive
+
 _TOL = 1e-9
 
 
@@ -32,6 +34,15 @@ class Box:
     z0: float = -np.inf
     z1: float = np.inf
 
+    def __post_init__(self):
+        # a side may be unbounded (±inf) or a plane (low = high: the nodes on it, to 1e-9)
+        for lo, hi in (("x0", "x1"), ("y0", "y1"), ("z0", "z1")):
+            a, b = getattr(self, lo), getattr(self, hi)
+            not_nan("Box", lo, a)
+            not_nan("Box", hi, b)
+            if not a <= b:
+                raise ValueError(f"Box.{lo} must be <= Box.{hi} (got {a!r} > {b!r})")
+
     def contains(self, x):
         inside = ((x[:, 0] >= self.x0 - _TOL) & (x[:, 0] <= self.x1 + _TOL)
                   & (x[:, 1] >= self.y0 - _TOL) & (x[:, 1] <= self.y1 + _TOL))
@@ -47,6 +58,9 @@ class Tagged:
 
     name: str
 
+    def __post_init__(self):
+        name("Tagged", "name", self.name)
+
 
 @dataclass(frozen=True)
 class Ball:
@@ -54,6 +68,13 @@ class Ball:
 
     centre: tuple[float, ...]
     radius: float
+
+    def __post_init__(self):
+        if not (isinstance(self.centre, (tuple, list, np.ndarray)) and 1 <= len(self.centre) <= 3):
+            raise ValueError(f"Ball.centre must be 1 to 3 coordinates (got {self.centre!r})")
+        for k, c in enumerate(self.centre):
+            finite("Ball", f"centre[{k}]", c)
+        positive("Ball", "radius", self.radius)
 
     def contains(self, x):
         c = np.asarray(self.centre, float)
@@ -68,6 +89,11 @@ class Disc:
     cx: float
     cy: float
     radius: float
+
+    def __post_init__(self):
+        finite("Disc", "cx", self.cx)
+        finite("Disc", "cy", self.cy)
+        positive("Disc", "radius", self.radius)
 
     def contains(self, x):
         return (x[:, 0] - self.cx) ** 2 + (x[:, 1] - self.cy) ** 2 <= (self.radius + _TOL) ** 2
@@ -117,10 +143,18 @@ class Stimulus:
     count: int = 1
 
     def __post_init__(self):
-        if self.duration <= 0 or self.amplitude < 0 or self.count < 1:
-            raise ValueError("a stimulus needs duration > 0, amplitude >= 0, count >= 1")
+        if not callable(getattr(self.region, "contains", None)) and not isinstance(self.region, Tagged):
+            raise ValueError(f"Stimulus.region must be a region (Box, Ball, Disc, Tagged, …) "
+                             f"(got {type(self.region).__name__})")
+        finite("Stimulus", "start", self.start)
+        positive("Stimulus", "duration", self.duration)
+        nonnegative("Stimulus", "amplitude", self.amplitude)
+        integer("Stimulus", "count", self.count, 1)
+        if self.period is not None:
+            positive("Stimulus", "period", self.period)
         if self.count > 1 and (self.period is None or self.period < self.duration):
-            raise ValueError("a pacing train (count > 1) needs period >= duration")
+            raise ValueError(f"Stimulus.period: a pacing train (count > 1) needs period >= "
+                             f"duration (got {self.period!r})")
 
     def active(self, t: float, eps: float = 1e-9) -> bool:
         s = t - self.start + eps

@@ -20,6 +20,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from mefx.checks import finite, positive
+
 UNITS = {"chi": "1/cm", "cm": "uF/cm**2", "sigma": "S/cm", "stimulus": "uA/cm**3"}
 WHAT = {"chi": "a surface-to-volume ratio", "cm": "a capacitance per area",
         "sigma": "a conductivity", "stimulus": "a current per volume"}
@@ -84,10 +86,13 @@ class Tissue:
 
     def __post_init__(self):
         for name in ("chi", "cm", "sigma_l", "sigma_t") + (("sigma_n",) if self.sigma_n is not None else ()):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"Tissue.{name} must be > 0, got {getattr(self, name)}")
+            positive("Tissue", name, getattr(self, name))
+        if not (isinstance(self.fibre, (tuple, list, np.ndarray)) and len(self.fibre) in (2, 3)):
+            raise ValueError(f"Tissue.fibre must be 2 or 3 components (got {self.fibre!r})")
+        for k, c in enumerate(self.fibre):
+            finite("Tissue", f"fibre[{k}]", c)
         if not np.linalg.norm(self.fibre) > 0:
-            raise ValueError("the fibre direction must not be zero")
+            raise ValueError(f"Tissue.fibre must not be zero (got {self.fibre!r})")
 
     @property
     def _scale(self) -> float:

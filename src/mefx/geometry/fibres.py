@@ -11,7 +11,18 @@ import numpy as np
 
 import dolfinx
 
+from mefx.checks import finite, positive
 from mefx.geometry.domain import GeometryError
+
+
+def _numbers(owner: str, field: str, values, count: int | None = None) -> None:
+    """A tuple of finite numbers (of ``count`` entries where given, else 1 to 3)."""
+    n = len(values) if isinstance(values, (tuple, list, np.ndarray)) else -1
+    if not (n == count if count is not None else 1 <= n <= 3):
+        raise GeometryError(f"{owner}.{field} must be {count or '1 to 3'} numbers (got {values!r})")
+    for k, v in enumerate(values):
+        finite(owner, f"{field}[{k}]", v, GeometryError)
+
 
 AXES = "xyz"
 
@@ -80,6 +91,9 @@ class ConstantFibres(_FibreField):
     n0: tuple[float, ...] | None = None
 
     def __post_init__(self):
+        for field in ("f0", "s0", "n0"):
+            if getattr(self, field) is not None:
+                _numbers("ConstantFibres", field, getattr(self, field))
         if not np.linalg.norm(self.f0) > 0:
             raise GeometryError("fibres.f0 must not be zero")
         if (self.s0 is None) != (self.n0 is None):
@@ -115,6 +129,8 @@ class RotatingFibres(_FibreField):
     def __post_init__(self):
         if self.axis not in AXES:
             raise GeometryError(f"fibres.axis must be one of x, y, z, got {self.axis!r}")
+        _numbers("RotatingFibres", "bounds", self.bounds, 2)
+        _numbers("RotatingFibres", "angle_deg", self.angle_deg, 2)
         if not self.bounds[1] > self.bounds[0]:
             raise GeometryError("fibres.bounds must be [low, high]")
 
@@ -143,6 +159,12 @@ class FibreFile(_FibreField):
     path: str
     scale: float = 1.0
     tolerance: float = 1e-6
+
+    def __post_init__(self):
+        if not (isinstance(self.path, (str, Path)) and str(self.path)):
+            raise GeometryError(f"FibreFile.path must be a file name (got {self.path!r})")
+        positive("FibreFile", "scale", self.scale, GeometryError)
+        positive("FibreFile", "tolerance", self.tolerance, GeometryError)
 
     def arrays(self, x: np.ndarray) -> list[np.ndarray]:
         from scipy.spatial import cKDTree
@@ -193,6 +215,15 @@ class EllipsoidFibres(_FibreField):
     endo: tuple[float, float] = (7.0, 17.0)
     thickness: float = 3.0
     angle_deg: tuple[float, float] = (90.0, -90.0)
+
+    def __post_init__(self):
+        if not (isinstance(self.endo, (tuple, list)) and len(self.endo) == 2):
+            raise GeometryError(f"EllipsoidFibres.endo must be two positive semi-axes (short, "
+                                f"long) (got {self.endo!r})")
+        for k, a in enumerate(self.endo):
+            positive("EllipsoidFibres", f"endo[{k}]", a, GeometryError)
+        positive("EllipsoidFibres", "thickness", self.thickness, GeometryError)
+        _numbers("EllipsoidFibres", "angle_deg", self.angle_deg, 2)
 
     def wall_coordinate(self, x: np.ndarray) -> np.ndarray:
         rho2, z2 = x[:, 0] ** 2 + x[:, 1] ** 2, x[:, 2] ** 2

@@ -7,7 +7,16 @@ from dataclasses import dataclass
 import numpy as np
 from mpi4py import MPI
 
-from mefx.geometry.domain import Domain
+from mefx.checks import finite, integer, is_real, positive
+from mefx.geometry.domain import Domain, GeometryError
+
+
+def semi_axes(owner: str, field: str, value) -> None:
+    """Two positive finite semi-axes (short, long) of an ellipsoid."""
+    if not (isinstance(value, (tuple, list)) and len(value) == 2
+            and all(is_real(a) and np.isfinite(a) and a > 0 for a in value)):
+        raise GeometryError(f"{owner}.{field} must be two positive semi-axes (short, long) "
+                            f"(got {value!r})")
 
 
 def mesh_solid(comm: MPI.Comm, h: float, order: int, name: str) -> Domain:
@@ -44,6 +53,20 @@ class TruncatedEllipsoid:
     base_z: float = 5.0
     h: float = 2.0
     order: int = 1
+
+    def __post_init__(self):
+        semi_axes("TruncatedEllipsoid", "endo", self.endo)
+        semi_axes("TruncatedEllipsoid", "epi", self.epi)
+        # a wall thicker than nothing at the equator and at the apex
+        if not (self.epi[0] > self.endo[0] and self.epi[1] > self.endo[1]):
+            raise GeometryError(f"TruncatedEllipsoid.epi {tuple(self.epi)} must enclose endo "
+                                f"{tuple(self.endo)}: both semi-axes larger")
+        finite("TruncatedEllipsoid", "base_z", self.base_z, GeometryError)
+        if not -self.endo[1] < self.base_z < self.epi[1]:
+            raise GeometryError(f"TruncatedEllipsoid.base_z must cut the ellipsoids, between "
+                                f"{-self.endo[1]:g} and {self.epi[1]:g} (got {self.base_z!r})")
+        positive("TruncatedEllipsoid", "h", self.h, GeometryError)
+        integer("TruncatedEllipsoid", "order", self.order, 1, GeometryError)
 
     @property
     def name(self) -> str:

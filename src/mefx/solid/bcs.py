@@ -20,7 +20,22 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from mefx.checks import finite, is_real, name
 from mefx.loading import TimeLaw
+
+
+def _law(owner: str, law) -> None:
+    if law is not None and not isinstance(law, TimeLaw):
+        raise ValueError(f"{owner}.law must be a TimeLaw or None (got {type(law).__name__})")
+
+
+def _vector(owner: str, field: str, values, free: bool = False) -> None:
+    """1 to 3 finite entries (``free``: None entries allowed, the component left free)."""
+    if not (isinstance(values, (tuple, list)) and 1 <= len(values) <= 3):
+        raise ValueError(f"{owner}.{field} must be 1 to 3 components (got {values!r})")
+    for k, v in enumerate(values):
+        if not (free and v is None):
+            finite(owner, f"{field}[{k}]", v)
 
 
 def _components(values, what: str) -> None:
@@ -37,6 +52,7 @@ class Fixed:
     components: tuple[int, ...] | None = None
 
     def __post_init__(self):
+        name("Fixed", "region", self.region)
         _components(self.components, f"fixed {self.region!r}")
 
     law = None
@@ -53,6 +69,9 @@ class Displacement:
     loaded = True
 
     def __post_init__(self):
+        name("Displacement", "region", self.region)
+        _vector("Displacement", "value", self.value, free=True)
+        _law("Displacement", self.law)
         if all(v is None for v in self.value):
             raise ValueError(f"displacement on {self.region!r} prescribes no component")
 
@@ -69,19 +88,30 @@ class Traction:
     loaded = True
 
     def __post_init__(self):
+        name("Traction", "region", self.region)
         if (self.vector is None) == (self.normal is None):
             raise ValueError(f"traction on {self.region!r}: give exactly one of vector, normal")
+        if self.vector is not None:
+            _vector("Traction", "vector", self.vector)
+        else:
+            finite("Traction", "normal", self.normal)
+        _law("Traction", self.law)
 
 
 @dataclass(frozen=True)
 class Pressure:
     """A follower pressure factor × ``value`` on ``region`` (stress units), against the
-    deformed outward normal of the solid."""
+    deformed outward normal of the solid. Any finite value: a negative one pulls."""
 
     region: str
     value: float
     law: TimeLaw | None = None
     loaded = True
+
+    def __post_init__(self):
+        name("Pressure", "region", self.region)
+        finite("Pressure", "value", self.value)
+        _law("Pressure", self.law)
 
 
 @dataclass(frozen=True)
@@ -96,8 +126,12 @@ class Spring:
     loaded = False
 
     def __post_init__(self):
-        if not self.stiffness > 0:
+        name("Spring", "region", self.region)
+        if not (is_real(self.stiffness) and self.stiffness > 0):
             raise ValueError(f"spring on {self.region!r}: stiffness must be > 0, got {self.stiffness}")
+        finite("Spring", "stiffness", self.stiffness)
+        if not isinstance(self.normal_only, bool):
+            raise ValueError(f"Spring.normal_only must be true or false (got {self.normal_only!r})")
 
 
 BC_KINDS = {"fixed": Fixed, "displacement": Displacement, "traction": Traction,

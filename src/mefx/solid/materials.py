@@ -16,6 +16,8 @@ from dataclasses import asdict, dataclass
 
 import ufl
 
+from mefx.checks import nonnegative, positive
+
 
 TRACES = ("plane-strain", "2d")
 
@@ -34,10 +36,14 @@ def green_lagrange(C):
 
 @dataclass(frozen=True)
 class NeoHookean:
-    """Ψ = μ/2 (I1 − 3), μ the shear modulus (stress units)."""
+    """Ψ = μ/2 (I1 − 3), μ the shear modulus (stress units); μ > 0 (a solid: the
+    reference state stable, Ψ convex)."""
 
     mu: float
     fibres_needed = 0
+
+    def __post_init__(self):
+        positive("NeoHookean", "mu", self.mu)
 
     def strain_energy(self, C, fibres=None):
         return 0.5 * self.mu * (invariants(C)[0] - 3)
@@ -52,7 +58,11 @@ class MooneyRivlin:
     those of the 3 × 3 C with C33 = 1 (I1 = tr C + 1; the only reading that agrees with the
     paper's σ = 2c1 B − 2c2 B⁻¹ − pI), ``2d`` those of the 2 × 2 C (I1 = tr C, the c2 term
     then hydrostatic). In 3D the invariants of the full C (``trace`` does not apply: with
-    u_z = 0 on the z faces it is the plane-strain reading)."""
+    u_z = 0 on the z faces it is the plane-strain reading).
+
+    c1 > 0, c2 ≥ 0: both ≥ 0 make Ψ polyconvex (stable for every deformation), the shear
+    modulus 2 (c1 + c2) > 0; c1 > 0 also with the ``2d`` trace, where the c2 term is
+    hydrostatic and c1 alone resists shear (c2 = 0: neo-Hookean)."""
 
     c1: float = 6.0
     c2: float = 2.0
@@ -62,6 +72,8 @@ class MooneyRivlin:
     def __post_init__(self):
         if self.trace not in TRACES:
             raise ValueError(f"trace must be one of {TRACES}, got {self.trace!r}")
+        positive("MooneyRivlin", "c1", self.c1)
+        nonnegative("MooneyRivlin", "c2", self.c2)
 
     def strain_energy(self, C, fibres=None):
         i1, i2 = invariants(C, self.trace == "plane-strain")
@@ -77,13 +89,21 @@ class Guccione:
     needed: with E_f = E f0, E_ff = f0·E f0,
     Q = b_f E_ff² + b_t (E:E − 2 ‖E_f‖² + E_ff²) + 2 b_fs (‖E_f‖² − E_ff²).
     b_f = b_t = b_fs gives the isotropic Q = b E:E (Land et al. 2015, problem 2). C in stress
-    units (Land: 2 kPa), b_f, b_t, b_fs nondimensional."""
+    units (Land: 2 kPa), b_f, b_t, b_fs nondimensional.
+
+    All four > 0: then Q is a positive definite quadratic form of E and Ψ convex in E,
+    zero and stress-free only at E = 0 (a zero b leaves that strain mode without
+    stiffness; a negative one makes Ψ fall along it)."""
 
     C: float = 2.0
     b_f: float = 8.0
     b_t: float = 2.0
     b_fs: float = 4.0
     fibres_needed = 1
+
+    def __post_init__(self):
+        for name in ("C", "b_f", "b_t", "b_fs"):
+            positive("Guccione", name, getattr(self, name))
 
     def strain_energy(self, C, fibres=None):
         E = green_lagrange(C)
@@ -109,7 +129,11 @@ class HolzapfelOgden:
 
     I4f = f0·C f0, I4s = s0·C s0, I8fs = f0·C s0; (x)₊ = max(x, 0): the fibres and sheets
     bear no load in compression (Holzapfel & Ogden 2009). Default parameters: their Table 1
-    (a in kPa, b nondimensional)."""
+    (a in kPa, b nondimensional).
+
+    Every b > 0 (each term is divided by its b, and a negative one makes it soften without
+    bound); a > 0, the isotropic matrix that alone resists shear when the fibres are in
+    compression; a_f, a_s, a_fs ≥ 0 (each term convex; 0 leaves it out)."""
 
     a: float = 0.059
     b: float = 8.023
@@ -120,6 +144,13 @@ class HolzapfelOgden:
     a_fs: float = 0.216
     b_fs: float = 11.436
     fibres_needed = 2
+
+    def __post_init__(self):
+        positive("HolzapfelOgden", "a", self.a)
+        for name in ("a_f", "a_s", "a_fs"):
+            nonnegative("HolzapfelOgden", name, getattr(self, name))
+        for name in ("b", "b_f", "b_s", "b_fs"):
+            positive("HolzapfelOgden", name, getattr(self, name))
 
     def strain_energy(self, C, fibres=None):
         if fibres is None or len(fibres) < 2:
@@ -150,6 +181,11 @@ class Isochoric:
     Ψ(C): docs: benchmarks)."""
 
     material: object
+
+    def __post_init__(self):
+        if not callable(getattr(self.material, "strain_energy", None)):
+            raise ValueError(f"Isochoric.material must be a material with a strain_energy "
+                             f"(got {type(self.material).__name__})")
 
     @property
     def fibres_needed(self) -> int:

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import ufl
 
+from mefx.checks import integer, positive
 from mefx.solid.active import ActiveStress
 from mefx.solid.materials import MooneyRivlin, pk2
 
@@ -29,6 +30,7 @@ class Incompressible:
     degree: int = 2
 
     def __post_init__(self):
+        integer("Incompressible", "degree", self.degree, 1)
         if self.degree < 2:
             raise ValueError(f"Taylor–Hood needs displacement degree >= 2, got {self.degree}")
 
@@ -41,8 +43,8 @@ class Penalty:
     degree: int = 2
 
     def __post_init__(self):
-        if not self.kappa > 0:
-            raise ValueError(f"the penalty κ must be > 0, got {self.kappa}")
+        positive("Penalty", "kappa", self.kappa)
+        integer("Penalty", "degree", self.degree, 1)
 
 
 @dataclass(frozen=True)
@@ -53,6 +55,17 @@ class CardiacModel:
     material: object = field(default_factory=MooneyRivlin)
     active: ActiveStress | None = field(default_factory=ActiveStress)
     volumetric: Incompressible | Penalty = field(default_factory=Incompressible)
+
+    def __post_init__(self):
+        if not callable(getattr(self.material, "strain_energy", None)):
+            raise ValueError(f"CardiacModel.material must be a material with a strain_energy "
+                             f"(got {type(self.material).__name__})")
+        if not (self.active is None or isinstance(self.active, ActiveStress)):
+            raise ValueError(f"CardiacModel.active must be an ActiveStress or None "
+                             f"(got {type(self.active).__name__})")
+        if not isinstance(self.volumetric, (Incompressible, Penalty)):
+            raise ValueError(f"CardiacModel.volumetric must be Incompressible() or Penalty(kappa) "
+                             f"(got {type(self.volumetric).__name__})")
 
     @property
     def incompressible(self) -> bool:
