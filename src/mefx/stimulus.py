@@ -143,7 +143,7 @@ class Stimulus:
     count: int = 1
 
     def __post_init__(self):
-        if not callable(getattr(self.region, "contains", None)) and not isinstance(self.region, Tagged):
+        if not (isinstance(self.region, Tagged) or callable(getattr(self.region, "contains", None))):
             raise ValueError(f"Stimulus.region must be a region (Box, Ball, Disc, Tagged, …) "
                              f"(got {type(self.region).__name__})")
         finite("Stimulus", "start", self.start)
