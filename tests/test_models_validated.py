@@ -178,3 +178,14 @@ def test_a_scenario_reports_the_model_objects_refusals_by_field(mechanics, says)
     with pytest.raises(scenario.ScenarioError) as e:
         scenario.from_dict(_mechanics(mechanics), "s")
     assert str(e.value) == says
+
+
+@pytest.mark.parametrize("line, message", [("k_ta = -1.0", "mef.k_ta: Input should be greater than or equal to 0"),
+                                           ("u_sac = nan", "mef.u_sac: Input should be a finite number"),
+                                           ("ta0 = inf", "mef.ta0: Input should be a finite number")])
+def test_the_active_tension_and_sac_keys_are_refused_under_their_own_names(tmp_path, line, message):
+    """[mef] keys that build ActiveTension and the SAC: refused by the scenario, naming the
+    [mef] key, not the model object behind it."""
+    from conftest import assert_run_rejects
+
+    assert_run_rejects(tmp_path, "mef", line, message)

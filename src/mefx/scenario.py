@@ -1077,13 +1077,13 @@ class MefConfig(_Section):
     part of D becomes D0 I + (d_fibre − D0) f ⊗ f (not given: D0 I, the paper's)."""
     gs: NonNegFloat | None = None
     """SAC conductance G_s (replaces the case's)."""
-    u_sac: float = 0.4
+    u_sac: Annotated[float, Field(allow_inf_nan=False)] = 0.4
     """SAC reversal potential u_sac."""
-    k_ta: float = 9.58
+    k_ta: NonNegFloat = 9.58
     """Active tension gain k_Ta."""
     eps0: PositiveFloat = 0.1
     """Active tension rate ε0, 1/ms."""
-    ta0: float = 0.2
+    ta0: Annotated[float, Field(allow_inf_nan=False)] = 0.2
     """Initial active tension T_a(0)."""
     on_indefinite: Literal["error", "record"] = "error"
     """What an indefinite D does: ``error`` stops the run, ``record`` notes it (sweeps)."""
