@@ -47,7 +47,8 @@ def one_beat(params: dict) -> dict:
             "solid_solves": out["solid_solves"], "newton_iterations": out["newton_iterations"],
             "dofs": out["dofs"], "stopped": out["stopped"],
             "coupling": out["setup"].get("coupling", "secant"),
-            "final": {k: out["record"][-1][k] for k in ("t", "phase", "p", "V", "Ta_max")}}
+            "final": {k: out["record"][-1][k] for k in ("t_ms", "phase", "cavity_pressure_kPa",
+                                                        "cavity_volume_mL", "T_a_max")}}
 
 
 def median(runs: list[dict], key: str, sub: str | None = None) -> float:
@@ -95,8 +96,8 @@ def main():
           f"{r0['coupling']} coupling), "
           f"{r0['solid_solves']} solid solves, {r0['newton_iterations']} Newton iterations")
     f = r0["final"]
-    print(f"end: t = {f['t']:g} ms, {f['phase']}, p = {f['p']:.3f} kPa, V = {f['V']:.4f} mL, "
-          f"T_a max {f['Ta_max']:.2f} kPa" + (f"; STOPPED: {r0['stopped']['message']}"
+    print(f"end: t = {f['t_ms']:g} ms, {f['phase']}, cavity {f['cavity_pressure_kPa']:.3f} kPa, "
+          f"{f['cavity_volume_mL']:.4f} mL, T_a max {f['T_a_max']:.2f} kPa" + (f"; STOPPED: {r0['stopped']['message']}"
                                               if r0["stopped"] else ""))
     print(f"wall {med['wall_s']:.2f} s (+ setup {med['setup_s']:.2f} s):")
     for k, v in med["split_s"].items():

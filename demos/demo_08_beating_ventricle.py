@@ -44,12 +44,12 @@ print({k: round(v, 2) for k, v in result["split_s"].items()}, "s")
 # The record holds one row per mechanics step: the phase, the cavity pressure and volume,
 # the fibre stretch and T_a. ``beat.bp`` opens in ParaView (warp by ``u``).
 rec = result["record"]
-V = np.array([r["V"] for r in rec])
-p = np.array([r["p"] for r in rec]) / MMHG
+V = np.array([r["cavity_volume_mL"] for r in rec])
+p = np.array([r["cavity_pressure_kPa"] for r in rec]) / MMHG
 fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.4), width_ratios=(1, 1.6))
 a1.plot(V, p, "o-")
 for k, shift in ((0, (6, 0)), (-1, (-40, 6))):
-    a1.annotate(f"t = {rec[k]['t']:g} ms", (V[k], p[k]), fontsize=7, xytext=shift,
+    a1.annotate(f"t = {rec[k]['t_ms']:g} ms", (V[k], p[k]), fontsize=7, xytext=shift,
                 textcoords="offset points")
 a1.set_xlabel("cavity volume (mL)")
 a1.set_ylabel("cavity pressure (mmHg)")
@@ -58,5 +58,5 @@ a1.set_title("pressure-volume: " + " → ".join(dict.fromkeys(r["phase"] for r i
 a2.imshow(plt.imread(folder / ACTIVATION_FIGURE))
 a2.set_axis_off()
 fig.tight_layout()
-assert rec[-1]["V"] > rec[0]["V"]                 # it filled
+assert rec[-1]["cavity_volume_mL"] > rec[0]["cavity_volume_mL"]                 # it filled
 assert result["stopped"] is None

@@ -234,7 +234,7 @@ def test_a_run_resumed_on_another_number_of_ranks_ends_as_the_uninterrupted_run(
     assert summary["activation"]["activated_fraction"] == w["activation"]["activated_fraction"]
     if name == "ep":                             # rank 0's samples, restored to rank 0
         got, want = summary["spiral_tips"]["series"], w["spiral_tips"]["series"]
-        np.testing.assert_allclose(got.pop("u_max"), want.pop("u_max"), rtol=0, atol=1e-10)
+        np.testing.assert_allclose(got.pop("V_max"), want.pop("V_max"), rtol=0, atol=1e-10)
         assert got == want
         assert summary["spiral_tips"]["samples"] == END / 0.1 / 5
     else:

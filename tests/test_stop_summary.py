@@ -347,7 +347,7 @@ def test_a_beat_run_from_python_stops_on_a_signal_with_a_checkpoint_and_one_line
         assert len(resumed.record) == 2 and resumed.sim.t == pytest.approx(1.0)
         again = resumed.run()
     assert again["stopped"] is None and len(again["record"]) == len(out["record"]) == 3
-    for key in ("p", "V", "lambda_max", "Ta_max", "u_max"):
+    for key in ("cavity_pressure_kPa", "cavity_volume_mL", "lambda_max", "T_a_max", "V_max"):
         x, y = np.array([r[key] for r in out["record"]]), np.array([r[key] for r in again["record"]])
         assert np.abs(x - y).max() <= 1e-10 * np.abs(x).max(), key
 
