@@ -163,8 +163,11 @@ def test_p8_at_05_mm_with_tables_is_the_exact_evaluations(pc):
 @pytest.mark.slow
 @pytest.mark.long
 def test_p8_at_02_mm_with_tables_is_the_exact_evaluations():
-    """The same at Δx 0.2 mm, Δt 0.05 ms (58 176 vertices; ~2 min on this machine)."""
-    exact = niederer.run_one(0.2, 0.05, until_activated=True)["activation_ms"]
+    """The same at Δx 0.2 mm, Δt 0.05 ms (58 176 vertices; ~1 min on this machine): the
+    exact evaluation's times are the ones test_niederer's 0.2 mm run computes and pins to
+    1e-6 ms (RECORDED_02), so they are not computed twice."""
+    from test_niederer import RECORDED_02 as exact
+
     tables = niederer.run_one(0.2, 0.05, until_activated=True, v_table=TABLE)["activation_ms"]
     print({k: tables[k] - exact[k] for k in exact})
     assert 37 < exact["P8"] < 49
