@@ -198,3 +198,17 @@ def _wait_until_gone(marker: str, timeout: float = 30.0) -> None:
     while alive():
         assert time.time() < deadline, f"a process of {marker} outlived the kill"
         time.sleep(0.05)
+
+
+#: The modules that take minutes (measured on a clean clone, 2 cores): handed to the
+#: pytest-xdist workers first, so that `make test` does not end with one worker running a
+#: long module while the other waits (with --dist loadfile a module stays on one worker).
+HEAVY_FIRST = ("test_reproduce.py", "test_docs.py", "test_beat.py", "test_load_path.py",
+               "test_mef3d.py", "test_resume_any_ranks.py", "test_land_converged.py",
+               "test_stop_summary.py", "test_scenario_files.py", "test_parallel.py",
+               "test_niederer.py", "test_beat_feedbacks.py", "test_beat_metrics.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: k for k, name in enumerate(HEAVY_FIRST)}
+    items.sort(key=lambda item: rank.get(Path(str(item.fspath)).name, len(rank)))
