@@ -86,6 +86,23 @@ def beat(dt, t_end=900.0):
     return circ, states
 
 
+def valve_events(circ):
+    """solve_ivp's events of the elastance ventricle (y[0] its volume, y[1] the arterial
+    pressure): the aortic valve opens, the flow reverses, the mitral valve opens."""
+    def opens(t, y):
+        return elastance(t) * (y[0] - V0) - y[1]
+    opens.terminal, opens.direction = True, 1
+
+    def reverses(t, y):
+        return elastance(t) * (y[0] - V0) - y[1]
+    reverses.terminal, reverses.direction = True, -1
+
+    def mitral(t, y):
+        return elastance(t) * (y[0] - V0) - circ.p_atrial
+    mitral.terminal, mitral.direction = True, -1
+    return opens, reverses, mitral
+
+
 def reference_beat(circ):
     """The same ventricle and Windkessel as ODEs, from the mitral valve's closing (the
     onset of contraction, the ventricle at p_ed) to the mitral valve's opening."""
@@ -100,17 +117,7 @@ def reference_beat(circ):
         Q = (elastance(t) * (y[0] - V0) - y[1]) / wk.R_c
         return [-Q, (Q - (y[1] - wk.p_venous) / wk.R_p) / wk.C]
 
-    def opens(t, y):
-        return elastance(t) * (y[0] - V0) - y[1]
-    opens.terminal, opens.direction = True, 1
-
-    def reverses(t, y):
-        return elastance(t) * (y[0] - V0) - y[1]
-    reverses.terminal, reverses.direction = True, -1
-
-    def mitral(t, y):
-        return elastance(t) * (y[0] - V0) - circ.p_atrial
-    mitral.terminal, mitral.direction = True, -1
+    opens, reverses, mitral = valve_events(circ)
 
     kw = dict(method="LSODA", rtol=1e-10, atol=1e-10, max_step=0.5)
     ivc = solve_ivp(closed, (T_ON + 1e-9, 900), [V_ed, p_a_on], events=opens, **kw)
@@ -230,17 +237,7 @@ def reference_work(circ, t_end=900.0):
         Q = (p - y[1]) / wk.R_c
         return [-Q, (Q - (y[1] - wk.p_venous) / wk.R_p) / wk.C, p * Q]
 
-    def opens(t, y):
-        return elastance(t) * (y[0] - V0) - y[1]
-    opens.terminal, opens.direction = True, 1
-
-    def reverses(t, y):
-        return elastance(t) * (y[0] - V0) - y[1]
-    reverses.terminal, reverses.direction = True, -1
-
-    def mitral(t, y):
-        return elastance(t) * (y[0] - V0) - circ.p_atrial
-    mitral.terminal, mitral.direction = True, -1
+    opens, reverses, mitral = valve_events(circ)
 
     kw = dict(method="LSODA", rtol=1e-10, atol=1e-10, max_step=0.5)
     V_ed = V0 + circ.p_ed / E_MIN
