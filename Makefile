@@ -25,11 +25,11 @@ demo: $(STAMP)
 JOBS ?= $(shell n=$$(nproc 2>/dev/null || echo 2); [ $$n -gt 4 ] && n=4; echo $$n)
 # every test, the long lane (-m long) included: what CI runs (.ci/run)
 test: $(STAMP) browser
-	$(VENV)/bin/python -m pytest -q -n $(JOBS) --dist loadfile --no-loadscope-reorder -m ""
-
-# while developing: everything but the long lane (pytest's default, pyproject addopts)
-test-fast: $(STAMP) browser
 	$(VENV)/bin/python -m pytest -q -n $(JOBS) --dist loadfile --no-loadscope-reorder
+
+# while developing: everything but the long lane
+test-fast: $(STAMP) browser
+	$(VENV)/bin/python -m pytest -q -n $(JOBS) --dist loadfile --no-loadscope-reorder -m "not long"
 
 # the long lane alone: the benchmarks' pins and the independent transcription
 test-long: $(STAMP)

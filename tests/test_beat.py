@@ -255,7 +255,7 @@ def test_the_monolithic_step_equals_the_secant_over_whole_solid_solves():
     # bound was 2x. The band holds the default's 1.76 and fails λ alone.
     assert a[-1]["phase"] == "isovolumic contraction"
     p = [r["cavity_pressure_kPa"] for r in a]
-    assert 1.6 * p[2] < p[-1] < 2.0 * p[2]
+    assert p[-1] / p[2] == pytest.approx(1.8, abs=0.2)       # 1.6-2.0x, measured 1.76
     for key in ("cavity_pressure_kPa", "cavity_volume_mL"):
         x, y = np.array([r[key] for r in a]), np.array([r[key] for r in b])
         assert np.abs(x - y).max() <= 1e-6 * np.abs(x).max(), key

@@ -91,7 +91,7 @@ def test_beeler_reuter_from_cellml_beats_as_myokit_reads_it(beeler_reuter_cellml
     print(f"BR1977: reference peak {peak_ref:.3f} mV, t90 {t90_ref:.3f} ms; errors {errors}")
     assert peak_ref > 20 and 250 < t90_ref < END - 50
     ratio = errors[0][0] / errors[1][0]
-    assert 1.5 < ratio < 2.5          # first order: halving Δt halves the error
+    assert ratio == pytest.approx(2.0, abs=0.5)     # first order: halving Δt halves the error
     assert errors[1][0] < 0.2 and max(e[1] for e in errors) < 0.1
 
 
