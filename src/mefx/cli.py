@@ -14,6 +14,7 @@ import typer
 from mpi4py import MPI
 
 from mefx import scenario as scn
+from mefx.io.sizes import size_text
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Cardiac electromechanics with mechano-electric feedback (FEniCSx).")
@@ -76,14 +77,8 @@ def _report(result: dict, as_json: bool, out: Path | None) -> None:
     if out is not None:
         sizes = result.get("output_bytes", {})
         big = sorted(sizes.items(), key=lambda kv: -kv[1])[:2]
-        typer.echo(f"wrote {out}/summary.json and {len(sizes)} outputs, {_mb(sum(sizes.values()))}"
-                   + (" (" + ", ".join(f"{k} {_mb(v)}" for k, v in big) + ")" if big else ""))
-
-
-def _mb(n: int) -> str:
-    from mefx.io.sizes import size_text
-
-    return size_text(n)
+        typer.echo(f"wrote {out}/summary.json and {len(sizes)} outputs, {size_text(sum(sizes.values()))}"
+                   + (" (" + ", ".join(f"{k} {size_text(v)}" for k, v in big) + ")" if big else ""))
 
 
 def _run_cli(sc, out: Path, as_json: bool, source: str, force: bool = False,
