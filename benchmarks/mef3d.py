@@ -11,7 +11,7 @@ lives through the run (S2 at 295 ms, the paper-h timing of ``mefx reproduce spir
 G_s > 0 the scroll is driven out within ~200 ms, as the 2D spiral is). Both runs go to t2 untimed, then ``--duration`` ms are timed: the EP
 alone (u, v, w written every ``--field-interval`` ms) and the coupled run (SAD + SAC +
 active tension, the load-path scheme, the solid on ``--solid-coarsening`` k times fewer
-cubes per side in x and y, fields on the deformed slab). Scroll filaments are tracked
+cubes per side in x and y, fields on the reference slab with u). Scroll filaments are tracked
 every 10 steps in both. Prints one JSON line: wall and split per step of each, the
 ratio coupled / EP (target ≤ 1.5), set-up times, the filament count and length at the
 end, memory peak (max over ranks) and the machine.

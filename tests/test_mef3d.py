@@ -162,11 +162,13 @@ def test_two_ranks_match_one_on_a_3d_coupled_run(tmp_path, scheme, k):
     assert np.abs(runs[1][0]["deformed_coords"] - runs[1][0]["coords"]).max() > 1e-3
     for name in ("activation.png", "activation_deformed.png"):        # the faces, drawn
         assert (tmp_path / "n1" / name).stat().st_size > 10_000, name
-    from mefx.io.fields import read_fields                          # ParaView: the deformed slab
+    from mefx.io.fields import read_fields            # ParaView: the reference slab, warped by u
 
     frames = read_fields(tmp_path / "n1" / "fields.bp", ("u", "V"))
-    moved = frames[-1]["coords"] - frames[-1]["u"]
-    np.testing.assert_allclose(moved, frames[0]["coords"], atol=1e-12)
+    np.testing.assert_array_equal(frames[-1]["coords"], frames[0]["coords"])
+    final = runs[1][0]
+    dist, _ = cKDTree(final["deformed_coords"]).query(frames[-1]["coords"] + frames[-1]["u"])
+    assert dist.max() < 1e-12 and len(frames[-1]["u"]) == len(final["coords"])
     assert np.abs(frames[-1]["u"]).max() > 1e-3
 
 

@@ -94,9 +94,10 @@ def test_a_solid_that_diverges_mid_run_stops_it_with_exit_4_and_readable_outputs
     assert np.all(np.isfinite(frames[-1]["V"]))
 
 
-def test_fields_bp_holds_the_fields_of_final_npz_on_the_deformed_slab(tmp_path):
+def test_fields_bp_holds_the_fields_of_final_npz_on_the_reference_slab_with_u(tmp_path):
     """fields.bp read back with ADIOS2: its last frame is t_end; u, T_a and λ there equal
-    final.npz node by node, and the geometry is the deformed slab of final.npz."""
+    final.npz node by node, the geometry is the reference slab and X + u the deformed one
+    of final.npz."""
     path = tmp_path / "s.toml"
     path.write_text(coupled(duration=10.0))
     out = tmp_path / "out"
@@ -105,7 +106,7 @@ def test_fields_bp_holds_the_fields_of_final_npz_on_the_deformed_slab(tmp_path):
     frames = read_fields(out / "fields.bp")
     assert [f["t"] for f in frames] == pytest.approx([0.0, 5.0, 10.0])
     last = frames[-1]
-    dist, idx = cKDTree(last["coords"][:, :2]).query(final["deformed_coords"])
+    dist, idx = cKDTree(last["coords"][:, :2]).query(final["coords"])
     assert dist.max() < 1e-12
     for name in ("V", "T_a", "lambda"):
         np.testing.assert_allclose(last[name][idx], final[name], rtol=0, atol=1e-14, err_msg=name)
@@ -139,9 +140,10 @@ def test_a_resume_on_two_ranks_ends_equal_to_the_uninterrupted_two_rank_run(two_
     np.testing.assert_array_equal(a["coords"], b["coords"])
     for name in ("V", "v", "w", "T_a", "lambda", "deformed_coords"):
         np.testing.assert_allclose(b[name], a[name], atol=1e-12, rtol=0, err_msg=name)
-    frames = read_fields(root / "cut" / "fields-from-10ms.bp", ("V",))
+    frames = read_fields(root / "cut" / "fields-from-10ms.bp", ("V", "u"))
     assert [f["t"] for f in frames] == pytest.approx([10.0, 15.0, 20.0])
-    dist, idx = cKDTree(frames[-1]["coords"][:, :2]).query(a["deformed_coords"])
+    deformed = frames[-1]["coords"] + frames[-1]["u"]            # the reference mesh, warped
+    dist, idx = cKDTree(deformed[:, :2]).query(a["deformed_coords"])
     assert dist.max() < 1e-12 and len(frames[-1]["V"]) == len(a["V"])   # ghosts dropped
     np.testing.assert_allclose(frames[-1]["V"][idx], a["V"], atol=1e-12, rtol=0)
 

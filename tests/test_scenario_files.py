@@ -4,7 +4,7 @@ STEPS steps, a checkpoint every CUT steps), and passes its checkpoints; some of 
 2D and 3D, coupled and not, cut at their first checkpoint and resumed, end bit for bit as
 the run that was never cut (one rank; 1e-10 for a checkpoint written on two). A run that
 writes no checkpoint leaves no checkpoint/ folder, and the left ventricle's curved cells
-(mesh.order = 2) write their fields (fields.bp) on the deformed mesh."""
+(mesh.order = 2) write their fields (fields.bp) on the reference mesh, with u."""
 
 import json
 import tomllib
@@ -197,10 +197,10 @@ def test_a_run_that_writes_no_checkpoint_leaves_no_checkpoint_folder(tmp_path):
     assert (tmp_path / "some" / "checkpoint" / "meta.json").exists()
 
 
-def test_the_curved_left_ventricle_writes_its_fields_on_the_deformed_mesh(tmp_path):
+def test_the_curved_left_ventricle_writes_its_fields_on_the_reference_mesh_with_u(tmp_path):
     """mesh.order = 2 (the lv-ellipsoid's default) with the default [output] fields: every
-    frame of fields.bp is written, the last on the deformed mesh, x = X + u at each node
-    and V there as in final.npz."""
+    frame of fields.bp is written on the reference vertices, the last with x = X + u at
+    each node and V there as in final.npz."""
     from mefx.io.fields import read_fields
 
     out = tmp_path / "lv2"
@@ -214,7 +214,8 @@ def test_the_curved_left_ventricle_writes_its_fields_on_the_deformed_mesh(tmp_pa
     last = frames[-1]
     moved = final["deformed_coords"] - final["coords"]
     assert np.abs(moved).max() > 1e-3
-    dist, idx = cKDTree(final["deformed_coords"]).query(last["coords"])
+    dist, idx = cKDTree(final["coords"]).query(last["coords"])
     assert len(last["coords"]) == len(final["coords"]) and dist.max() < 1e-12
-    np.testing.assert_allclose(last["u"], moved[idx], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(last["coords"] + last["u"], final["deformed_coords"][idx],
+                               rtol=0, atol=1e-12)
     np.testing.assert_allclose(last["V"], final["V"][idx], rtol=0, atol=1e-12)

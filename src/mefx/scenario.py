@@ -676,7 +676,13 @@ class OutputConfig(_Section):
     (:mod:`mefx.io.names`); a table gives each named
     field its own interval in ms (``{ V = 1.0, Ca_i = 5.0 }``: fields sharing an interval
     share a file, ``fields.bp`` for ``field_interval``'s, ``fields-<interval>ms.bp`` for
-    the others); ``false`` writes none. The mesh is written once unless it deforms."""
+    the others); ``false`` writes none. The mesh is written once (see ``mesh``)."""
+    mesh: Literal["reference", "deformed"] = "reference"
+    """With [mechanics]: ``reference`` writes the reference mesh once and the displacement
+    u beside the fields (the deformed state x = X + u: ParaView's Warp By Vector on u,
+    scale factor 1); ``deformed`` writes every frame on the moving mesh x = X + u (its
+    geometry again in each frame: a larger file). Without mechanics the mesh is written
+    once either way."""
     field_interval: PositiveFloat = 2.0
     """Time between field outputs, ms."""
     snapshots: tuple[NonNegFloat, ...] = ()

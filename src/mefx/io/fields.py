@@ -9,29 +9,40 @@ import numpy as np
 import dolfinx
 
 
+MESHES = ("reference", "deformed")
+"""How :class:`FieldWriter` writes a mesh that moves (with mechanics): ``reference``, the
+reference mesh X once with the displacement u beside the fields (x = X + u; ParaView's
+Warp By Vector on u, scale factor 1, shows the deformed state); ``deformed``, every frame
+on the moving mesh x = X + u (its geometry and cells again in each frame)."""
+
+
 class FieldWriter:
-    """Observer writing the named P1 fields every ``interval`` ms (and at the start). On a
-    mesh that does not move the mesh is written once, in the first frame; with mechanics
-    every frame is on the deformed mesh, with the displacement ``u`` beside the fields (names:
-    :mod:`mefx.io.names`). On curved cells (a P2 geometry) the P1 fields are written at
-    their dofs, the vertices: ParaView shows straight cells through the deformed vertices."""
+    """Observer writing the named P1 fields every ``interval`` ms (and at the start). The
+    mesh is written once, in the first frame; with mechanics the displacement ``u`` is
+    written beside the fields (names: :mod:`mefx.io.names`) and, with ``mesh =
+    "deformed"``, every frame is on the deformed mesh x = X + u instead (:data:`MESHES`).
+    On curved cells (a P2 geometry) the P1 fields are written at their dofs, the vertices:
+    ParaView shows straight cells through the (deformed) vertices."""
 
     category = "output"
 
-    def __init__(self, path: Path, names: tuple[str, ...] = ("V",), interval: float = 1.0):
-        self.path, self.names, self.interval = Path(path), tuple(names), interval
+    def __init__(self, path: Path, names: tuple[str, ...] = ("V",), interval: float = 1.0,
+                 mesh: str = "reference"):
+        if mesh not in MESHES:
+            raise ValueError(f"FieldWriter mesh: {mesh!r} is not one of {MESHES}")
+        self.path, self.names, self.interval, self.mesh = Path(path), tuple(names), interval, mesh
         self._writer = None
 
     def start(self, sim):
         funcs = sim.output_functions(self.names)
         fb = sim.feedback
-        if fb is not None:          # on the deformed slab, with the displacement for reference
+        self._feedback, self._deformed = fb, None
+        if fb is not None:
             funcs.append(fb.ep_displacement)
-            self._deformed = DeformedGeometry(fb.ep_displacement)
-        else:
-            self._deformed = None
-        self._feedback = fb
-        policy = dolfinx.io.VTXMeshPolicy.update if fb is not None else dolfinx.io.VTXMeshPolicy.reuse
+            if self.mesh == "deformed":
+                self._deformed = DeformedGeometry(fb.ep_displacement)
+        policy = dolfinx.io.VTXMeshPolicy.update if self._deformed is not None \
+            else dolfinx.io.VTXMeshPolicy.reuse
         self._writer = dolfinx.io.VTXWriter(sim.comm, self.path, funcs, engine="BP4",
                                             mesh_policy=policy)
         self._every = max(1, int(round(self.interval / sim.dt)))
@@ -39,7 +50,10 @@ class FieldWriter:
         self._write(sim)
 
     def _write(self, sim):
-        if self._deformed is None:
+        if self._feedback is None:
+            self._writer.write(sim.t)
+        elif self._deformed is None:
+            self._feedback.refresh_output()
             self._writer.write(sim.t)
         else:
             self._feedback.refresh_output()
@@ -53,11 +67,15 @@ class FieldWriter:
 
     def finish(self, sim):
         self._writer.close()
+        fb = self._feedback
+        geometry = ("reference (written once)" if fb is None else
+                    "deformed" if self._deformed is not None else
+                    "reference (written once); deformed x = X + u: warp by u, scale 1")
         return {"fields" if self.path.name == "fields.bp" else f"fields:{self.path.name}": {
             "path": self.path.name, "format": "VTX (ADIOS2 BP4)", "frames": self.frames,
             "interval_ms": self.interval,
-            "names": [*self.names, *([self._deformed.phi.name] if self._deformed else [])],
-            "geometry": "deformed" if self._deformed else "reference (written once)"}}
+            "names": [*self.names, *([fb.ep_displacement.name] if fb is not None else [])],
+            "geometry": geometry}}
 
 
 def write_static(path: Path, functions) -> None:
@@ -125,10 +143,13 @@ def write_state(path: Path, displacement: dolfinx.fem.Function, functions, t: fl
 def read_fields(path: Path, names: tuple[str, ...] | None = None) -> list[dict]:
     """Read a VTX time series written by :class:`FieldWriter` back (on one process).
 
-    Returns one dict per frame: ``t`` (ms), ``coords`` (nodes, gdim) of the geometry the
-    frame was written on (the deformed slab with mechanics) and each field as an array
-    (nodes,) or (nodes, components), blocks of all writing ranks concatenated in rank
-    order (ghost nodes dropped, so every node appears once). Needs the ``adios2`` package.
+    Returns one dict per frame: ``t`` (ms), ``coords`` (nodes, 3) of the geometry the
+    frame was written on and each field as an array (nodes,) or (nodes, components),
+    blocks of all writing ranks concatenated in rank order (ghost nodes dropped, so every
+    node appears once). With mechanics ``coords`` is the reference mesh X and the deformed
+    one is ``coords + frame["u"]`` (u has 3 components here too); a file written with
+    ``[output] mesh = "deformed"`` has the deformed mesh in ``coords`` already. Needs the
+    ``adios2`` package.
     """
     import adios2
 
