@@ -67,6 +67,7 @@ def _modules() -> str:
 def generate(app) -> None:
     """builder-inited: the generated pages, in the source folder's ``_generated/``."""
     for name, text in (("scenario-reference.rst", scenario_reference.rst()),
+                       ("beat-reference.rst", scenario_reference.beat_rst()),
                        ("api-names.rst", _public_api()), ("modules.rst", _modules())):
         _write(app.srcdir, name, text)
 

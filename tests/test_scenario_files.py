@@ -16,9 +16,13 @@ from scipy.spatial import cKDTree
 
 from conftest import ROOT, script_on_ranks
 from mefx import runner, scenario
+from mefx.beat.config import is_beat_scenario
 from mefx.overrides import apply_overrides
 
-SHIPPED = sorted((ROOT / "scenarios").glob("*.toml"))
+#: The beat files (``kind = "beat"``, mefx.beat.config) are not scenarios of mefx.runner:
+#: tests/test_beat_config.py checks them.
+SHIPPED = sorted(p for p in (ROOT / "scenarios").glob("*.toml")
+                 if not is_beat_scenario(tomllib.loads(p.read_text())))
 PAPER = sorted((ROOT / "scenarios" / "paper").glob("*.toml"))
 FILES = {p.stem: p for p in (*SHIPPED, *PAPER)}
 STEPS, CUT = 4, 2

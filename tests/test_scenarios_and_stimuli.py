@@ -1,16 +1,23 @@
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from mefx import scenario
+from mefx.beat.config import is_beat_scenario
 from mefx.geometry import Slab
 from mefx.stimulus import Box, Disc, Stimulus, StimulusField, quadrant, strip
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.parametrize("path", sorted((ROOT / "scenarios").glob("*.toml")), ids=lambda p: p.name)
+#: beat files (kind = "beat"): tests/test_beat_config.py
+SCENARIOS = sorted(p for p in (ROOT / "scenarios").glob("*.toml")
+                   if not is_beat_scenario(tomllib.loads(p.read_text())))
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.name)
 def test_shipped_scenarios_validate(path):
     sc = scenario.load(path)
     assert sc.stimuli()

@@ -216,3 +216,34 @@ def rst() -> str:
         if s.model is scn.IonicConfig:
             lines += builtin_models()
     return "\n".join(lines)
+
+
+def beat_rst() -> str:
+    """The reference of beat scenario files (:mod:`mefx.beat.config`), as reStructuredText."""
+    from mefx.beat import config
+
+    model = config.BeatScenario
+    lines = ["Beat scenario reference", "=======================", "",
+             "A beat scenario is a TOML file with ``kind = \"beat\"`` at its top: one beating "
+             "left ventricle (:class:`mefx.beat.BeatSetup`). Every key below is optional; its "
+             "default is BeatSetup's own, so an empty beat file is ``BeatSetup()``. Unknown "
+             "keys, wrong types, values out of range and rules across sections (a duration "
+             "that is not a whole number of mechanics steps, a cavity region that is not a "
+             "facet region of the mesh, a circulation without a cavity) are refused with one "
+             "line naming the key. ``scenarios/lv-beat.toml`` is what ``mefx reproduce "
+             "lv-beat`` runs: the file as written is the full size, its ``[sizes.quick]`` and "
+             "``[sizes.tiny]`` tables (keys of the tables below, e.g. ``mesh.h = 0.4``) are "
+             "merged over it for ``--quick`` and the tests' size. From Python: "
+             "``mefx.beat.config.load(path, overrides=[\"time.duration=200.0\"], "
+             "size=\"quick\")`` (the size first, then the ``--set`` lines), then "
+             "``.setup(feedback=None)`` for the BeatSetup. This page is generated from the "
+             "schema in :mod:`mefx.beat.config`.", "", "Top level", "---------", ""]
+    top = [n for n, i in model.model_fields.items() if not _models(i.annotation)[0]]
+    lines += _table([r for r in _rows(model) if r[0].strip("`") in top])
+    for s in sections(model):
+        lines += [s.heading, "-" * len(s.heading), ""]
+        doc = inspect.getdoc(s.model)
+        if doc:
+            lines += [doc, ""]
+        lines += _table(_rows(s.model))
+    return "\n".join(lines)

@@ -7,9 +7,10 @@ work, dP/dt max, activation time and APD90 (mean, max, and the per-node differen
 the run without feedback), the fibre-stretch range, Newton iterations, wall time; figures:
 the PV loops on one plot and p, V against time with the phases shaded.
 
-Sizes (``SIZES``): ``full`` a beat of 800 ms on h = 0.35 cm, the solid every 5 ms;
-``quick`` 400 ms on h = 0.4 cm, every 10 ms; any other mode (tests) 60 ms on h = 0.4 cm
-(h = 0.5 cm is too coarse: Newton stalls under 3 kPa on its curved cells).
+Sizes (``SIZES``, read from the beat file ``scenarios/lv-beat.toml``: the file as written
+and its ``[sizes.quick]``, ``[sizes.tiny]``): ``full`` a beat of 800 ms on h = 0.35 cm, the
+solid every 5 ms; ``quick`` 400 ms on h = 0.4 cm, every 10 ms; any other mode (tests) 60 ms
+on h = 0.4 cm (h = 0.5 cm is too coarse: Newton stalls under 3 kPa on its curved cells).
 
 What it costs: the cavity pressure is an unknown of the solid's Newton (the beat's
 ``coupling="monolithic"``, one Newton solve per mechanics step), which took the ``quick``
@@ -92,34 +93,64 @@ NAME = "lv-beat"
 TITLE = "A beating left ventricle with mechano-electric feedback"
 ITEM = "issue 23"
 
-SIZES = {"full": {"h": 0.35, "mech_every": 100, "duration": 800.0, "stimulus_ms": 100.0,
-                  "ep_refinement": 2, "excite": "endocardium"},
-         "quick": {"h": 0.4, "mech_every": 200, "duration": 400.0, "stimulus_ms": 20.0,
-                   "ep_refinement": 1, "excite": "endocardium"},
-         "tiny": {"h": 0.4, "mech_every": 200, "duration": 60.0, "stimulus_ms": 2.0,
-                  "ep_refinement": 1, "excite": "endocardium"}}
-"""The solid's mesh h (cm), the solid every mech_every EP steps of 0.05 ms, the beat's
-duration and when the endocardium is excited (ms), and the EP on the solid's mesh refined
-ep_refinement times, so that the wave crosses the wall (on the solid's own mesh it does
-not: docs: ventricle)."""
+SCENARIO = "lv-beat.toml"
+"""The beat file (shipped in the package, ``mefx/scenarios/``; ``scenarios/lv-beat.toml`` in
+the repository): the full size as written, ``quick`` and ``tiny`` its ``[sizes]`` tables."""
+
+PARAMS = {"h": "mesh.h", "mech_every": "time.mech_every", "duration": "time.duration",
+          "stimulus_ms": "stimulus.at_ms", "ep_refinement": "ep.refinement",
+          "excite": "stimulus.excite"}
+"""A case's params and the beat file's keys they set."""
+
+
+def scenario_path():
+    from importlib import resources
+
+    return resources.files("mefx").joinpath("scenarios", SCENARIO)
+
+
+def _sizes() -> dict:
+    from mefx.beat import config
+
+    out = {}
+    for name in ("full", "quick", "tiny"):
+        sc = config.load(scenario_path(), size=None if name == "full" else name)
+        out[name] = {"size": name, "h": sc.mesh.h, "mech_every": sc.time.mech_every,
+                     "duration": sc.time.duration, "stimulus_ms": sc.stimulus.at_ms,
+                     "ep_refinement": sc.ep.refinement, "excite": sc.stimulus.excite}
+    return out
+
+
+SIZES = _sizes()
+"""Per size, read from the beat file: the solid's mesh h (cm), the solid every mech_every EP
+steps of 0.05 ms, the beat's duration and when the endocardium is excited (ms), and the EP on
+the solid's mesh refined ep_refinement times, so that the wave crosses the wall (on the
+solid's own mesh it does not: docs: ventricle). ``full`` is the file as written."""
 
 
 def sizes(mode) -> dict:
     return SIZES.get(mode.name, SIZES["tiny"])
 
 
-def setup_for(params: dict):
-    """The case's BeatSetup; optional ``ep_refinement`` (the EP on the solid's mesh refined
-    that many times, 0 by default: the sizes here were measured on one mesh) and
-    ``excite`` (``wall-apex-to-base`` by default)."""
-    from mefx.beat import BeatSetup
-    from mefx.geometry.ventricle import LeftVentricle
+def _toml(value) -> str:
+    return json.dumps(value) if isinstance(value, (str, bool)) else repr(value)
 
-    return BeatSetup(LeftVentricle(h=params["h"]), feedback=params["feedback"],
-                     mech_every=params["mech_every"], duration=params["duration"],
-                     stimulus_ms=params["stimulus_ms"],
-                     excite=params.get("excite", "wall-apex-to-base"),
-                     ep_refinement=params.get("ep_refinement", 0))
+
+def setup_for(params: dict):
+    """The case's BeatSetup: the beat file at ``params["size"]`` (its ``[sizes]`` table;
+    none: the file as written), the other keys of ``PARAMS`` set over it as ``--set``
+    would, and ``params["feedback"]``. Without ``size`` (a case written by hand) the
+    ``ep_refinement`` not given is 0 and the ``excite`` not given ``wall-apex-to-base``
+    (the sizes of such cases were measured on one mesh)."""
+    from mefx.beat import config
+
+    size = params.get("size")
+    given = dict(params)
+    if size is None:
+        given = {"ep_refinement": 0, "excite": "wall-apex-to-base", **given}
+    sets = [f"{key}={_toml(given[k])}" for k, key in PARAMS.items() if k in given]
+    sc = config.load(scenario_path(), sets, size=None if size in (None, "full") else size)
+    return sc.setup(params["feedback"])
 
 
 def case(params: dict, case_dir: Path) -> dict:
