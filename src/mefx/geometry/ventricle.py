@@ -243,13 +243,19 @@ class CavityVolume:
     plane through c, so the closing disc contributes nothing and V is the volume exactly
     (the divergence theorem), up to quadrature. Forms are compiled once; ``u`` (a vector
     Function on the mesh, any UFL vector expression on it, or None for the reference) is
-    read at each call."""
+    read at each call. ``region`` names the endocardial facets that bound the cavity (a
+    biventricle's ``lv_endocardium`` or ``rv_endocardium``); left out, ``endocardium``."""
 
     def __init__(self, domain: Domain, u=None,
                  endocardium: str = "endocardium", base: str = "base",
-                 quadrature_degree: int | None = None):
+                 quadrature_degree: int | None = None, region: str | None = None):
         import ufl
 
+        if region is not None:
+            if endocardium not in ("endocardium", region):
+                raise GeometryError(f"CavityVolume: region {region!r} and endocardium "
+                                    f"{endocardium!r} name two cavities; give one")
+            endocardium = region
         check_regions(domain, (endocardium, base))
         mesh = domain.mesh
         self.domain, self.u = domain, u
