@@ -320,9 +320,11 @@ def small_beat():
 def test_a_beat_run_from_python_stops_on_a_signal_with_a_checkpoint_and_one_line(tmp_path,
                                                                                  signame):
     """Before: SIGINT ended a beat in a KeyboardInterrupt traceback, SIGTERM silently, with
-    nothing saved. Now: the mechanics step in progress ends, the beat is saved with
-    ``stopped.json``, one line, status 128 + the signal; loaded into a new Beat it ends as
-    the beat never stopped (SIGTERM; SIGINT checks the ending only)."""
+    nothing saved. Now: the EP step in progress ends (the signal comes in the observers of
+    step 20, the first mechanics step's, so the run stops after step 21, between
+    mechanics steps), the beat is saved with ``stopped.json``, one line, status 128 + the
+    signal; loaded into a new Beat it ends as the beat never stopped (SIGTERM; SIGINT
+    checks the ending only)."""
     from mefx.beat import Beat
 
     script = tmp_path / "beat.py"
@@ -333,10 +335,11 @@ def test_a_beat_run_from_python_stops_on_a_signal_with_a_checkpoint_and_one_line
     assert r.returncode == 128 + getattr(signal, signame), r.stderr
     assert "not reached" not in r.stdout
     line = _one_line(r.stderr, signame)
-    assert "t = 1 ms" in line and str(saved) in line
+    assert "t = 1.05 ms" in line and str(saved) in line
     stopped = json.loads((saved / "stopped.json").read_text())
     assert stopped["kind"] == "signal" and stopped["signal"] == signame
-    assert (stopped["t_ms"], stopped["steps"], stopped["mechanics_steps"]) == (1.0, 20, 1)
+    assert (stopped["t_ms"], stopped["steps"], stopped["mechanics_steps"]) == (
+        pytest.approx(1.05), 21, 1)
     assert (saved / "state.json").exists()
     if signame == "SIGINT":
         return
@@ -344,7 +347,7 @@ def test_a_beat_run_from_python_stops_on_a_signal_with_a_checkpoint_and_one_line
         out = whole.run()
     with Beat(small_beat()) as resumed:
         resumed.load(saved)
-        assert len(resumed.record) == 2 and resumed.sim.t == pytest.approx(1.0)
+        assert len(resumed.record) == 2 and resumed.sim.t == pytest.approx(1.05)
         again = resumed.run()
     assert again["stopped"] is None and len(again["record"]) == len(out["record"]) == 3
     for key in ("cavity_pressure_kPa", "cavity_volume_mL", "lambda_max", "T_a_max", "V_max"):

@@ -87,7 +87,19 @@ FULL_CHECK_EVERY = 20
 
 
 class Simulation:
-    def __init__(self, setup: ElectroSetup, comm: MPI.Comm = MPI.COMM_WORLD):
+    """The one coupled run: Step 1 (the EP) every step, then the coupling (Steps 2–3: the
+    paper's feedback of ``setup.mechanics``, or ``coupling``, an object built outside, such
+    as the beat's :class:`mefx.beat.coupling.VentricleCoupling`), then the observers.
+
+    A coupling has ``D`` (the diffusion the EP starts with), ``lam`` and ``Ta`` (EP fields;
+    ``lam_ep`` and ``Ta_ep`` for one built outside),
+    ``output`` (its output fields by name), ``update(t, monodomain)`` after each EP step,
+    ``displacement()``, ``refresh_output()``, ``prepare_output()``, ``checkpoint_state()``,
+    ``restore_state(state)``, ``after_restore(monodomain, t)``, ``summary()`` and
+    ``close()``; one built outside also ``attach(sim)`` (called once the EP exists) and
+    ``step_current`` (the MEF part of Step 1, or None)."""
+
+    def __init__(self, setup: ElectroSetup, comm: MPI.Comm = MPI.COMM_WORLD, coupling=None):
         self.setup = setup
         self.comm = comm
         self.timings = Timings()
@@ -124,7 +136,12 @@ class Simulation:
         ms = setup.mechanics
         self.feedback = None
         self.stopped: RunStopped | None = None
-        if ms is not None and ms.solves_mechanics:
+        if coupling is not None:
+            if ms is not None:
+                raise ValueError("a run has one coupling: setup.mechanics or coupling, not both")
+            self.feedback = coupling
+            diffusion = coupling.D
+        elif ms is not None and ms.solves_mechanics:
             self.feedback = make_feedback(ms, geometry, self.domain, self.V, self.timings)
             diffusion = self.feedback.D
         else:
@@ -135,15 +152,21 @@ class Simulation:
         if hasattr(diffusion, "on_mesh"):
             diffusion, self.fibres = diffusion.on_mesh(self.V)
         self.monodomain = Monodomain(self.V, diffusion, setup.dt, setup.mass, setup.solver)
+        if coupling is not None:
+            coupling.attach(self)
         if self.feedback is not None:
             try:
                 self.feedback.update(self.t, self.monodomain)   # D^0, λ^0: equilibrium at t = 0
             except IndefiniteDiffusion as e:
                 self.stopped = RunStopped("indefinite-diffusion", str(e), e.t, e.result.location)
-        self.mef = (FeedbackStep(ms.sac, ms.active, ms.potential_range) if ms is not None else None)
-        self.lam = self.feedback.lam if self.feedback else self._function("lambda", 1.0)
-        self.Ta = self.feedback.Ta if self.feedback else self._function(
-            "T_a", ms.active.initial if ms else 0.0)
+        self.mef = (FeedbackStep(ms.sac, ms.active, ms.potential_range) if ms is not None
+                    else getattr(coupling, "step_current", None))
+        if coupling is not None:            # its own λ and T_a live on the solid's mesh
+            self.lam, self.Ta = coupling.lam_ep, coupling.Ta_ep
+        else:
+            self.lam = self.feedback.lam if self.feedback else self._function("lambda", 1.0)
+            self.Ta = self.feedback.Ta if self.feedback else self._function(
+                "T_a", ms.active.initial if ms else 0.0)
         self.setup_split_s = dict(self.timings.total)
         self.timings.reset()
 
@@ -151,8 +174,7 @@ class Simulation:
         """Free the PETSc objects of the solvers (a sweep runs many simulations in one
         process; see :meth:`mefx.solid.Solid.close`)."""
         if self.feedback is not None:
-            self.feedback.mech.close()
-            self.feedback.transfer.close()
+            self.feedback.close()
         self.monodomain.close()
 
     def __enter__(self) -> "Simulation":

@@ -394,6 +394,10 @@ class MechanicalFeedback:
     def after_restore(self, monodomain, t: float) -> None:
         monodomain.rebuild()
 
+    def close(self) -> None:
+        self.mech.close()
+        self.transfer.close()
+
     def summary(self) -> dict:
         return {"scheme": self.scheme, "requested_scheme": self.setup.scheme,
                 "scheme_reason": self.setup.scheme_reason, "solves": self.solves,

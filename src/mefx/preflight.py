@@ -118,8 +118,7 @@ def _electrodes(electrodes: dict, sim) -> list[str]:
 def field_groups(sc: Scenario, sim) -> dict[float, tuple[str, ...]]:
     """Interval (ms) → the field names written at it, for this run."""
     potential = (POTENTIAL,)
-    mechanics = ("T_a", "lambda", "J", "p", "D_min_eigenvalue", "D_max_eigenvalue") \
-        if sim.feedback is not None else ()
+    mechanics = ("T_a", "lambda", *sim.feedback.output) if sim.feedback is not None else ()
     default = (*potential, *mechanics)
     return sc.output.field_groups(default, (*potential, *sim.states, *mechanics))
 

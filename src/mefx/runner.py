@@ -45,6 +45,14 @@ def electro_setup(sc: Scenario) -> ElectroSetup:
                         mechanics=mechanics_setup(sc), ionic_current=sc.ionic.current)
 
 
+def simulation(sc, comm: MPI.Comm = MPI.COMM_WORLD) -> Simulation:
+    """The one coupled run of a scenario: built by the scenario itself where it couples
+    more than the paper's feedback (a beat: the ventricle's coupling), else the EP and the
+    feedback of :func:`electro_setup`."""
+    build = getattr(sc, "simulation", None)
+    return build(comm) if build is not None else Simulation(electro_setup(sc), comm)
+
+
 def has_planar_s1(sc: Scenario) -> bool:
     return any(isinstance(s, StripStimulus) and s.edge == "left" for s in sc.stimulus)
 
@@ -183,7 +191,7 @@ def run(sc: Scenario, out: Path | None, show_progress: bool = True,
     if out is not None:
         prepare_folder(out, force, resume, comm)
     t0 = time.perf_counter()
-    with Simulation(electro_setup(sc), comm) as sim:
+    with simulation(sc, comm) as sim:
         warnings = preflight.check(sc, sim, source or f"scenario {sc.name!r}")
         for w in warnings:
             _warn(w, show_progress)
