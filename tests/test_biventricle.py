@@ -275,3 +275,26 @@ def test_a_cavity_and_a_mesh_not_its_own_are_refused(domain, fibres):
     other = dolfinx.mesh.create_unit_cube(MPI.COMM_WORLD, 1, 1, 1)
     with pytest.raises(GeometryError, match="the biventricle's own mesh"):
         fibres.build(dolfinx.fem.functionspace(other, ("Lagrange", 1)))
+
+
+def test_a_construction_that_fails_is_one_line_naming_what(monkeypatch):
+    """A face class left empty, or gmsh raising, is a GeometryError on every rank (here
+    one) naming it, and gmsh is left finalised (a following build works)."""
+    def no_septum(self, faces):
+        return {n: ([] if n == "rv_endocardium" else [1]) for n in FACETS}
+
+    def broken(self, occ):
+        raise Exception("OpenCASCADE\nexception")
+
+    import gmsh
+
+    b = Biventricle(h=1.0, order=1)
+    for name, fake, message in (("_classify", no_septum, "left no face for rv_endocardium"),
+                                ("_wall", broken, "gmsh failed: OpenCASCADE exception")):
+        with monkeypatch.context() as m:
+            m.setattr(Biventricle, name, fake)
+            with pytest.raises(GeometryError) as e:
+                b.domain(MPI.COMM_WORLD)
+        assert message in str(e.value) and "\n" not in str(e.value), str(e.value)
+        assert not gmsh.isInitialized()
+    assert MPI.COMM_WORLD.allreduce(len(b.domain(MPI.COMM_WORLD).region("wall")[1])) > 0

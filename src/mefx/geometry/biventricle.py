@@ -60,8 +60,12 @@ class Biventricle:
     each axis), an RV cavity that does not reach beyond the LV's epicardium on the +x side
     or that reaches around it on the −x side (at z = 0), an RV epicardium that reaches
     beyond the LV's on the −x side, a base plane that does not cut both cavities, h ≤ 0 or
-    not smaller than the thinnest wall's ventricle (``lv_epi``'s short semi-axis), an order
-    other than 1 or 2, helix angles that are not two numbers within ±180°."""
+    not smaller than the LV (``lv_epi``'s short semi-axis), an order other than 1 or 2,
+    helix angles that are not two numbers within ±180°.
+
+    Defaults: an LV 0.5 cm thick (1.7/4.0 cm inside), an RV free wall 0.4 cm thick, the RV
+    centred 1 cm to +x, the base 1 cm above the equator: cavities of 33.10 mL (LV) and
+    15.72 mL (RV); 3065 cells at h = 0.5 cm."""
 
     lv_endo: tuple[float, float] = (1.7, 4.0)
     lv_epi: tuple[float, float] = (2.2, 4.5)
@@ -187,37 +191,40 @@ class Biventricle:
         return out
 
     def domain(self, comm: MPI.Comm = MPI.COMM_WORLD) -> Domain:
+        """The mesh (cm) and its regions, built by gmsh on rank 0 and distributed."""
         import gmsh
 
         from mefx.geometry.shapes import mesh_solid
 
+        failure = None
         if comm.rank == 0:
             gmsh.initialize(interruptible=False)
-            gmsh.option.setNumber("General.Terminal", 0)
-            gmsh.model.add("biventricle")
-            occ = gmsh.model.occ
-            wall = self._wall(occ)
-            keep = {t for _, t in wall}
-            occ.synchronize()
-            faces = [t for _, t in gmsh.model.getBoundary(wall, oriented=False)]
-            gmsh.option.setNumber("Mesh.MeshSizeMax", self.h)
-            gmsh.option.setNumber("Mesh.MeshSizeMin", 0.5 * self.h)
-            gmsh.model.mesh.generate(2)           # nodes on each face, to tell them apart
-            surfaces = self._classify(faces)
-            gmsh.model.mesh.clear()
-            empty = [n for n, tags in surfaces.items() if not tags]
-            if empty:
+            try:
+                gmsh.option.setNumber("General.Terminal", 0)
+                gmsh.model.add("biventricle")
+                occ = gmsh.model.occ
+                wall = self._wall(occ)
+                occ.synchronize()
+                faces = [t for _, t in gmsh.model.getBoundary(wall, oriented=False)]
+                gmsh.option.setNumber("Mesh.MeshSizeMax", self.h)
+                gmsh.option.setNumber("Mesh.MeshSizeMin", 0.5 * self.h)
+                gmsh.model.mesh.generate(2)       # nodes on each face, to tell them apart
+                surfaces = self._classify(faces)
+                gmsh.model.mesh.clear()
+                empty = [n for n, tags in surfaces.items() if not tags]
+                if empty:
+                    failure = f"the construction left no face for {', '.join(empty)}"
+                else:
+                    gmsh.model.addPhysicalGroup(3, sorted(t for _, t in wall), 1, name="wall")
+                    for k, (name, tags) in enumerate(surfaces.items(), start=1):
+                        gmsh.model.addPhysicalGroup(2, tags, k, name=name)
+            except Exception as e:                # gmsh's own errors: one line, every rank
+                failure = " ".join(f"gmsh failed: {e}".split())
+            if failure:
                 gmsh.finalize()
-            else:
-                gmsh.model.addPhysicalGroup(3, sorted(keep), 1, name="wall")
-                for k, (name, tags) in enumerate(surfaces.items(), start=1):
-                    gmsh.model.addPhysicalGroup(2, tags, k, name=name)
-        else:
-            empty = None
-        empty = comm.bcast(empty if comm.rank == 0 else None, root=0)
-        if empty:
-            raise GeometryError(f"{self.name}: the construction left no face for "
-                                f"{', '.join(empty)}")
+        failure = comm.bcast(failure, root=0)
+        if failure:
+            raise GeometryError(f"{self.name}: {failure}")
         return mesh_solid(comm, self.h, self.order, self.name)
 
     def cavity_volume(self, which: str) -> float:
