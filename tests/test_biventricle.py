@@ -65,6 +65,16 @@ def test_every_region_is_there_and_lies_on_its_surfaces(domain):
     assert np.abs(x[:, 2] - BV.base_z).max() < 1e-9
     for name in ("lv_endocardium", "rv_endocardium", "epicardium"):
         assert region_points(domain, name)[:, 2].max() == pytest.approx(BV.base_z, abs=1e-9)
+    # every curved cell keeps a positive Jacobian (the RV's corners at the septum included):
+    # min det J 0.027 at h = 0.6 cm, 0.016 at 0.4, 0.006 at 0.3
+    import basix
+    import ufl
+
+    mesh = domain.mesh
+    points, _ = basix.make_quadrature(mesh.basix_cell(), 4)
+    cells = np.arange(mesh.topology.index_map(3).size_local, dtype=np.int32)
+    J = dolfinx.fem.Expression(ufl.JacobianDeterminant(mesh), points).eval(mesh, cells)
+    assert comm.allreduce(float(J.min()), op=MPI.MIN) > 0
 
 
 def test_the_rv_quadrature_gives_the_closed_forms_where_they_exist():
@@ -133,8 +143,9 @@ def test_fibres_are_unit_orthonormal_and_tangent_to_the_wall_at_the_stated_angle
     for a in (f0, s0, n0):
         assert np.abs(np.linalg.norm(a, axis=1) - 1).max() < 1e-12
     assert np.abs(np.sum(f0 * s0, 1)).max() < 1e-12 and np.abs(np.sum(f0 * n0, 1)).max() < 1e-12
-    q = fibres.at_quadrature(domain.mesh, 4)[0].x.array.reshape(-1, 3)
-    assert np.abs(np.linalg.norm(q, axis=1) - 1).max() < 1e-12
+    for f in (fibres.at_quadrature(domain.mesh, 4)[0],
+              fibres.build(dolfinx.fem.functionspace(domain.mesh, ("Lagrange", 2)))[0]):
+        assert np.abs(np.linalg.norm(f.x.array.reshape(-1, 3), axis=1) - 1).max() < 1e-12
 
     x = V.tabulate_dof_coordinates()
     dofs = {n: domain.region_dofs(V, n) for n in FACETS}
