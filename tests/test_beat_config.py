@@ -266,5 +266,6 @@ def test_every_key_is_documented_in_the_generated_reference():
 
 def test_the_output_and_analysis_tables_pass_through():
     sc = config.load(FILE, ["output.fields=true", "analysis.ecg={ leads = 3 }"])
-    assert sc.output.model_extra == {"fields": True} and sc.analysis == {"ecg": {"leads": 3}}
+    assert sc.output.model_extra["fields"] is True and sc.analysis["ecg"] == {"leads": 3}
+    assert sc.analysis["probe"] == [0.85, 0.0, 0.0]           # the file's, kept as written
     assert json.loads(sc.model_dump_json())["output"]["fields"] is True

@@ -48,7 +48,7 @@ class AtStimulus:
             self.u = beat.sim.u.x.array.copy()
             self.lam = beat.sim.lam.x.array.copy()
             n = beat.meshes.ep_cells[2]                   # D's cell averages, owned cells
-            self.D = beat.meshes.ep_average("D", beat.D_expr)[:n].reshape(-1, 3, 3)
+            self.D = beat.meshes.ep_average("D", beat.D)[:n].reshape(-1, 3, 3)
 
     def finish(self, beat):
         return None
@@ -102,7 +102,7 @@ def test_geometric_D_is_the_pull_back_of_the_deformed_fibre_tensor(first_step):
     n_local = mesh.topology.index_map(3).size_local
     cells = np.linspace(0, n_local - 1, 20).astype(np.int32)
     points, _ = basix.make_quadrature(mesh.basix_cell(), 2)
-    D = _at_points(beat.D_expr, mesh, points, cells).reshape(-1, 3, 3)
+    D = _at_points(beat.D, mesh, points, cells).reshape(-1, 3, 3)
     X = _at_points(ufl.SpatialCoordinate(mesh), mesh, points, cells).reshape(-1, 3)
     f0 = _at_points(beat.solid.f0, mesh, points, cells).reshape(-1, 3)
     # the fibre D reads is the helix rule's at the point, to the P2 interpolation's error
@@ -142,7 +142,7 @@ def test_the_sac_depolarises_the_stretched_wall_by_its_closed_form(first_step):
     lam = sac.sim.lam.x.array.copy()
     assert np.array_equal(lam, sac.lam.x.array)           # the solid's λ, in the EP
     assert lam.max() > 1.01                               # the filled wall is stretched
-    assert np.all(geo.sim.lam.x.array == 1.0)             # geometric: no λ in the EP
+    assert geo.sim.mef is None and sac.sim.mef is not None  # geometric: no λ acts in the EP
     rest, peak = sac.setup.potential_range
     span = peak - rest
     current = span * sac.setup.gs * np.maximum(lam - 1.0, 0.0) * (0.4 - (u0 - rest) / span)

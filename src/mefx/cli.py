@@ -70,7 +70,12 @@ def _report(result: dict, as_json: bool, out: Path | None) -> None:
     if apd is not None:
         typer.echo(f"APD at the probe: {apd:.1f} ms")
     mech = result.get("mechanics")
-    if mech:
+    if mech and "pv" in mech:                  # a beat
+        pv = mech["pv"]
+        typer.echo(f"beat: EDV {pv['EDV_mL']:.4g} mL, ESV {pv['ESV_mL']:.4g} mL, EF "
+                   f"{100 * pv['EF']:.1f} %, peak {pv['peak_pressure_mmHg']:.1f} mmHg"
+                   + ("" if pv["ejected"] else " (no ejection yet)"))
+    elif mech:
         typer.echo(f"mechanics: {mech['scheme']} scheme ({mech['scheme_reason']})")
         if mech.get("fallback"):
             typer.echo(f"  fell back to literal: {mech['fallback']}")

@@ -1411,7 +1411,9 @@ def from_dict(data: dict, source: str = "scenario") -> Scenario:
 
 def load(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
     """The scenario of a TOML file, with ``overrides`` (``section.key=value`` lines, see
-    :mod:`mefx.overrides`) applied to it before it is validated."""
+    :mod:`mefx.overrides`) applied to it before it is validated. A beat file (``kind =
+    "beat"``, :mod:`mefx.beat.config`) gives a :class:`mefx.beat.problem.BeatProblem`,
+    which the runner runs as it runs a scenario."""
     path = Path(path)
     try:
         text = path.read_text()
@@ -1421,6 +1423,13 @@ def load(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path}: invalid TOML: {e}") from None
+    from mefx.beat.config import is_beat_scenario
+
+    if is_beat_scenario(data):                  # a beat: the ventricle's coupling runs it
+        from mefx.beat import config
+        from mefx.beat.problem import BeatProblem
+
+        return BeatProblem(config.load(path, overrides), str(path))
     if overrides:
         from mefx.overrides import apply_overrides
 
