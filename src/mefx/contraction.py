@@ -36,7 +36,6 @@ import hashlib
 import importlib.util
 import json
 import math
-import os
 import sys
 from dataclasses import dataclass
 from functools import cached_property, reduce
@@ -47,6 +46,7 @@ import numpy as np
 
 from mefx.cells.ode import CellModelError, _arg, _parse, _printer, cache_dir, gates
 from mefx.checks import finite, name
+from mefx.io import atomic
 
 # beside the cell models, not among them: an [ionic] model must have a potential
 LAND2017 = Path(__file__).parent / "cells" / "contraction" / "land2017.ode"
@@ -374,10 +374,8 @@ def compile_contraction(path: Path) -> ContractionKernel:
                 "initial": [(s.name, float(s.value)) for s in ode.states], "rush_larsen": rl,
                 "tension": ta, "distortions": distortions, "rate_states": rate_states}
         folder.mkdir(parents=True, exist_ok=True)
-        for target, content in ((module_path, source), (meta_path, json.dumps(meta))):
-            tmp = target.with_suffix(f".{os.getpid()}.tmp")
-            tmp.write_text(content)
-            os.replace(tmp, target)
+        atomic.write_text(module_path, source)
+        atomic.write_json(meta_path, meta, end="")
     spec = importlib.util.spec_from_file_location(f"mefx_contraction_{key}", module_path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from mefx.io import atomic
 from mefx.io.sizes import size_text, tree_bytes
 from mefx.registry import GROUPS, ORDER, PAPER_TITLE
 
@@ -408,9 +409,7 @@ def write(out: Path) -> Path:
     path = Path(out) / "report.md"
     text = render(out)
     for target, content in ((path, text), (path.with_suffix(".html"), html(text, Path(out)))):
-        tmp = target.with_name(f".{target.name}.tmp")
-        tmp.write_text(content)
-        tmp.replace(target)
+        atomic.write_text(target, content)
     return path
 
 

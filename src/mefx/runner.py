@@ -151,9 +151,9 @@ def _stopped_by_signal(out: Path) -> bool:
 
 
 def _write_json(path: Path, data: dict) -> None:
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=float) + "\n")
-    tmp.replace(path)
+    from mefx.io import atomic
+
+    atomic.write_json(path, data, indent=2, default=float)
 
 
 def _warn(message: str, show: bool) -> None:

@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mefx.io import atomic
+
 MODELS = Path(__file__).parent / "models"
 GENERATOR_VERSION = "8"
 
@@ -402,12 +404,8 @@ def compile_model(path: Path, potential: str, rush_larsen, overridden: tuple[str
                 "initial": tuple((s.name, float(s.value)) for s in ode.states),
                 "rush_larsen": tuple(s for s in rl if s != potential)}
         folder.mkdir(parents=True, exist_ok=True)
-        tmp = module_path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(source)
-        os.replace(tmp, module_path)
-        tmp = meta_path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(meta))
-        os.replace(tmp, meta_path)
+        atomic.write_text(module_path, source)
+        atomic.write_json(meta_path, meta, end="")
     _check_parameters(path, meta["parameters"], overridden)
     spec = importlib.util.spec_from_file_location(f"mefx_cell_{key}", module_path)
     module = importlib.util.module_from_spec(spec)

@@ -15,7 +15,6 @@ whose cases these results use (a resumed experiment's cost is not only its last 
 from __future__ import annotations
 
 import json
-import os
 import time
 import traceback
 from datetime import datetime, timezone
@@ -24,6 +23,7 @@ from pathlib import Path
 from mpi4py import MPI
 
 from mefx import __version__
+from mefx.io import atomic
 from mefx.registry import BENCHMARKS, MODULES, NAMES, ORDER  # noqa: F401 (the package's names)
 
 SIZED = ("spiral-drift", "chirality")
@@ -71,9 +71,7 @@ def record_attempt(folder: Path, this: dict) -> list[dict]:
         before = []
     keep = this["cases_skipped"] > 0 or this["cases_run"] == 0
     attempts = [a for a in before if keep and a.get("mode") == this["mode"]] + [this]
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(attempts, indent=1))
-    os.replace(tmp, path)
+    atomic.write_json(path, attempts, end="", indent=1)
     return attempts
 
 

@@ -10,7 +10,6 @@ sweep engine writes when a case ends (:class:`LiveProgress`).
 from __future__ import annotations
 
 import json
-import os
 import threading
 import time
 from pathlib import Path
@@ -20,6 +19,7 @@ from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
                            TimeElapsedColumn, TimeRemainingColumn)
 
 from mefx.experiments.sweep import ERROR_FILE, RESULT_FILE
+from mefx.io import atomic
 
 PROGRESS_FILE = "progress.json"
 
@@ -38,10 +38,8 @@ class ProgressFile:
         self._write(sim.t)
 
     def _write(self, t: float):
-        tmp = self.path.with_name(f".{self.path.name}.tmp")
-        tmp.write_text(json.dumps({"t_ms": t, "t_end_ms": self.t_end,
-                                   "wall_s": time.perf_counter() - self._t0}))
-        os.replace(tmp, self.path)
+        atomic.write_json(self.path, {"t_ms": t, "t_end_ms": self.t_end,
+                                      "wall_s": time.perf_counter() - self._t0}, end="")
 
     def after_step(self, sim):
         now = time.perf_counter()

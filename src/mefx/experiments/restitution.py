@@ -35,6 +35,7 @@ import numpy as np
 
 from mefx.analysis import restitution as rs
 from mefx.analysis.restitution import Cable, Dynamic, ProtocolError, Pulse, S1S2
+from mefx.io import atomic
 
 CELL_DT_MS = 0.01
 CABLE_DT_MS = 0.05
@@ -600,9 +601,7 @@ def write(results: dict, folder: Path) -> list[str]:
     folder.mkdir(parents=True, exist_ok=True)
     figures = plot(results, folder)
     results = results | {"figures": figures}
-    tmp = folder / ".results.json.tmp"
-    tmp.write_text(json.dumps(results, indent=1, default=float) + "\n")
-    tmp.replace(folder / "results.json")
+    atomic.write_json(folder / "results.json", results, indent=1, default=float)
     return figures
 
 

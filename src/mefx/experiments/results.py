@@ -13,6 +13,7 @@ import math
 import shutil
 from pathlib import Path
 
+from mefx.io import atomic
 from mefx.paper import Claim, Reported
 
 
@@ -52,11 +53,7 @@ def copy_figure(src: Path, folder: Path, name: str) -> str | None:
 
 
 def write(folder: Path, results: dict) -> Path:
-    path = Path(folder) / "results.json"
-    tmp = path.with_name(".results.json.tmp")
-    tmp.write_text(json.dumps(results, indent=1, default=_default) + "\n")
-    tmp.replace(path)
-    return path
+    return atomic.write_json(Path(folder) / "results.json", results, indent=1, default=_default)
 
 
 def _default(obj):

@@ -88,6 +88,7 @@ from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
                            TimeElapsedColumn, TimeRemainingColumn)
 
 from mefx import signals
+from mefx.io import atomic
 
 __all__ = ["Case", "SweepResult", "SweepSummary", "Interrupted", "run_cases", "RESULT_FILE",
            "ERROR_FILE", "interrupt_on_signals", "ignore_sigint", "new_pool", "on_terminal", "terminate_pool"]
@@ -274,12 +275,7 @@ class SweepResult(Mapping):
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    atomic.write_text(path, text, fsync=True)
 
 
 RESUME = "resume"

@@ -41,7 +41,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import shutil
 import time
 from pathlib import Path
@@ -49,6 +48,8 @@ from pathlib import Path
 import numpy as np
 
 import dolfinx
+
+from mefx.io import atomic
 
 FOLDER = "checkpoint"
 FORMAT = 2                      # 1 (no "format" in meta.json): one pickle per rank
@@ -302,17 +303,14 @@ def write_state(folder: Path, tree: dict, comm, cache: dict) -> None:
             manifest["fields"][path] = {"space": k, "column": j}
         manifest["spaces"].append({"element": sp.element, "columns": len(items), "parts": parts})
     if comm.rank == 0:
-        tmp = folder.with_name(folder.name + ".tmp")
-        shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir(parents=True)
-        with open(tmp / "fields.f64", "wb") as f:
-            for v in values:
-                f.write(np.ascontiguousarray(v, dtype="<f8").data)
-        if arrays:
-            np.savez(tmp / "data.npz", **{f"d{i}": a for i, a in enumerate(arrays)})
-        (tmp / "state.json").write_text(json.dumps({"format": FORMAT, "manifest": manifest,
-                                                    "state": skeleton}))
-        os.replace(tmp, folder)
+        with atomic.replace_folder(folder) as tmp:
+            with open(tmp / "fields.f64", "wb") as f:
+                for v in values:
+                    f.write(np.ascontiguousarray(v, dtype="<f8").data)
+            if arrays:
+                np.savez(tmp / "data.npz", **{f"d{i}": a for i, a in enumerate(arrays)})
+            (tmp / "state.json").write_text(json.dumps({"format": FORMAT, "manifest": manifest,
+                                                        "state": skeleton}))
     comm.barrier()
 
 
@@ -457,12 +455,11 @@ class Checkpointer:
         write_state(self.folder / name, tree, comm, self._spaces)
         if comm.rank == 0:
             meta_path = self.folder / "meta.json"
-            tmp = meta_path.with_suffix(".tmp")
-            tmp.write_text(json.dumps({"format": FORMAT, "state": name, "t_ms": sim.t, "n": sim.n,
-                                       "ranks": comm.size, "fingerprint": self.fingerprint,
-                                       "wall_s": self.wall_before + time.perf_counter() - self._t0})
-                           + "\n")
-            os.replace(tmp, meta_path)
+            atomic.write_json(meta_path, {"format": FORMAT, "state": name, "t_ms": sim.t,
+                                          "n": sim.n, "ranks": comm.size,
+                                          "fingerprint": self.fingerprint,
+                                          "wall_s": self.wall_before + time.perf_counter()
+                                          - self._t0})
             for old in self.folder.iterdir():      # earlier steps, and an older mefx's files
                 if old.name != name and (old.name.startswith("step-") or old.suffix == ".pkl"):
                     shutil.rmtree(old) if old.is_dir() else old.unlink(missing_ok=True)
