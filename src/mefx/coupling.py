@@ -14,7 +14,6 @@ summary says when, where and why.
 from __future__ import annotations
 
 import time
-import traceback
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -24,6 +23,7 @@ from mpi4py import MPI
 import dolfinx
 
 from mefx import signals
+from mefx.errors import RunStopped
 from mefx.diffusion import IndefiniteDiffusion
 from mefx.feedback import MechanicsSetup, make_feedback
 from mefx.geometry import Slab
@@ -55,31 +55,6 @@ class ElectroSetup:
     def __post_init__(self):
         if self.ionic_current not in CURRENTS:
             raise ValueError(f"ionic_current must be one of {CURRENTS}, got {self.ionic_current!r}")
-
-
-class RunStopped(RuntimeError):
-    """A run that cannot go on; ``kind`` names why, ``where`` is a reference point or None."""
-
-    def __init__(self, kind: str, message: str, t: float, where=None):
-        super().__init__(message)
-        self.kind, self.t, self.where = kind, t, where
-
-    def __reduce__(self):                     # crosses ranks (allgather) whole
-        return (type(self), (self.kind, str(self), self.t, self.where), self.__dict__)
-
-    @classmethod
-    def from_exception(cls, e: Exception, t: float, during: str) -> "RunStopped":
-        """An unexpected exception as a stop of kind ``error``, its traceback kept."""
-        stop = cls("error", f"{type(e).__name__} in {during}: {e}", t)
-        stop.traceback = traceback.format_exc()
-        return stop
-
-    def as_dict(self) -> dict:
-        out = {"kind": self.kind, "t_ms": self.t, "message": str(self),
-               "where_cm": None if self.where is None else list(map(float, self.where))}
-        if getattr(self, "traceback", None):
-            out["traceback"] = self.traceback
-        return out
 
 
 FULL_CHECK_EVERY = 20

@@ -25,6 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 import ufl
 
+from mefx.errors import IndefiniteDiffusion  # noqa: F401 (its old home)
+
 PULLBACKS = ("exact", "paper")
 D2_RULES = ("table", "tenth", "zero")
 
@@ -118,12 +120,6 @@ class Definiteness:
         return (f"{what} is not positive definite: smallest eigenvalue "
                 f"{self.min_eigenvalue:.4g} at ({where}) cm (reference), "
                 f"{100 * self.indefinite_fraction:.3g} % of the slab indefinite")
-
-
-class IndefiniteDiffusion(RuntimeError):
-    def __init__(self, result: Definiteness, t: float | None = None, what: str = "D"):
-        self.result, self.t = result, t
-        super().__init__(result.describe(what) + (f" at t = {t:g} ms" if t is not None else ""))
 
 
 def check_positive_definite(T: np.ndarray, midpoints: np.ndarray, areas: np.ndarray,

@@ -22,6 +22,7 @@ from mefx.analysis.filaments import ScrollFilaments
 from mefx.analysis.maps import RepolarisationMaps
 from mefx.analysis.wavelength import WavelengthAt
 from mefx.coupling import ElectroSetup, MechanicsSetup, Simulation
+from mefx.errors import RunFolderError
 from mefx.geometry import Block, Slab
 from mefx import preflight
 from mefx.io import checkpoint, figures
@@ -90,10 +91,6 @@ OUTPUTS = ("summary.json", "final.npz", "activation.npz", "activation*.png", "pr
            "maps.bp", "maps.npz", "apd90.png", "repolarisation.png", "ecg.csv", "ecg.png",
            "tips.csv", "tips.png", "filaments.csv", "filaments.png", "fields.bp", "fields-*.bp",
            "fibres.bp", "frames", "checkpoint")
-
-
-class RunFolderError(ValueError):
-    """An output folder a run may not write into as asked (one line, naming it)."""
 
 
 def clear_outputs(out: Path) -> list[str]:

@@ -20,6 +20,7 @@ from pydantic import (BaseModel, ConfigDict, Discriminator, Field, PrivateAttr, 
 from mefx import ionic, tissue
 from mefx import loading as ld
 from mefx.diffusion import D2_RULES, PULLBACKS, StressAssistedDiffusion
+from mefx.errors import ScenarioError
 from mefx import geometry as geo
 from mefx.geometry import DIAGONALS, Slab
 from mefx.geometry.fibres import ConstantFibres, FibreFile, RotatingFibres
@@ -1339,10 +1340,6 @@ def _named(message: str, fields, section: str) -> str:
         if words in message:
             return f"{field}: {message}{hint}"
     return f"{section}: {message}"
-
-
-class ScenarioError(ValueError):
-    """A scenario that cannot be run; ``str()`` is one line per problem, naming the field."""
 
 
 def _location(loc) -> str:

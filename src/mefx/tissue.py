@@ -21,14 +21,11 @@ from functools import lru_cache
 import numpy as np
 
 from mefx.checks import finite, positive
+from mefx.errors import UnitError
 
 UNITS = {"chi": "1/cm", "cm": "uF/cm**2", "sigma": "S/cm", "stimulus": "uA/cm**3"}
 WHAT = {"chi": "a surface-to-volume ratio", "cm": "a capacitance per area",
         "sigma": "a conductivity", "stimulus": "a current per volume"}
-
-
-class UnitError(ValueError):
-    pass
 
 
 @lru_cache(maxsize=1)

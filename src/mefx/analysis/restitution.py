@@ -32,6 +32,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from mefx.errors import ProtocolError
+
 AMPLITUDE_FRACTION = 0.5
 """An elicited action potential reaches at least this fraction of the reference beat's
 amplitude V_peak − V_rest."""
@@ -42,15 +44,6 @@ MIN_CABLE_CELLS = 5
 MIN_CABLE_LENGTH_CM = 0.5
 """The shortest cable a CV is measured on: the stimulated strip and the electrotonic
 spread of the front (a few space constants, ~1 mm) must lie well before the first point."""
-
-
-class ProtocolError(ValueError):
-    """A protocol or cable that cannot be run; ``field`` names the offending input (a
-    dataclass field, which the command line maps to its option)."""
-
-    def __init__(self, field: str, message: str):
-        super().__init__(f"{field}: {message}")
-        self.field, self.message = field, message
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mefx.errors import CellModelError
 from mefx.io import atomic
 
 MODELS = Path(__file__).parent / "models"
@@ -40,10 +41,6 @@ GENERATOR_VERSION = "8"
 SHIFT_REFINE = 4
 """The table of functions of V − X (TP06's I_K1) is 4× finer than ΔV: at ΔV it moved the
 Niederer activation times at 0.5 mm by up to 1.3e-4 ms, 3× the V table's own error."""
-
-
-class CellModelError(ValueError):
-    """A model file that cannot be used: the message names the file and what is wrong."""
 
 
 def builtin_models() -> dict[str, Path]:

@@ -32,13 +32,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from mefx.errors import CirculationError
+
 MMHG = 0.133322387415
 """One mmHg in kPa."""
-
-
-class CirculationError(ValueError):
-    """Circulation parameters that cannot describe a circulation, or a step that cannot be
-    taken: one line naming the field, or the phase and time."""
 
 
 def _positive(owner: str, **fields: float) -> None:

@@ -8,10 +8,7 @@ import numpy as np
 
 import dolfinx
 
-
-class GeometryError(ValueError):
-    """A geometry that cannot be built or a region it does not have; one line that says
-    which file, tag or name."""
+from mefx.errors import GeometryError
 
 
 @dataclass(frozen=True)

@@ -49,6 +49,7 @@ import numpy as np
 
 import dolfinx
 
+from mefx.errors import CannotResume
 from mefx.io import atomic
 
 FOLDER = "checkpoint"
@@ -61,10 +62,6 @@ def fingerprint(scenario_json: dict) -> str:
     relevant = {k: v for k, v in scenario_json.items() if k not in ("output", "time", "description")}
     relevant["dt"] = scenario_json.get("time", {}).get("dt")
     return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()[:16]
-
-
-class CannotResume(RuntimeError):
-    pass
 
 
 class Nodal:

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from mefx.errors import SolidDiverged  # noqa: F401 (its old home)
+
 
 @dataclass(frozen=True)
 class SolverPolicy:
@@ -58,7 +60,3 @@ class SolveReport:
     increment_iterations: list = field(default_factory=list)
     residuals: list = field(default_factory=list)
     wall_s: float = 0.0
-
-
-class SolidDiverged(RuntimeError):
-    """Newton did not converge; the message says at which load and with which residuals."""
