@@ -23,7 +23,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import ufl
 
 from mefx.errors import IndefiniteDiffusion  # noqa: F401 (its old home)
 
@@ -71,10 +70,14 @@ class StressAssistedDiffusion:
         return self.d1 == 0.0 and self.d2 == 0.0
 
     def spatial(self, sigma):
+        import ufl
+
         I = ufl.Identity(ufl.shape(sigma)[0])
         return self.d0 * I + self.d1 * sigma + self.d2 * sigma * sigma
 
     def reference(self, F, S, f0=None):
+        import ufl
+
         C = F.T * F
         J = ufl.det(F)
         Cinv = ufl.inv(C)

@@ -23,7 +23,7 @@ import numpy as np
 import basix
 import dolfinx
 
-CURRENTS = ("nodal", "quadrature")
+from mefx.solver_options import CURRENTS  # noqa: F401
 
 _BASIX_CELL = {"interval": basix.CellType.interval, "triangle": basix.CellType.triangle,
                "tetrahedron": basix.CellType.tetrahedron}

@@ -21,9 +21,7 @@ from petsc4py import PETSc
 import dolfinx
 import dolfinx.fem.petsc
 
-MASS_KINDS = ("consistent", "lumped")
-SOLVERS = ("cg", "lu")
-PRECONDITIONERS = ("jacobi", "icc")
+from mefx.solver_options import MASS_KINDS, PRECONDITIONERS, SOLVERS
 
 
 @numba.njit(cache=True, fastmath=False)

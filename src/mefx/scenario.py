@@ -3,6 +3,11 @@
 Every field has the paper's value as its default, so a scenario states only what differs.
 Unknown keys, wrong types and out-of-range values are rejected with a message that names
 the field (``ScenarioError``), before anything is computed or written.
+
+Reading and checking a scenario imports no dolfinx, PETSc or UFL: what it validates
+against (geometries, materials, boundary conditions, the mechanics setup) are plain
+descriptions, and the solvers are imported by the methods that build them (a test keeps it
+so: tests/test_config_light.py).
 """
 
 from __future__ import annotations
@@ -24,11 +29,10 @@ from mefx.errors import ScenarioError
 from mefx import geometry as geo
 from mefx.geometry import DIAGONALS, Slab
 from mefx.geometry.fibres import ConstantFibres, FibreFile, RotatingFibres
-from mefx.ionic_current import CURRENTS
 from mefx.solid import (ACTIVE_KINDS as ACTIVE_TERMS, BC_KINDS, MATERIALS, TRACES, ActiveStress,
                         CardiacModel, Incompressible, MooneyRivlin, Penalty, SolverPolicy)
 from mefx.mef import CASES, ActiveTension, StretchActivatedCurrent
-from mefx.monodomain import MASS_KINDS, PRECONDITIONERS, SOLVERS, LinearSolver
+from mefx.solver_options import CURRENTS, MASS_KINDS, PRECONDITIONERS, SOLVERS
 from mefx import stimulus as stim
 
 PositiveFloat = Annotated[float, Field(gt=0)]
@@ -517,7 +521,9 @@ class MonodomainConfig(_Section):
     preconditioner: Literal[PRECONDITIONERS] = "jacobi"
     """Preconditioner of CG: ``jacobi`` or ``icc``."""
 
-    def linear_solver(self) -> LinearSolver:
+    def linear_solver(self):
+        from mefx.monodomain import LinearSolver
+
         return LinearSolver(self.solver, self.rtol, preconditioner=self.preconditioner)
 
 
@@ -1306,7 +1312,7 @@ class Scenario(_Section):
         return self
 
     def _build_mechanics(self):
-        from mefx.feedback import LoadPathSettings, MechanicsSetup
+        from mefx.feedback_setup import LoadPathSettings, MechanicsSetup
 
         m = self.mechanics
         mef = self.mef

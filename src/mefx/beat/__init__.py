@@ -12,11 +12,27 @@
   a beat saved after any EP step (``Beat.save``/``load``) resumes on any number of ranks.
 - :mod:`mefx.beat.metrics`: what a beat's pressure–volume record says (EDV, ESV, EF, peak
   pressure, stroke work, dP/dt max).
+
+The names below are imported on first use (PEP 562), so that ``import mefx.beat.config``
+(the beat file's schema) loads no dolfinx or PETSc.
 """
 
-from mefx.beat.coupling import VentricleCoupling
-from mefx.beat.loop import Beat, BeatObserver
-from mefx.beat.setup import FEEDBACKS, BeatSetup
-from mefx.beat.metrics import pv_metrics
+_API = {"VentricleCoupling": "mefx.beat.coupling", "Beat": "mefx.beat.loop",
+        "BeatObserver": "mefx.beat.loop", "FEEDBACKS": "mefx.beat.setup",
+        "BeatSetup": "mefx.beat.setup", "pv_metrics": "mefx.beat.metrics"}
 
 __all__ = ["Beat", "BeatObserver", "BeatSetup", "FEEDBACKS", "VentricleCoupling", "pv_metrics"]
+
+
+def __getattr__(name: str):
+    if name not in _API:
+        raise AttributeError(f"module 'mefx.beat' has no attribute {name!r}")
+    from importlib import import_module
+
+    value = getattr(import_module(_API[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted([*globals(), *__all__])

@@ -8,8 +8,6 @@ from dataclasses import dataclass
 
 from mpi4py import MPI
 
-import dolfinx
-
 from mefx.geometry.domain import Domain, boundary_tags
 
 DIAGONALS = ("right", "left", "crossed", "left_right", "right_left")
@@ -56,6 +54,8 @@ class Slab:
         return (0.5 * self.lx, 0.5 * self.ly)
 
     def create_mesh(self, comm: MPI.Comm = MPI.COMM_WORLD) -> dolfinx.mesh.Mesh:
+        import dolfinx
+
         return dolfinx.mesh.create_rectangle(
             comm, [[0.0, 0.0], [self.lx, self.ly]], [self.nx, self.ny],
             getattr(dolfinx.mesh.CellType, self.cell),
@@ -107,6 +107,8 @@ class Block:
         return (0.5 * self.lx, 0.5 * self.ly, 0.5 * self.lz)
 
     def create_mesh(self, comm: MPI.Comm = MPI.COMM_WORLD) -> dolfinx.mesh.Mesh:
+        import dolfinx
+
         return dolfinx.mesh.create_box(
             comm, [[0.0, 0.0, 0.0], [self.lx, self.ly, self.lz]], [self.nx, self.ny, self.nz],
             getattr(dolfinx.mesh.CellType, self.cell))

@@ -1,12 +1,13 @@
-"""What a geometry builds: the mesh in cm, its tags and the names of its regions."""
+"""What a geometry builds: the mesh in cm, its tags and the names of its regions.
+
+dolfinx is imported where a mesh is used, so that a geometry's description (and a scenario
+that names one) is read and checked without it."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 import numpy as np
-
-import dolfinx
 
 from mefx.errors import GeometryError
 
@@ -37,6 +38,8 @@ class Domain:
 
     def region_dofs(self, V: dolfinx.fem.FunctionSpace, name: str) -> np.ndarray:
         """Local (owned and ghost) P1 dofs on the closure of a region."""
+        import dolfinx
+
         dim, entities = self.region(name)
         return dolfinx.fem.locate_dofs_topological(V, dim, entities)
 
@@ -65,6 +68,8 @@ class Domain:
 def boundary_tags(mesh: dolfinx.mesh.Mesh, planes: dict[str, tuple[int, float]]
                   ) -> tuple[dolfinx.mesh.MeshTags, dict[str, tuple[int, tuple[int, ...]]]]:
     """Facet tags of the boundary planes x_axis = value, named; tag values 1, 2, … in order."""
+    import dolfinx
+
     fdim = mesh.topology.dim - 1
     mesh.topology.create_connectivity(fdim, mesh.topology.dim)
     indices, values, regions = [], [], {}

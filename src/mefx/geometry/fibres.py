@@ -9,8 +9,6 @@ from pathlib import Path
 
 import numpy as np
 
-import dolfinx
-
 from mefx.checks import finite, positive
 from mefx.geometry.domain import GeometryError
 
@@ -34,6 +32,8 @@ def _unit(a: np.ndarray) -> np.ndarray:
 
 def _vector_functions(V: dolfinx.fem.FunctionSpace, arrays: list[np.ndarray], names):
     """``arrays`` at the dof coordinates of V (scalar Lagrange of any degree)."""
+    import dolfinx
+
     gdim = V.mesh.geometry.dim
     W = dolfinx.fem.functionspace(V.mesh, ("Lagrange", V.ufl_element().embedded_superdegree,
                                            (gdim,)))
@@ -62,6 +62,7 @@ class _FibreField:
         falls well below 1 inside cells."""
         import basix
         import basix.ufl
+        import dolfinx
         import ufl
 
         gdim = mesh.geometry.dim

@@ -8,8 +8,6 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-import dolfinx
-
 from mefx.geometry.domain import Domain, GeometryError
 
 SUFFIXES = (".msh", ".xdmf")

@@ -5,8 +5,6 @@ from __future__ import annotations
 import numpy as np
 from mpi4py import MPI
 
-import dolfinx
-
 
 def nearest_node(V: dolfinx.fem.FunctionSpace, point) -> tuple[int, int, np.ndarray]:
     """(owning rank, local dof index on that rank or -1 elsewhere, node coordinates).
@@ -33,6 +31,8 @@ def evaluate_at(f: dolfinx.fem.Function, points: np.ndarray) -> np.ndarray:
     """Values of ``f`` at arbitrary points (rows, mesh units), (n, value size): each from
     the lowest rank whose owned cells hold the point, NaN outside the mesh; the same on
     every rank (collective)."""
+    import dolfinx
+
     mesh = f.function_space.mesh
     points = np.atleast_2d(np.asarray(points, dtype=float))
     x = np.zeros((len(points), 3))

@@ -24,8 +24,6 @@ from dataclasses import dataclass
 import numpy as np
 from mpi4py import MPI
 
-import dolfinx
-
 from mefx.geometry.domain import Domain, GeometryError
 from mefx.geometry.fibres import _FibreField, _unit
 
@@ -249,6 +247,7 @@ class CavityVolume:
     def __init__(self, domain: Domain, u=None,
                  endocardium: str = "endocardium", base: str = "base",
                  quadrature_degree: int | None = None, region: str | None = None):
+        import dolfinx
         import ufl
 
         if region is not None:
@@ -279,6 +278,8 @@ class CavityVolume:
         self._comm = mesh.comm
 
     def _sum(self, form) -> float:
+        import dolfinx
+
         return self._comm.allreduce(dolfinx.fem.assemble_scalar(form), op=MPI.SUM)
 
     def centroid(self) -> np.ndarray:

@@ -1,7 +1,11 @@
 """One solid for every problem: strain energies (materials), active stress, a cardiac model
 composing them with a volumetric treatment, boundary conditions on named regions with time
 laws, the solver policy (chord Newton, (load, T_a) continuation) and the problem
-:class:`Solid`; :mod:`mefx.solid.slab` holds the paper's loadings as boundary conditions."""
+:class:`Solid`; :mod:`mefx.solid.slab` holds the paper's loadings as boundary conditions.
+
+The descriptions (materials, active stress, model, bcs, policy) import no dolfinx or UFL:
+a scenario checks them on loading. :class:`Solid` (dolfinx, PETSc) is imported on first
+use."""
 
 from mefx.solid.active import ACTIVE_KINDS, ActiveStress
 from mefx.solid.bcs import BC_KINDS, Displacement, Fixed, Pressure, Spring, Traction
@@ -9,9 +13,16 @@ from mefx.solid.materials import (MATERIALS, TRACES, Guccione, HolzapfelOgden, I
                                   MooneyRivlin, NeoHookean, pk2)
 from mefx.solid.model import CardiacModel, Incompressible, Penalty
 from mefx.solid.policy import SolidDiverged, SolveReport, SolverPolicy
-from mefx.solid.problem import Solid, unit_fibre
 
 __all__ = ["ACTIVE_KINDS", "ActiveStress", "BC_KINDS", "CardiacModel", "Displacement", "Fixed",
            "Guccione", "HolzapfelOgden", "Incompressible", "Isochoric", "MATERIALS", "MooneyRivlin",
            "NeoHookean", "Penalty", "Pressure", "Solid", "SolidDiverged", "SolveReport",
            "SolverPolicy", "Spring", "TRACES", "Traction", "pk2", "unit_fibre"]
+
+
+def __getattr__(name: str):
+    if name in ("Solid", "unit_fibre"):
+        from mefx.solid import problem
+
+        return getattr(problem, name)
+    raise AttributeError(f"module 'mefx.solid' has no attribute {name!r}")

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import ufl
 
 ACTIVE_KINDS = ("J-Cinv", "Cinv", "fibre")
 HYDROSTATIC = ("J-Cinv", "Cinv")
@@ -38,6 +37,8 @@ class ActiveStress:
         return self.kind in HYDROSTATIC
 
     def pk2(self, F, Ta, f0):
+        import ufl
+
         C = F.T * F
         if self.kind == "J-Cinv":
             return Ta * ufl.det(F) * ufl.inv(C)

@@ -14,8 +14,6 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-import ufl
-
 from mefx.checks import nonnegative, positive
 
 
@@ -25,12 +23,16 @@ TRACES = ("plane-strain", "2d")
 def invariants(C, plane_strain: bool = False):
     """I1 = tr C, I2 = ½ (I1² − tr C²); with ``plane_strain`` (a 2 × 2 C) those of the 3 × 3
     C with C33 = 1: I1 = tr C + 1, I2 = ½ (I1² − tr C² − 1)."""
+    import ufl
+
     extra = 1.0 if plane_strain and ufl.shape(C)[0] == 2 else 0.0
     i1 = ufl.tr(C) + extra
     return i1, 0.5 * (i1 ** 2 - (ufl.tr(C * C) + extra))
 
 
 def green_lagrange(C):
+    import ufl
+
     return 0.5 * (C - ufl.Identity(ufl.shape(C)[0]))
 
 
@@ -106,6 +108,8 @@ class Guccione:
             positive("Guccione", name, getattr(self, name))
 
     def strain_energy(self, C, fibres=None):
+        import ufl
+
         E = green_lagrange(C)
         if fibres is None:
             if not (self.b_f == self.b_t == self.b_fs):
@@ -153,6 +157,8 @@ class HolzapfelOgden:
             positive("HolzapfelOgden", name, getattr(self, name))
 
     def strain_energy(self, C, fibres=None):
+        import ufl
+
         if fibres is None or len(fibres) < 2:
             raise ValueError("a Holzapfel–Ogden material needs the fibre and sheet directions")
         f, s = fibres[0], fibres[1]
@@ -192,6 +198,8 @@ class Isochoric:
         return getattr(self.material, "fibres_needed", 0)
 
     def strain_energy(self, C, fibres=None):
+        import ufl
+
         return self.material.strain_energy(ufl.det(C) ** (-1.0 / 3.0) * C, fibres)
 
 
@@ -203,6 +211,8 @@ def pk2(material, F, fibres=None):
     """S = 2 ∂Ψ/∂C at C = FᵀF (UFL), its symmetric part: UFL differentiates with respect to
     each of the nine entries of C, so a term such as ‖E f0‖² (which reads E₂₁ but not E₁₂)
     would otherwise give half its shear stress to one side of the diagonal only."""
+    import ufl
+
     C = ufl.variable(F.T * F)
     return ufl.sym(2 * ufl.diff(material.strain_energy(C, fibres), C))
 

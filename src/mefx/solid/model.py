@@ -16,8 +16,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import ufl
-
 from mefx.checks import integer, positive
 from mefx.solid.active import ActiveStress
 from mefx.solid.materials import MooneyRivlin, pk2
@@ -84,6 +82,8 @@ class CardiacModel:
     def pk2(self, F, p, Ta, fibres):
         """The total S of (F, p, T_a): passive, volumetric and active parts (module
         docstring); ``fibres`` (f0, s0, n0) UFL vectors or None."""
+        import ufl
+
         J = ufl.det(F)
         if self.incompressible:
             S = pk2(self.material, F, fibres) - p * J * ufl.inv(F.T * F)
