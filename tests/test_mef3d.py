@@ -8,12 +8,14 @@ plane-strain invariant), σ22 = 0 and now also σ33 = 2(1 − λ⁻²)(c1 + c2 �
 model never sees. With F33 = 1 both pull-backs give D33 = D0 + D1 σ33 + D2 σ33².
 """
 
+import json
+
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from conftest import (COUPLED, assert_final_fields_match, assert_scenario_rejected,
-                      coupled_runs_on_one_and_two_ranks, mefx_cmd, run_whole_and_killed_then_resumed)
+from conftest import (COUPLED, assert_final_fields_match, assert_scenario_rejected, killed_run,
+                      mefx_cmd)
 from mefx import runner, scenario
 from test_mef_closed_form import C1, C2, D0, LAM, SIGMA11, FirstState, closed_form_D
 
@@ -99,14 +101,27 @@ def finer_2d_case_b():
     return slab_cv("B", 100, 2)
 
 
+@pytest.fixture(scope="module")
+def slab_2d():
+    """slab_cv(case, 50, 2), run once a case: the plane-strain CV check and the free-z-faces
+    check compare against the same 2D run of case B."""
+    runs = {}
+
+    def get(case: str):
+        if case not in runs:
+            runs[case] = slab_cv(case, 50, 2)
+        return runs[case]
+    return get
+
+
 @pytest.mark.parametrize("case", list("ABCD"))
-def test_the_3d_slab_reproduces_the_2d_plane_strain_cv(case, finer_2d_case_b):
+def test_the_3d_slab_reproduces_the_2d_plane_strain_cv(case, finer_2d_case_b, slab_2d):
     """cv-static, n = 50, one layer of cubes, the solid on 25² (× 1) squares in both: the
     3D CV within 1 % of the 2D one (measured +0.10 to +0.41 %; 0.13 % for case B at the
     paper's n = 100 with the solid on the EP mesh, ``mefx cv --dim 3``). For case B the
     activation maps on the nodes the two meshes share differ by less than the 2D map's own
     mesh error (2D n = 50 against n = 100)."""
-    two, act2 = slab_cv(case, 50, 2)
+    two, act2 = slab_2d(case)
     three, act3 = slab_cv(case, 50, 3)
     assert two["propagated"] and three["propagated"]
     rel = three["cv_m_per_s"] / two["cv_m_per_s"] - 1
@@ -128,10 +143,10 @@ def test_the_3d_slab_reproduces_the_2d_plane_strain_cv(case, finer_2d_case_b):
     assert gap < mesh_error
 
 
-def test_free_z_faces_are_not_plane_strain():
+def test_free_z_faces_are_not_plane_strain(slab_2d):
     """The check above can fail: with the z faces free the slab thins in z (plane stress
     in effect), and case B's CV moves by more than the 1 % the plane slab keeps."""
-    two, _ = slab_cv("B", 50, 2)
+    two, _ = slab_2d("B")
     free, _ = slab_cv("B", 50, 3, z_faces="free")
     rel = free["cv_m_per_s"] / two["cv_m_per_s"] - 1
     print(f"free z faces: {rel:+.2%}")
@@ -147,26 +162,46 @@ def coupled_3d(scheme: str, k: int) -> str:
     return COUPLED_3D.format(duration=20.0, mechanics=f'scheme = "{scheme}"\nsolid_coarsening = {k}')
 
 
+def run_3d(folder, text: str, ranks: int = 1):
+    """``mefx run`` of the scenario ``text`` on ``ranks`` ranks into folder/n{ranks}."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "s.toml").write_text(text)
+    out = folder / f"n{ranks}"
+    r = mefx_cmd("run", folder / "s.toml", "--out", out, "--json", ranks=ranks)
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+@pytest.fixture(scope="module")
+def literal_3d_one_rank(tmp_path_factory):
+    """The literal scheme's 3D run (solid on the coarser mesh) on one rank, run once: the
+    2-rank comparison and the killed-and-resumed run are both held against it."""
+    return run_3d(tmp_path_factory.mktemp("literal-3d"), coupled_3d("literal", 2))
+
+
 @pytest.mark.mpi
 @pytest.mark.parametrize("scheme, k", [pytest.param("load-path", 1, marks=pytest.mark.long),
                                         ("literal", 2)])
-def test_two_ranks_match_one_on_a_3d_coupled_run(tmp_path, scheme, k):
+def test_two_ranks_match_one_on_a_3d_coupled_run(tmp_path, request, scheme, k):
     """SAD (D1 ≠ 0) + SAC + active tension under dynamic traction on a 3D slab, 20 ms:
     fields after the run within 1e-8 on one and two ranks, with the load-path scheme on
     one mesh and the literal scheme with the solid on a coarser mesh."""
-    runs = coupled_runs_on_one_and_two_ranks(tmp_path, coupled_3d(scheme, k))
-    assert_final_fields_match(runs[1][0], runs[2][0])
-    summary = runs[1][1]
+    text = coupled_3d(scheme, k)
+    one = (request.getfixturevalue("literal_3d_one_rank") if scheme == "literal"
+           else run_3d(tmp_path, text))
+    two = run_3d(tmp_path, text, ranks=2)
+    final = np.load(one / "final.npz")
+    assert_final_fields_match(final, np.load(two / "final.npz"))
+    summary = json.loads((one / "summary.json").read_text())
     assert summary["mechanics"]["scheme"] == scheme
-    assert runs[1][0]["coords"].shape[1] == 3
-    assert np.abs(runs[1][0]["deformed_coords"] - runs[1][0]["coords"]).max() > 1e-3
+    assert final["coords"].shape[1] == 3
+    assert np.abs(final["deformed_coords"] - final["coords"]).max() > 1e-3
     for name in ("activation.png", "activation_deformed.png"):        # the faces, drawn
-        assert (tmp_path / "n1" / name).stat().st_size > 10_000, name
+        assert (one / name).stat().st_size > 10_000, name
     from mefx.io.fields import read_fields            # ParaView: the reference slab, warped by u
 
-    frames = read_fields(tmp_path / "n1" / "fields.bp", ("u", "V"))
+    frames = read_fields(one / "fields.bp", ("u", "V"))
     np.testing.assert_array_equal(frames[-1]["coords"], frames[0]["coords"])
-    final = runs[1][0]
     dist, _ = cKDTree(final["deformed_coords"]).query(frames[-1]["coords"] + frames[-1]["u"])
     assert dist.max() < 1e-12 and len(frames[-1]["u"]) == len(final["coords"])
     assert np.abs(frames[-1]["u"]).max() > 1e-3
@@ -316,12 +351,15 @@ def test_the_sac_and_active_tension_follow_a_model_in_other_potential_units(tmp_
 
 
 @pytest.mark.long        # the 2D kill and the any-ranks resumes stay in make test
-def test_a_killed_3d_coupled_run_resumes_to_the_same_fields(tmp_path):
+def test_a_killed_3d_coupled_run_resumes_to_the_same_fields(tmp_path, literal_3d_one_rank):
     """The literal scheme with the solid on a coarser 3D mesh, killed after its 10 ms
-    checkpoint and resumed: the fields at 20 ms are those of the run that was not killed."""
+    checkpoint and resumed: the fields at 20 ms are those of the run that was not killed
+    (the one the 2-rank comparison above also uses)."""
     scenario = tmp_path / "s.toml"
     scenario.write_text(coupled_3d("literal", 2))
-    whole, cut = run_whole_and_killed_then_resumed(tmp_path, scenario, 10.0)
-    a, b = np.load(whole / "final.npz"), np.load(cut / "final.npz")
+    cut = killed_run(scenario, tmp_path / "cut", 10.0)
+    r = mefx_cmd("run", scenario, "--out", cut, "--resume", "--json")
+    assert r.returncode == 0, r.stderr
+    a, b = np.load(literal_3d_one_rank / "final.npz"), np.load(cut / "final.npz")
     for name in ("V", "v", "w", "T_a", "lambda", "deformed_coords"):
         np.testing.assert_allclose(b[name], a[name], atol=1e-12, rtol=0, err_msg=name)
