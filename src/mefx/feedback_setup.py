@@ -8,11 +8,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from mefx.diffusion import StressAssistedDiffusion
+from mefx.geometry import Block, Slab
 from mefx.loading import Loading, TimeLaw
 from mefx.mef import ActiveTension, StretchActivatedCurrent
 from mefx.solid.bcs import DIRICHLET, common_law
 from mefx.solid.model import CardiacModel
 from mefx.solid.policy import SolverPolicy
+from mefx.solid.slab import loading_bcs
 
 INDEFINITE_POLICIES = ("error", "record")
 SCHEMES = ("auto", "literal", "load-path")
@@ -120,9 +122,6 @@ class MechanicsSetup:
     def boundary_conditions(self, geometry) -> tuple:
         """The solid's bcs: the loading's on the slab's (or 3D slab's) named edges, or
         ``bcs`` as given."""
-        from mefx.geometry import Block, Slab
-        from mefx.solid.slab import loading_bcs
-
         if self.bcs is not None:
             return tuple(self.bcs)
         if not isinstance(geometry, (Slab, Block)):
