@@ -10,6 +10,12 @@ the fields is the final state's; a run cut at a checkpoint (its summary removed:
 run) and resumed ends as the whole run. (The pseudo-ECG against an independent quadrature
 on a 3D mesh: tests/test_ecg.py.)"""
 
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -111,3 +117,100 @@ def test_a_beat_cut_at_a_checkpoint_resumes_to_the_whole_run(whole, tmp_path):
     a, b = np.load(out / "final.npz"), np.load(cut / "final.npz")
     for key in ("V", "T_a", "lambda", "deformed_coords"):
         assert np.abs(a[key] - b[key]).max() <= 1e-12 * max(np.abs(a[key]).max(), 1.0), key
+
+
+# -- stopped by a signal, resumed on the same and on another number of ranks ---------------
+
+def _mefx(args, ranks: int = 1, **kwargs):
+    from conftest import BIN
+
+    cmd = [sys.executable, "-m", "mefx", *map(str, args)]
+    if ranks > 1:
+        cmd = [str(BIN / "mpiexec"), "-n", str(ranks), *cmd]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=ROOT, env={**os.environ, "PYTHONUNBUFFERED": "1"}, **kwargs)
+
+
+def _sets(*extra):
+    return [a for s in (*SMALL, *extra) for a in ("--set", s)]
+
+
+def _close(a: Path, b: Path, rtol: float) -> dict:
+    """Per field of final.npz, max |a − b| (asserted within rtol of the field's size)."""
+    x, y = np.load(a / "final.npz"), np.load(b / "final.npz")
+    out = {}
+    for key in ("V", "Ca_i", "T_a", "lambda", "deformed_coords"):
+        d = float(np.abs(x[key] - y[key]).max())
+        assert d <= rtol * max(np.abs(x[key]).max(), 1.0), (key, d)
+        out[key] = d
+    return out
+
+
+@pytest.mark.slow
+def test_sigint_mid_beat_then_resume_ends_as_the_beat_never_stopped(whole, tmp_path):
+    """``mefx run`` of the beat file, SIGINT once its first checkpoint (10 ms) is written:
+    exit 130, a stopped summary and a checkpoint at the stop; ``--resume`` ends within 1e-10
+    of the whole run (the checkpoint at the stop drops the solid's factorisation, so the
+    chord Newton's last bits differ from the run that went on)."""
+    out, summary = whole
+    cut = tmp_path / "cut"
+    p = _mefx(["run", FILE, "--out", cut, *_sets()])
+    meta = cut / "checkpoint" / "meta.json"
+    deadline = time.monotonic() + 300
+    while not meta.exists() and p.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 130, err
+    stopped = json.loads((cut / "summary.json").read_text())["stopped"]
+    assert stopped["kind"] == "signal" and 10.0 <= stopped["t_ms"] < 30.0, stopped
+    r = _mefx(["run", FILE, "--out", cut, "--resume", *_sets()])
+    _, err = r.communicate(timeout=300)
+    assert r.returncode == 0, err
+    again = json.loads((cut / "summary.json").read_text())
+    assert again["resumed_from_ms"] == pytest.approx(stopped["t_ms"])
+    a, b = summary["mechanics"]["record"], again["mechanics"]["record"]
+    assert [x["t_ms"] for x in a] == [x["t_ms"] for x in b]
+    for key in ("cavity_pressure_kPa", "cavity_volume_mL", "T_a_max", "V_max"):
+        x, y = np.array([r[key] for r in a]), np.array([r[key] for r in b])
+        assert np.abs(x - y).max() <= 1e-10 * np.abs(x).max(), key
+    _close(out, cut, 1e-10)
+
+
+def _by_position(final) -> dict:
+    """final.npz's nodal arrays in the order of the nodes' reference positions (the
+    refined EP mesh numbers its nodes by partition)."""
+    order = np.lexsort(np.round(final["coords"], 9).T[::-1])
+    return {k: final[k][order] for k in ("V", "Ca_i", "T_a", "lambda", "deformed_coords")}
+
+
+@pytest.mark.slow
+@pytest.mark.mpi
+def test_a_beat_cut_on_one_rank_resumes_on_two_within_the_partition_effect(whole, tmp_path):
+    """Cut at 20 ms on one rank (a killed run: its summary removed), resumed on two: its
+    end lies within 10× the partition effect of the same beat run whole on one rank and on
+    two (the solvers' tolerances make those differ; measured 2026-12-25: V 1.4e-10 mV, T_a
+    1e-13 kPa, positions 7e-15 cm; the resume lay 1.3e-10 mV from the one-rank run and 1.2e-10
+    from the two-rank one). Nodes are matched by position: the refined EP mesh numbers them
+    by partition."""
+    from conftest import BIN
+
+    if not (BIN / "mpiexec").exists():
+        pytest.skip("no mpiexec beside the interpreter")
+    one, _ = whole
+    two, cut = tmp_path / "two", tmp_path / "cut"
+    run(cut, "time.duration=20.0")
+    (cut / "summary.json").unlink()
+    for args in (["--out", two], ["--out", cut, "--resume"]):     # one at a time: 2 cores
+        proc = _mefx(["run", FILE, *args, "--json", *_sets()], ranks=2)
+        _, err = proc.communicate(timeout=600)
+        assert proc.returncode == 0, err
+    x1, x2, xr = (_by_position(np.load(p / "final.npz")) for p in (one, two, cut))
+    for key in ("V", "Ca_i", "T_a", "lambda", "deformed_coords"):
+        effect = float(np.abs(x1[key] - x2[key]).max())
+        print(f"{key}: partition effect {effect:.2e}, resumed - one "
+              f"{np.abs(xr[key] - x1[key]).max():.2e}, - two {np.abs(xr[key] - x2[key]).max():.2e}")
+        scale = max(np.abs(x1[key]).max(), 1.0)
+        assert effect <= 1e-6 * scale, (key, effect)       # the partition effect is small
+        for ref in (x1, x2):
+            assert np.abs(xr[key] - ref[key]).max() <= 10 * effect + 1e-12 * scale, key

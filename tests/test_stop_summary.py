@@ -340,7 +340,7 @@ def test_a_beat_run_from_python_stops_on_a_signal_with_a_checkpoint_and_one_line
     assert stopped["kind"] == "signal" and stopped["signal"] == signame
     assert (stopped["t_ms"], stopped["steps"], stopped["mechanics_steps"]) == (
         pytest.approx(1.05), 21, 1)
-    assert (saved / "state.json").exists()
+    assert (saved / "checkpoint" / "meta.json").exists()
     if signame == "SIGINT":
         return
     with Beat(small_beat()) as whole:
@@ -371,7 +371,7 @@ def test_a_signal_while_the_beat_is_built_stops_it_before_its_first_step(tmp_pat
     stopped = got.value.summary["stopped"]
     assert (stopped["t_ms"], stopped["steps"], stopped["mechanics_steps"]) == (0.0, 0, 0)
     assert json.loads((tmp_path / "saved" / "stopped.json").read_text()) == stopped
-    assert (tmp_path / "saved" / "state.json").exists() and len(beat.record) == 1
+    assert (tmp_path / "saved" / "checkpoint" / "meta.json").exists() and len(beat.record) == 1
     with beat:
         out = beat.run()
     assert out["stopped"] is None and out["mechanics_steps"] == 2

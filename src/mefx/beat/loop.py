@@ -97,7 +97,6 @@ class Beat:
         self._observed = _BeatObservers(self, self.observers)
         self.stopped = None
         self.wall_s = 0.0
-        self._spaces: dict = {}
         self._finished = None
         self.setup_s = time.perf_counter() - t0
 
@@ -193,34 +192,39 @@ class Beat:
                 "dofs": {"ep": sim.V.dofmap.index_map.size_global, "solid": c.solid.dofs},
                 "outputs": outputs}
 
-    # -- checkpoints ------------------------------------------------------------------
-    def state(self) -> dict:
-        """The beat's state after an EP step, for :func:`mefx.io.checkpoint.write_state`:
-        the run's (:meth:`mefx.coupling.Simulation.checkpoint_state`: the EP and the
-        coupling's, :meth:`VentricleCoupling.checkpoint_state`) and the maps'. Collective."""
-        return {"simulation": self.sim.checkpoint_state(), "maps": self.maps.checkpoint_state()}
+    # -- checkpoints: the run's own (mefx.io.checkpoint) ---------------------------------
+    def fingerprint(self) -> str:
+        """What a resumed beat must share with the saved one (all but its duration)."""
+        from mefx.io import checkpoint
 
-    def restore(self, state: dict) -> None:
-        """Go on from ``state`` (:meth:`state`, maybe of a run on other ranks, read into
-        this beat's own :meth:`state` as the template). Collective."""
-        self.sim.restore_state(state["simulation"])
-        self.maps.restore_state(state["maps"])
+        described = self.setup.describe()
+        described.pop("duration_ms")
+        return checkpoint.fingerprint(described)
 
     def save(self, folder) -> None:
-        """:meth:`state` written to ``folder`` (:func:`mefx.io.checkpoint.write_state`)."""
-        from mefx.io.checkpoint import write_state
+        """The run's checkpoint in ``folder`` (:class:`mefx.io.checkpoint.Checkpointer`, as
+        ``mefx run`` writes it: ``checkpoint/step-<n>`` and ``meta.json``, the older step
+        removed): the EP, the coupling's state and the maps'. Collective."""
+        from mefx.io.checkpoint import Checkpointer
 
         self._start_maps()
-        self.coupling.name_dofs()
-        write_state(Path(folder), self.state(), self.comm, self._spaces)
+        if getattr(self, "_checkpointer", None) is None or self._checkpointer.root != Path(folder):
+            self._checkpointer = Checkpointer(Path(folder), self.setup.duration,
+                                              self.fingerprint(), [self.maps])
+            self._checkpointer.root = Path(folder)
+            self._checkpointer.start(self.sim)
+        self._checkpointer.wall_before = self.setup_s + self.wall_s
+        self._checkpointer.write(self.sim)
 
-    def load(self, folder) -> None:
-        """:meth:`restore` from a folder that :meth:`save` wrote (any number of ranks)."""
-        from mefx.io.checkpoint import StateReader
+    def load(self, folder) -> float:
+        """Go on from the checkpoint :meth:`save` (or ``mefx run``) wrote in ``folder``,
+        on any number of ranks; returns its time (ms). Collective."""
+        from mefx.io import checkpoint
 
         self._start_maps()
-        self.coupling.name_dofs()
-        self.restore(StateReader(Path(folder), self.comm).fill("", self.state()))
+        meta, states = checkpoint.restore(self.sim, Path(folder), self.fingerprint())
+        states([self.maps])
+        return float(meta["t_ms"])
 
     def _start_maps(self) -> None:
         """The maps exist before the first step, so a beat saved or loaded before it has

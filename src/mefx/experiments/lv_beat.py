@@ -198,27 +198,16 @@ reproduction killed mid-beat goes on from the last one when it is run again."""
 
 
 def _checkpoint(beat, folder: Path) -> None:
-    """The beat's state in ``folder/t=<ms>`` (each appears complete or not at all), the
-    older ones removed once the new one is there."""
-    import shutil
-
-    folder.mkdir(parents=True, exist_ok=True)
-    new = folder / f"t={beat.sim.t:.6g}"
-    beat.save(new)
-    for old in folder.glob("t=*"):
-        if old != new and old.is_dir():
-            shutil.rmtree(old, ignore_errors=True)
+    """The beat's state in ``folder`` (the run's checkpoint, :meth:`mefx.beat.Beat.save`:
+    each appears complete or not at all, the older one removed once the new one is there)."""
+    beat.save(folder)
 
 
 def _resume(beat, folder: Path) -> float | None:
-    """Load the latest complete checkpoint in ``folder`` (None where there is none)."""
-    done = sorted((float(p.name[2:]), p) for p in folder.glob("t=*")
-                  if p.is_dir() and (p / "state.json").exists())
-    if not done:
-        return None
-    t, path = done[-1]
-    beat.load(path)
-    return t
+    """Load the checkpoint in ``folder`` (None where there is none)."""
+    from mefx.io.checkpoint import read_meta
+
+    return beat.load(folder) if read_meta(folder) is not None else None
 
 
 def _map_differences(folder: Path, feedbacks) -> dict:
