@@ -22,7 +22,9 @@ finite differences of the loop alone), the solid solved at the answer, and C upd
 Broyden's ("good") update from the solid's own volume change; repeat until |R_i| ≤
 ``volume_rtol`` V_i. C starts from finite differences of two solid solves (the first
 step, and again after a step that needed more than ``max_iterations``/2 iterations) and
-is carried from step to step, so a step costs about 2–4 solid solves. All the valves'
+is carried from step to step. The step's first trial pressure is predicted: the solid's
+drift at fixed pressure (its T_a changing) taken as the last step's, V ≈ V_n + drift +
+C (p − p_n), the loop solved against that. A step costs about 2–5 solid solves. All the valves'
 nonlinearity (the smooth diodes switch over ~0.01 mmHg) is in the loop's inner solve,
 never in the solid's.
 
@@ -114,7 +116,7 @@ class BiventricularLoop:
 
     def __init__(self, outdir: str | Path, parameters: dict | None = None,
                  initial_state: dict | None = None, scale: float = 1.0,
-                 substep_ms: float = 0.5, volume_rtol: float = 1e-7,
+                 substep_ms: float = 0.5, volume_rtol: float = 1e-6,
                  max_iterations: int = 20, fd_kpa: float = 0.01):
         try:
             from circulation.regazzoni2020 import Regazzoni2020
@@ -145,6 +147,8 @@ class BiventricularLoop:
         self.compliance: np.ndarray | None = None    # C, mL/kPa (carried step to step)
         self.phases = (FILLING, FILLING)
         self.last: LoopStep | None = None
+        self._last_volumes: np.ndarray | None = None     # the solid's at the last step's end
+        self._drift: np.ndarray | None = None
 
     # -- the loop alone ------------------------------------------------------------
     @property
@@ -227,6 +231,10 @@ class BiventricularLoop:
             solves += 1
             return np.asarray(volumes(np.asarray(p, dtype=float)), dtype=float)
 
+        if self.compliance is not None and self._drift is not None:
+            # predictor: the solid's drift at fixed pressure (its T_a changing) as the last
+            # step's, V ≈ V_n + drift + C (p − p_n), the loop solved against that model
+            p = self._solve_model(dt, p, self._last_volumes + self._drift, self.compliance)
         Vs = solid(p)
         if self.compliance is None:
             self.compliance = self._difference_compliance(solid, p, Vs)
@@ -252,6 +260,11 @@ class BiventricularLoop:
         if it > self.max_iterations // 2 or not np.all(np.linalg.eigvals(C).real > 0):
             C = None
         self.compliance = C
+        if self._last_volumes is not None and C is not None:
+            self._drift = Vs - self._last_volumes - C @ (p - self.pressures)
+        else:
+            self._drift = None
+        self._last_volumes = Vs.copy()
         rising = p >= self.pressures
         self.model.state[:] = y
         self.t += dt
@@ -287,7 +300,10 @@ class BiventricularLoop:
     def checkpoint_state(self) -> dict:
         return {"t": self.t, "state": self.model.state.tolist(),
                 "pressures": self.pressures.tolist(), "phases": list(self.phases),
-                "compliance": None if self.compliance is None else self.compliance.tolist()}
+                "compliance": None if self.compliance is None else self.compliance.tolist(),
+                "last_volumes": None if self._last_volumes is None else
+                self._last_volumes.tolist(),
+                "drift": None if self._drift is None else self._drift.tolist()}
 
     def restore_state(self, state: dict) -> None:
         self.t = float(state["t"])
@@ -296,3 +312,6 @@ class BiventricularLoop:
         self.phases = tuple(state["phases"])
         c = state["compliance"]
         self.compliance = None if c is None else np.array(c, dtype=float)
+        self._last_volumes, self._drift = (None if state[k] is None else
+                                           np.array(state[k], dtype=float)
+                                           for k in ("last_volumes", "drift"))

@@ -1,0 +1,403 @@
+"""The beat on a biventricle: both cavities of one solid in Regazzoni et al. 2020's closed
+loop (:class:`~mefx.circulation.closed_loop.BiventricularLoop`), as a coupling of the one
+coupled run (:class:`mefx.coupling.Simulation`).
+
+:class:`BiventricleCoupling` is :class:`~mefx.beat.coupling.VentricleCoupling` with the
+parts that assume one cavity replaced: the solid carries two follower pressures,
+p_LV on ``lv_endocardium`` and p_RV on ``rv_endocardium``, and two cavity volumes, each
+its endocardium closed by the base plane (:class:`~mefx.geometry.ventricle.CavityVolume`
+with ``region``). Each mechanics step the loop finds (p_LV, p_RV) such that the solid's
+two volumes are the loop's (its quasi-Newton over whole solid solves; no bordered Newton
+for two cavities), then advances its ODEs. Everything else — Land 2017 per EP step, T_a(F)
+with the stretch rate in the solid's Newton, the feedbacks, D, the SAC — is
+VentricleCoupling's own, inherited.
+
+The beat starts filled: at t = 0 the solid under ``filling_kpa`` (p_LV, p_RV), the loop's
+V_LV, V_RV those of the solid, its atria at the same pressures (the package's default
+state otherwise, sized to the LV's cavity: ``scale`` = V_LV,ref/120 mL).
+
+Records: ``record`` (the LV's) and ``record_rv``, rows of :data:`mefx.io.names.RECORD`
+(``cavity_pressure_kPa``, ``cavity_volume_mL``, ``arterial_pressure_kPa`` — aortic for
+the LV, pulmonary artery for the RV —, ``outflow_mL_per_ms`` through the aortic or
+pulmonary valve, ...), so :func:`mefx.beat.metrics.pv_metrics` reads each.
+``reference_volumes``: each cavity's volume of the undeformed mesh (mL).
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+from dataclasses import asdict
+from typing import Callable
+
+import numpy as np
+import ufl
+from mpi4py import MPI
+
+import dolfinx
+
+from mefx.beat.coupling import VentricleCoupling, _Built, log
+from mefx.beat.setup import BeatSetup
+from mefx.circulation import MMHG, CirculationError
+from mefx.circulation.closed_loop import BiventricularLoop, LoopStep
+from mefx.contraction import Land2017
+from mefx.coupling import ElectroSetup
+from mefx.diffusion import IndefiniteDiffusion, check_positive_definite
+from mefx.geometry.biventricle import FACETS, Biventricle
+from mefx.geometry.ventricle import CavityVolume, check_regions
+from mefx.io import names as output_names
+from mefx.kinematics import cell_geometry
+from mefx.projection import CellAverage, LumpedProjection
+from mefx.solid import ActiveStress, CardiacModel, Fixed, Pressure, Solid, SolidDiverged, Spring
+from mefx.stimulus import Box, Stimulus, Tagged
+
+CAVITIES = ("lv", "rv")
+HUMAN_LV_ML = 120.0
+"""The LV volume the package's loop is sized for (its default V_LV 118.5 mL)."""
+
+
+def biventricle_stimuli(setup: BeatSetup, biv: Biventricle) -> tuple[Stimulus, ...]:
+    """``endocardium``: both endocardia's nodes at ``stimulus_ms``; ``wall-apex-to-base``:
+    every node of the wall in bands of ``excite_band`` cm in z, each at ``stimulus_ms`` +
+    (z_band − z_apex)/``excite_speed``, z_apex the lower of the two apices (as
+    :func:`mefx.beat.setup.stimuli` on the LV)."""
+    s = setup
+    if s.excite == "endocardium":
+        return tuple(Stimulus(Tagged(f"{c}_endocardium"), s.stimulus_ms, s.stimulus_duration,
+                              s.stimulus_amplitude) for c in CAVITIES)
+    z_apex, z_base = -max(biv.lv_epi[1], biv.rv_epi[2]), biv.base_z
+    n = max(1, int(math.ceil((z_base - z_apex) / s.excite_band)))
+    edges = np.linspace(z_apex - 1e-3, z_base + 1e-3, n + 1)
+    big = 10 * (max(biv.lv_epi) + max(biv.rv_epi) + abs(biv.rv_x))
+    return tuple(Stimulus(Box(-big, big, -big, big, float(lo), float(hi) - 1e-9),
+                          s.stimulus_ms + float(lo - edges[0]) / s.excite_speed,
+                          s.stimulus_duration, s.stimulus_amplitude)
+                 for lo, hi in zip(edges[:-1], edges[1:]))
+
+
+def default_loop(biv: Biventricle, filling_kpa: tuple[float, float], outdir,
+                 **options) -> BiventricularLoop:
+    """The package's loop sized to the LV's cavity (``scale`` V_LV,ref/120 mL), its atria
+    at rest holding ``filling_kpa`` (the ventricles' pressures at t = 0), the pulmonary
+    veins at the left atrium's pressure."""
+    from circulation.base import remove_units
+    from circulation.regazzoni2020 import Regazzoni2020
+
+    p = remove_units(Regazzoni2020.default_parameters())
+    init = remove_units(Regazzoni2020.default_initial_conditions())
+    k = biv.cavity_volume("lv") / HUMAN_LV_ML
+    p_la, p_ra = (x / MMHG for x in filling_kpa)
+    ch = p["chambers"]
+    init["V_LA"] = ch["LA"]["V0"] + p_la / ch["LA"]["EB"]     # unscaled: the loop scales
+    init["V_RA"] = ch["RA"]["V0"] + p_ra / ch["RA"]["EB"]
+    init["p_VEN_PUL"] = p_la
+    return BiventricularLoop(outdir, parameters=p, initial_state=init, scale=k, **options)
+
+
+class _LoopStart:
+    """What VentricleCoupling.attach asks its circulation for at t = 0: here the filled
+    biventricle and the loop started from it (``BiventricleCoupling._start``)."""
+
+    def __init__(self, coupling):
+        self.coupling = coupling
+
+    def initial_state(self, volume, p_arterial):
+        return self.coupling._start()
+
+
+class BiventricleCoupling(VentricleCoupling):
+    """The beat of ``setup`` (its EP, contraction, solid, feedback and times; its
+    ``ventricle``, ``circulation`` and ``coupling`` are not read) on ``biventricle``, in
+    ``loop`` (None: :func:`default_loop`). Build it, then ``Simulation(coupling.
+    electro_setup(), comm, coupling=coupling)``. ``ep_refinement`` must be 0 (the fibres
+    live on the biventricle's own mesh). Public state as VentricleCoupling's, with
+    ``record`` the LV's, ``record_rv``, ``cavities`` ({"lv", "rv"}: CavityVolume),
+    ``reference_volumes``, ``loop`` and ``circ_state`` (the loop's last
+    :class:`~mefx.circulation.closed_loop.LoopStep`)."""
+
+    scheme = "biventricle-beat"
+
+    def __init__(self, setup: BeatSetup, biventricle: Biventricle,
+                 loop: BiventricularLoop | None = None,
+                 filling_kpa: tuple[float, float] = (8.0 * MMHG, 4.0 * MMHG),
+                 comm: MPI.Comm = MPI.COMM_WORLD,
+                 progress: Callable[[str], None] | None = None):
+        from mefx.beat.meshes import beat_meshes
+        from mefx.cells import OdeModel
+        from mefx.feedback import solid_fibres
+
+        if not isinstance(biventricle, Biventricle):
+            raise ValueError(f"biventricle must be a mefx.geometry.biventricle.Biventricle, "
+                             f"got {type(biventricle).__name__}")
+        if setup.ep_refinement != 0:
+            raise ValueError(f"beat.ep_refinement must be 0 on a biventricle (its fibres live "
+                             f"on its own mesh), got {setup.ep_refinement}")
+        if not (isinstance(filling_kpa, (tuple, list)) and len(filling_kpa) == 2
+                and all(isinstance(x, (int, float)) and math.isfinite(x) and x >= 0
+                        for x in filling_kpa)):
+            raise ValueError(f"filling_kpa must be (p_LV, p_RV) >= 0 kPa, got {filling_kpa!r}")
+        self.setup, self.comm, self.progress = setup, comm, progress
+        self.biventricle, self.filling_kpa = biventricle, tuple(map(float, filling_kpa))
+        if loop is None:
+            self._loop_dir = tempfile.TemporaryDirectory(prefix="mefx-biv-loop-")
+            loop = default_loop(biventricle, self.filling_kpa, self._loop_dir.name)
+        self.loop = loop
+        self.circulation = _LoopStart(self)
+        domain = biventricle.domain(comm)
+        check_regions(domain, FACETS)
+        self.domain = domain
+        mesh = domain.mesh
+        V = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
+        field = biventricle.fibres(domain)
+        fibres = solid_fibres(field, mesh)
+        bcs = [Pressure("lv_endocardium", 1.0), Pressure("rv_endocardium", 1.0)]
+        if setup.supports == "fixed-base":
+            bcs.append(Fixed("base"))
+        else:
+            k = setup.spring_kpa_per_cm
+            bcs += [Spring("base", k), Spring("epicardium", k, normal_only=True)]
+        model = CardiacModel(setup.material, ActiveStress("fibre"))
+        self.land = Land2017.load(dict(setup.contraction_parameters))
+        n = V.dofmap.index_map.size_local + V.dofmap.index_map.num_ghosts
+        self.land_states = self.land.initial_states(n)
+        self._land_index = {k: i for i, k in enumerate(self.land.state_names)}
+        tension = self._implicit_tension(V, model, fibres[0]) if setup.implicit_rate else None
+        self.solid = Solid(domain, model, bcs, setup.policy, fibres=fibres, V1=V,
+                           tension=tension)
+        self.solid.reference_residual()
+        self.cavities = {c: CavityVolume(domain, self.solid.u, region=f"{c}_endocardium")
+                         for c in CAVITIES}
+        self.reference_volumes = {c: CavityVolume(domain, region=f"{c}_endocardium")()
+                                  for c in CAVITIES}
+        self.cavity = self.cavities["lv"]
+        self.monolithic = None
+        self.fallbacks = 0
+        self._project = LumpedProjection(V)
+        sad = self.sad = setup.sad()
+        I = ufl.Identity(3)
+        self.meshes = beat_meshes(domain, 0, field, V)
+        f0 = self.meshes.fibre(self.solid.f0)
+        if setup.sees_solid:
+            D = sad.reference(*self.meshes.state(self.solid.F, self.solid.S, setup.has_sad), f0)
+        else:
+            D = sad.d0 * I + (sad.d_fibre - sad.d0) * ufl.outer(f0, f0)
+        self.D = D
+        self.ionic = OdeModel.load(setup.ionic_model)
+        self.Ta = np.zeros(n)
+        self.lam = dolfinx.fem.Function(V, name="lambda")
+        self.lam.x.array[:] = 1.0
+        self.dlam = np.zeros(n)
+        self._average = CellAverage(mesh)
+        self._cells = cell_geometry(mesh)
+        self.record: list[dict] = []
+        self.record_rv: list[dict] = []
+        self.newton_iterations = 0
+        self.solves = 0
+        self.cuts = 0
+        self.circ_state = None
+        self.stepped = False
+        self._next_say = 0.0
+        self.timings = {"contraction": 0.0, "solid": 0.0, "circulation": 0.0, "feedback": 0.0}
+
+    def electro_setup(self) -> ElectroSetup:
+        s = self.setup
+        return ElectroSetup(geometry=_Built(self.meshes.ep_domain), ionic=self.ionic,
+                            diffusion=self.D, dt=s.dt,
+                            stimuli=biventricle_stimuli(s, self.biventricle))
+
+    def attach(self, sim) -> None:
+        super().attach(sim)                        # calls _start (the loop's t = 0)
+        self.record_rv = [self._row_of(self.circ_state, 1)]
+
+    def _stop(self, kind: str, message: str):
+        stop = super()._stop(kind, message)
+        if self.circ_state is not None:
+            stop.phase = self.circ_state.phase[0]
+        return stop
+
+    # -- the solid under the two pressures -------------------------------------------
+    def _volumes(self, p, t: float, phase: str = "") -> np.ndarray:
+        """The solid's two cavity volumes (mL) under p = (p_LV, p_RV) kPa, the current T_a."""
+        p = np.asarray(p, dtype=float)
+        t0 = time.perf_counter()
+        self.solid.set_factors(p)
+        try:
+            report = self.solid.solve()
+        except SolidDiverged as e:
+            raise self._stop("mechanics-diverged",
+                             f"{phase} at t = {t:g} ms: the solid cannot carry the cavity "
+                             f"pressures p_LV {p[0]:.4g}, p_RV {p[1]:.4g} kPa with max T_a "
+                             f"{self.Ta.max():.4g} kPa: {str(e).split(';')[0]}") from None
+        finally:
+            self.timings["solid"] += time.perf_counter() - t0
+        self.solves += 1
+        self.newton_iterations += report.iterations
+        self.cuts += report.cuts
+        log.debug("biventricle at t = %g ms, p = %s kPa: %d Newton iterations", t, p,
+                  report.iterations)
+        self._check_cells(float(p.max()), t, phase)
+        return np.array([self.cavities[c]() for c in CAVITIES])
+
+    def _start(self) -> LoopStep:
+        """t = 0: the solid filled to ``filling_kpa`` (in four equal increments), the loop's
+        ventricles set to its volumes."""
+        p = np.array(self.filling_kpa)
+        for f in (0.25, 0.5, 0.75, 1.0):       # Newton from the reference diverges at once
+            V = self._volumes(f * p, 0.0, "filling")
+        self.loop.set_volumes(V)
+        self.loop.pressures = p.copy()
+        var = self.loop.model.update_static_variables(0.0, self.loop.model.state)
+        flows = {n: float(var[i]) for n, i in (("Q_MV", 4), ("Q_AV", 5), ("Q_TV", 6),
+                                                ("Q_PV", 7))}
+        y = self.loop.model.state
+        return LoopStep(0.0, (float(p[0]), float(p[1])), (float(V[0]), float(V[1])),
+                        ("filling", "filling"), flows, (float(y[4] * MMHG),
+                                                        float(y[6] * MMHG)), 1, 0)
+
+    # -- after each EP step ------------------------------------------------------------
+    def update(self, t: float, monodomain) -> None:
+        """As VentricleCoupling.update, with both cavities' records."""
+        sim, s = self.sim, self.setup
+        self.stepped = False
+        if sim.n == 0:
+            return
+        t1 = time.perf_counter()
+        self.land.step(self.land_states, 1000.0 * self.meshes.to_solid(self.ca),
+                       self.lam.x.array, self.dlam, t - s.dt, s.dt, self.Ta,
+                       hold_distortions=s.implicit_rate)
+        self.meshes.to_ep(self.Ta, self.Ta_ep.x.array)
+        self.timings["contraction"] += time.perf_counter() - t1
+        if sim.n % s.mech_every:
+            return
+        state = self.circ_state = self._mechanics(self.circ_state)
+        self.record.append(self._row_of(state, 0))
+        self.record_rv.append(self._row_of(state, 1))
+        self.stepped = True
+        changed = (self.record[-1]["phase"] != self.record[-2]["phase"]
+                   or self.record_rv[-1]["phase"] != self.record_rv[-2]["phase"])
+        n_mech = int(round(s.duration / s.dt_mech))
+        if changed or state.t >= self._next_say - 1e-9 or len(self.record) - 1 == n_mech:
+            (pl, pr), (vl, vr) = state.pressure, state.volume
+            self._say(f"biv-beat {s.feedback}: t = {state.t:6.1f} ms  LV {state.phase[0]:<22} "
+                      f"{pl / MMHG:5.1f} mmHg {vl:7.3f} mL | RV {state.phase[1]:<22} "
+                      f"{pr / MMHG:5.1f} mmHg {vr:7.3f} mL  T_a max "
+                      f"{self.record[-1]['T_a_max']:.1f} kPa")
+            self._next_say = state.t + s.progress_every_ms
+
+    def _mechanics(self, state):
+        s, sim = self.setup, self.sim
+        self._start_step()
+        t0 = time.perf_counter()
+        solid_before = self.timings["solid"]
+        try:
+            new = self.loop.step(s.dt_mech, lambda p: self._volumes(p, sim.t, "loop"))
+        except CirculationError as e:
+            raise self._stop("circulation", str(e)) from None
+        self.timings["circulation"] += (time.perf_counter() - t0
+                                        - (self.timings["solid"] - solid_before))
+        if not np.array_equal(self.solid.factors, np.array(new.pressure)):
+            self._volumes(new.pressure, sim.t, "re-solve")      # the accepted pressures
+        # from here as VentricleCoupling._mechanics (λ, ζ, D, the SAC's λ)
+        t0 = time.perf_counter()
+        old = self.lam.x.array.copy()
+        self._project("lambda", self.solid.fibre_stretch, self.lam)
+        if s.implicit_rate:
+            self._advance_distortions(old)
+        if s.sees_solid:
+            self.meshes.update()
+            if s.has_sad:
+                cells = self.meshes.ep_average("D", self.D)
+                mid, size, n_owned = self.meshes.ep_cells
+                check = check_positive_definite(cells[:n_owned], mid[:n_owned], size[:n_owned],
+                                                self.comm)
+                if not check.ok:
+                    raise self._stop("indefinite-diffusion",
+                                     str(IndefiniteDiffusion(check, sim.t)))
+            sim.monodomain.rebuild()
+        self.meshes.to_ep(self.lam.x.array, self.lam_ep.x.array)
+        self.timings["feedback"] += time.perf_counter() - t0
+        return new
+
+    def _row(self, state) -> dict:
+        return self._row_of(state, 0)
+
+    def _row_of(self, state: LoopStep, k: int) -> dict:
+        row = super()._row(_Cavity(state, k))
+        row["phase"] = state.phase[k]
+        return row
+
+    # -- checkpoints and the summary -------------------------------------------------------
+    def checkpoint_state(self) -> dict:
+        """VentricleCoupling's, its ``circulation`` the loop's (ODE state, pressures, phases,
+        the carried compliance) and the last step, with the RV's record."""
+        state = super().checkpoint_state()           # asdict(LoopStep) as "circulation"
+        state["circulation"] = {"step": state["circulation"],
+                                "loop": self.loop.checkpoint_state()}
+        state["record_rv"] = list(self.record_rv)
+        return state
+
+    def restore_state(self, state: dict) -> None:
+        """As VentricleCoupling.restore_state (its lines, less the one-cavity circulation
+        state), then the loop and the RV's record."""
+        for x, saved in zip(self.land_states, state["land"]):
+            x[:] = saved
+        self.Ta[:], self.dlam[:] = state["T_a"], state["dlambda_dt"]
+        self.lam.x.array[:] = state["lambda"]
+        self.lam_ep.x.array[:] = state["lambda_ep"]
+        self.solid.restore_state(state["solid"])
+        if self.setup.implicit_rate:
+            for k, f in self._step_inputs.items():
+                f.x.array[:] = state["step_inputs"][k]
+            self._u_step.x.array[:] = state["u_step"]
+        else:
+            self.solid.Ta.x.array[:] = self.Ta
+        self.record = [output_names.upgraded(r, output_names.RECORD) for r in state["record"]]
+        c = state["counters"]
+        self.solves, self.newton_iterations = c["solves"], c["newton_iterations"]
+        self.cuts, self.fallbacks, self._next_say = c["cuts"], c["fallbacks"], c["next_say"]
+        self.meshes.to_ep(self.Ta, self.Ta_ep.x.array)
+        circ = state["circulation"]
+        step = dict(circ["step"])
+        for key in ("pressure", "volume", "phase", "p_arterial"):
+            step[key] = tuple(step[key])
+        self.circ_state = LoopStep(**step)
+        self.loop.restore_state(circ["loop"])
+        self.record_rv = [output_names.upgraded(r, output_names.RECORD)
+                          for r in state["record_rv"]]
+
+    def summary(self) -> dict:
+        """Both records, each cavity's pressure-volume metrics (:func:`mefx.beat.metrics.
+        pv_metrics`), the reference volumes, the solver's counts and times."""
+        from mefx.beat.metrics import pv_metrics
+
+        d = self.setup.describe()
+        for key in ("ventricle", "circulation", "coupling", "ep_refinement"):
+            d.pop(key, None)
+        d["biventricle"] = asdict(self.biventricle)
+        d["circulation"] = {"kind": "regazzoni2020-biventricular", "scale": self.loop.scale,
+                            "filling_kPa": list(self.filling_kpa)}
+        return {"scheme": self.scheme, "setup": d, "record": self.record,
+                "records": {"lv": self.record, "rv": self.record_rv},
+                "pv": {"lv": pv_metrics(self.record), "rv": pv_metrics(self.record_rv)},
+                "reference_volumes_mL": dict(self.reference_volumes),
+                "mechanics_steps": len(self.record) - 1, "solid_solves": self.solves,
+                "newton_iterations": self.newton_iterations, "cuts": self.cuts,
+                "split_s": dict(self.timings), "solid_dofs": self.solid.dofs}
+
+    def close(self) -> None:
+        super().close()
+        if getattr(self, "_loop_dir", None) is not None:
+            self._loop_dir.cleanup()
+
+
+class _Cavity:
+    """One cavity of a LoopStep as the one-cavity state VentricleCoupling._row reads."""
+
+    def __init__(self, step: LoopStep, k: int):
+        self.t, self.phase = step.t, step.phase[k]
+        self.pressure, self.volume = step.pressure[k], step.volume[k]
+        self.p_arterial = step.p_arterial[k]
+        q = step.flows["Q_AV" if k == 0 else "Q_PV"]
+        self.flow = q / 1000.0                      # mL/s -> mL/ms
+
