@@ -1,6 +1,7 @@
 """`mefx reproduce`: every experiment end to end at the smallest useful size, the report,
 resumption, and the structure the sweeps and window searches must show."""
 
+import contextlib
 import json
 import os
 import subprocess
@@ -23,8 +24,10 @@ from mefx.experiments.prefix import check_shared, state_folder
 from mefx.experiments.sweep import Case
 from mefx.experiments.windows import Family, search
 
-# every step of every experiment, as small as still runs each code path
+# every step of every experiment, as small as still runs each code path (one stress scale
+# beside s = 1 runs the scaled cases, their order and the closest one)
 TINY = QUICK.with_(name="tiny", n=10, d1_grid=(-1.5e-4, -0.75e-4, 0.0), gs_grid=(0.0, 0.125, 0.25),
+                   stress_scales=(1.0, 0.5),
                    window=(60.0, 100.0, 40.0), resolution=40.0, window_delay_ms=20.0,
                    spiral_ms=256.0, chirality_ms=256.0, point_ms=20.0, corners_ms=20.0,
                    tips_every=10, frames_after_s2=(10.0,),
@@ -34,11 +37,22 @@ TINY_POINT = TINY.with_(n=24)   # a 0.1 cm disc must excite its neighbours
 
 @pytest.fixture(scope="module")
 def reproduced(tmp_path_factory):
+    """Every experiment into one folder, on one pool of two workers as ``reproduce all`` runs
+    them (point at TINY_POINT's size): a reproduce() per experiment would spawn and import
+    a pool of its own each time."""
+    from mefx.experiments import context
+
     out = tmp_path_factory.mktemp("reproduce")
     done = {}
-    for name in ORDER:
-        mode = TINY_POINT if name == "point" else TINY
-        done |= reproduce(name, out, mode=mode, workers=2, progress=False)
+    with context.session_executor(2) as pool, pytest.MonkeyPatch.context() as mp:
+        @contextlib.contextmanager
+        def the_pool(workers):
+            yield pool
+
+        mp.setattr(context, "session_executor", the_pool)
+        for name in ORDER:
+            mode = TINY_POINT if name == "point" else TINY
+            done |= reproduce(name, out, mode=mode, workers=2, progress=False)
     return out, done
 
 
@@ -114,10 +128,9 @@ def test_stress_scaled_cases_slow_case_a_as_the_stress_falls(tmp_path):
     ctx = Context(tmp_path, mode, None, progress=False)
     cases = [planar.case(ctx, "cv-static", build.stress_scaled("A", s)) for s in (1.0, 0.5, 0.0)]
     default = planar.case(ctx, "cv-static", "A")
-    res = planar.measure(ctx, [planar.case(ctx, None), default, *cases], "scales")
+    res = planar.measure(ctx, [default, *cases], "scales")
     cv = [res[c.key].cv for c in cases]
-    print("case A CV at s = 1, 0.5, 0:", cv, "default", res[default.key].cv,
-          "unloaded", res["unloaded"].cv)
+    print("case A CV at s = 1, 0.5, 0:", cv, "default", res[default.key].cv)
     assert cv[0] == pytest.approx(res[default.key].cv, rel=1e-12)   # s = 1 is the default
     assert cv[0] > cv[1] > cv[2]
 
