@@ -1,0 +1,98 @@
+"""A whole beat of the biventricle in the closed loop (mefx.beat.biventricle): both cavities
+of one solid, the Regazzoni 2020 loop around them (mefx.circulation.closed_loop).
+
+One coarse beat (h = 0.8 cm curved cells, 1289 of them, quadrature degree 2, EP Δt 0.1 ms on the solid's
+mesh excited apex to base, the solid every 10 ms) is run once for the module."""
+
+import numpy as np
+import pytest
+from dataclasses import replace
+from mpi4py import MPI
+
+pytest.importorskip("circulation")
+pytestmark = pytest.mark.slow      # one beat of 500 ms: ~2 min of one core (module docstring)
+
+from mefx.beat.biventricle import BiventricleCoupling  # noqa: E402
+from mefx.beat.setup import BeatSetup  # noqa: E402
+from mefx.circulation import MMHG  # noqa: E402
+from mefx.coupling import Simulation  # noqa: E402
+from mefx.geometry.biventricle import Biventricle  # noqa: E402
+
+BIV = Biventricle(h=0.8, order=2)
+DURATION = 500.0
+PHASES = ["filling", "isovolumic contraction", "ejection", "isovolumic relaxation", "filling"]
+
+
+def _setup(**kw):
+    policy = replace(BeatSetup().policy, quadrature_degree=2)
+    return BeatSetup(feedback="none", dt=0.1, mech_every=100, duration=DURATION,
+                     stimulus_ms=5.0, excite="wall-apex-to-base", policy=policy, **kw)
+
+
+@pytest.fixture(scope="module")
+def beat():
+    import time
+
+    t0 = time.process_time()
+    coupling = BiventricleCoupling(_setup(), BIV)
+    with Simulation(coupling.electro_setup(), MPI.COMM_WORLD, coupling=coupling) as sim:
+        out = sim.run(DURATION)
+        summary = coupling.summary()
+        loop = coupling.loop
+        cpu = time.process_time() - t0
+        print(f"biventricle beat: {cpu:.1f} s of CPU")
+        yield {"out": out, "summary": summary, "coupling": coupling, "loop": loop,
+               "cpu_s": cpu}
+
+
+def _phases(record):
+    phases = [r["phase"] for r in record]
+    return [p for i, p in enumerate(phases) if i == 0 or p != phases[i - 1]]
+
+
+def test_each_cavitys_volume_at_the_start_is_the_biventricles(beat):
+    """The undeformed mesh's cavities closed by the base plane: Biventricle.cavity_volume
+    to the h = 0.8 cm mesh's error (measured 2.8e-4 LV, 8.8e-5 RV; 1.6e-4, 2.8e-5 at
+    h = 0.7: O(h³) from tests/test_biventricle.py's 1e-4 at h = 0.5); at t = 0 the loop's V_LV, V_RV are the
+    filled solid's, above the reference."""
+    c = beat["coupling"]
+    for which in ("lv", "rv"):
+        ref = BIV.cavity_volume(which)
+        assert c.reference_volumes[which] == pytest.approx(ref, rel=5e-4), which
+    lv0, rv0 = beat["summary"]["records"]["lv"][0], beat["summary"]["records"]["rv"][0]
+    assert lv0["cavity_volume_mL"] > c.reference_volumes["lv"]
+    assert rv0["cavity_volume_mL"] > c.reference_volumes["rv"]
+    assert lv0["cavity_pressure_kPa"] == pytest.approx(8.0 * MMHG)
+    assert rv0["cavity_pressure_kPa"] == pytest.approx(4.0 * MMHG)
+
+
+def test_both_ventricles_go_through_the_four_phases_with_positive_stroke_work(beat):
+    """Both PV loops close: filling, isovolumic contraction, ejection, isovolumic
+    relaxation, filling again, in that order; each ejects (ESV < EDV) with positive
+    stroke work −∮ p dV; the LV's peak pressure above the RV's."""
+    assert beat["out"].get("stopped") is None, beat["out"].get("stopped")
+    s = beat["summary"]
+    for which in ("lv", "rv"):
+        record = s["records"][which]
+        seen = _phases(record)
+        # before its contraction the RV's pressure may rise with the septum (LV filling)
+        # and both valves shut: "isovolumic contraction" early, then contraction proper
+        assert seen[-4:] == PHASES[1:], (which, seen)
+        m = s["pv"][which]
+        assert m["stroke_work_mJ"] > 0 and m["EF"] > 0.05, (which, m)
+        assert m["refilling_ms"] is not None, which
+    assert s["pv"]["lv"]["peak_pressure_kPa"] > 1.5 * s["pv"]["rv"]["peak_pressure_kPa"]
+
+
+def test_the_right_ventricle_ejects_into_the_pulmonary_artery(beat):
+    """During the RV's ejection the loop's pulmonary valve passes forward flow (Q_PV > 0)
+    and the RV's volume falls by what went through it."""
+    rv = beat["summary"]["records"]["rv"]
+    ej = [k for k, r in enumerate(rv) if r["phase"] == "ejection"]
+    assert ej and all(rv[k]["outflow_mL_per_ms"] > 0 for k in ej)
+    assert rv[ej[-1]]["cavity_volume_mL"] < rv[ej[0] - 1]["cavity_volume_mL"]
+    dt = beat["summary"]["setup"]["dt_mech_ms"]
+    # the volume lost over the ejection steps against the valve's flow at their ends
+    lost = rv[ej[0] - 1]["cavity_volume_mL"] - rv[ej[-1]]["cavity_volume_mL"]
+    through = sum(rv[k]["outflow_mL_per_ms"] for k in ej) * dt
+    assert lost == pytest.approx(through, rel=0.35)
