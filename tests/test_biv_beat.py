@@ -1,16 +1,21 @@
 """A whole beat of the biventricle in the closed loop (mefx.beat.biventricle): both cavities
 of one solid, the Regazzoni 2020 loop around them (mefx.circulation.closed_loop).
 
-One coarse beat (h = 0.8 cm curved cells, 1289 of them, quadrature degree 2, EP Δt 0.1 ms on the solid's
-mesh excited apex to base, the solid every 10 ms) is run once for the module."""
+One coarse beat (h = 0.8 cm curved cells, 1289 of them; quadrature degree 2; the EP at
+Δt 0.1 ms on the solid's mesh, excited apex to base; the solid every 10 ms) is run once
+for the module: 83 s of one core (user time; 2 min wall on a shared machine), of which
+the filling at t = 0 takes ~17 s (its first increment from the reference needs 4 cuts).
 
-import numpy as np
+Measured (LV / RV): EDV 43.4 / 22.8 mL, ESV 38.1 / 10.2 mL, EF 12 % / 55 %, peak pressure
+90.2 / 23.0 mmHg, stroke work 61.8 / 32.0 mJ, the LV refilling at 490 ms, the RV at
+350 ms."""
+
 import pytest
 from dataclasses import replace
 from mpi4py import MPI
 
 pytest.importorskip("circulation")
-pytestmark = pytest.mark.slow      # one beat of 500 ms: ~2 min of one core (module docstring)
+pytestmark = pytest.mark.slow      # one beat of 500 ms: ~80 s of one core (module docstring)
 
 from mefx.beat.biventricle import BiventricleCoupling  # noqa: E402
 from mefx.beat.setup import BeatSetup  # noqa: E402
@@ -24,7 +29,9 @@ PHASES = ["filling", "isovolumic contraction", "ejection", "isovolumic relaxatio
 
 
 def _setup(**kw):
-    policy = replace(BeatSetup().policy, quadrature_degree=2)
+    # the solid to 1e-6 of its reference residual, the loop's volumes to 1e-5: the same
+    # numbers as 1e-8 and 1e-6 to ~1e-6, in 3/4 of the time
+    policy = replace(BeatSetup().policy, quadrature_degree=2, rtol=1e-6)
     return BeatSetup(feedback="none", dt=0.1, mech_every=100, duration=DURATION,
                      stimulus_ms=5.0, excite="wall-apex-to-base", policy=policy, **kw)
 
@@ -34,7 +41,7 @@ def beat():
     import time
 
     t0 = time.process_time()
-    coupling = BiventricleCoupling(_setup(), BIV)
+    coupling = BiventricleCoupling(_setup(), BIV, loop_options={"volume_rtol": 1e-5})
     with Simulation(coupling.electro_setup(), MPI.COMM_WORLD, coupling=coupling) as sim:
         out = sim.run(DURATION)
         summary = coupling.summary()

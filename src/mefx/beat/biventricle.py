@@ -109,7 +109,8 @@ class _LoopStart:
 class BiventricleCoupling(VentricleCoupling):
     """The beat of ``setup`` (its EP, contraction, solid, feedback and times; its
     ``ventricle``, ``circulation`` and ``coupling`` are not read) on ``biventricle``, in
-    ``loop`` (None: :func:`default_loop`). Build it, then ``Simulation(coupling.
+    ``loop`` (None: :func:`default_loop` with ``loop_options``, BiventricularLoop's
+    keywords: ``volume_rtol``, ``substep_ms``, ...). Build it, then ``Simulation(coupling.
     electro_setup(), comm, coupling=coupling)``. ``ep_refinement`` must be 0 (the fibres
     live on the biventricle's own mesh). Public state as VentricleCoupling's, with
     ``record`` the LV's, ``record_rv``, ``cavities`` ({"lv", "rv"}: CavityVolume),
@@ -122,7 +123,8 @@ class BiventricleCoupling(VentricleCoupling):
                  loop: BiventricularLoop | None = None,
                  filling_kpa: tuple[float, float] = (8.0 * MMHG, 4.0 * MMHG),
                  comm: MPI.Comm = MPI.COMM_WORLD,
-                 progress: Callable[[str], None] | None = None):
+                 progress: Callable[[str], None] | None = None,
+                 loop_options: dict | None = None):
         from mefx.beat.meshes import beat_meshes
         from mefx.cells import OdeModel
         from mefx.feedback import solid_fibres
@@ -141,7 +143,8 @@ class BiventricleCoupling(VentricleCoupling):
         self.biventricle, self.filling_kpa = biventricle, tuple(map(float, filling_kpa))
         if loop is None:
             self._loop_dir = tempfile.TemporaryDirectory(prefix="mefx-biv-loop-")
-            loop = default_loop(biventricle, self.filling_kpa, self._loop_dir.name)
+            loop = default_loop(biventricle, self.filling_kpa, self._loop_dir.name,
+                                **(loop_options or {}))
         self.loop = loop
         self.circulation = _LoopStart(self)
         domain = biventricle.domain(comm)
