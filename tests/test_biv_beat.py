@@ -3,7 +3,7 @@ of one solid, the Regazzoni 2020 loop around them (mefx.circulation.closed_loop)
 
 One coarse beat (h = 0.8 cm curved cells, 1289 of them; quadrature degree 2; the EP at
 Δt 0.1 ms on the solid's mesh, excited apex to base; the solid every 10 ms) is run once
-for the module: 83 s of one core (user time; 2 min wall on a shared machine), of which
+for the module: 94 s of one core (process time; 2 min wall on a shared machine), of which
 the filling at t = 0 takes ~17 s (its first increment from the reference needs 4 cuts).
 
 Measured (LV / RV): EDV 43.4 / 22.8 mL, ESV 38.1 / 10.2 mL, EF 12 % / 55 %, peak pressure
