@@ -103,3 +103,40 @@ def test_the_right_ventricle_ejects_into_the_pulmonary_artery(beat):
     lost = rv[ej[0] - 1]["cavity_volume_mL"] - rv[ej[-1]]["cavity_volume_mL"]
     through = sum(rv[k]["outflow_mL_per_ms"] for k in ej) * dt
     assert lost == pytest.approx(through, rel=0.35)
+
+
+def test_a_beat_saved_and_resumed_goes_on_as_the_one_that_did_not_stop(tmp_path):
+    """40 ms (filling, the RV's valves shutting, contraction starting), saved at 20 ms by
+    the run's Checkpointer and resumed in a new coupling: the same records to 1e-10 (the
+    loop's ODE state, its carried compliance and drift, the Land states and the solid all
+    come back; both runs drop the solid's factorisation at the checkpoint)."""
+    from mefx.io import checkpoint
+
+    setup = replace(_setup(), duration=40.0)
+
+    def build():
+        c = BiventricleCoupling(setup, BIV, loop_options={"volume_rtol": 1e-5})
+        return c, Simulation(c.electro_setup(), MPI.COMM_WORLD, coupling=c)
+
+    whole, sim = build()
+    with sim:
+        sim.run(20.0)
+        saver = checkpoint.Checkpointer(tmp_path, 40.0, "biv")
+        saver.start(sim)
+        saver.write(sim)
+        sim.run(40.0)
+        a = [dict(r) for r in whole.record], [dict(r) for r in whole.record_rv]
+    again, sim2 = build()
+    with sim2:
+        checkpoint.restore(sim2, tmp_path, "biv")
+        assert len(again.record) == 3 and sim2.t == pytest.approx(20.0)
+        sim2.run(40.0)
+        b = again.record, again.record_rv
+    for x, y in zip(a, b):
+        assert [r["t_ms"] for r in x] == [r["t_ms"] for r in y] and len(x) == 5
+        for key in ("cavity_pressure_kPa", "cavity_volume_mL", "outflow_mL_per_ms",
+                    "T_a_max", "lambda_max"):
+            u = [r[key] for r in x]
+            v = [r[key] for r in y]
+            assert max(abs(p - q) for p, q in zip(u, v)) <= 1e-10 * max(map(abs, u)), key
+        assert [r["phase"] for r in x] == [r["phase"] for r in y]
