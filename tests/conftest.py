@@ -204,6 +204,7 @@ def _wait_until_gone(marker: str, timeout: float = 30.0) -> None:
 #: pytest-xdist workers first, so that `make test` does not end with one worker running a
 #: long module while the other waits (with --dist loadfile a module stays on one worker).
 HEAVY_FIRST = ("test_reproduce.py", "test_docs.py", "test_beat.py", "test_load_path.py",
+               "test_biv_beat.py", "test_beat_run.py",
                "test_mef3d.py", "test_resume_any_ranks.py", "test_land_converged.py",
                "test_stop_summary.py", "test_scenario_files.py", "test_parallel.py",
                "test_niederer.py", "test_beat_feedbacks.py", "test_beat_metrics.py")

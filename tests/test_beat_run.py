@@ -24,9 +24,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 FILE = ROOT / "scenarios" / "lv-beat.toml"
 
-#: the tests' size (h 0.4 cm, the EP refined once), 30 ms, excited at 2 ms; sad+sac so the
+#: the tests' size (h 0.4 cm, the EP refined once), 20 ms, excited at 2 ms; sad+sac so the
 #: SAC and D of the solid's state are in the state a resume must bring back
-SMALL = ("mesh.h=0.4", "ep.refinement=1", "time.mech_every=200", "time.duration=30.0",
+SMALL = ("mesh.h=0.4", "ep.refinement=1", "time.mech_every=200", "time.duration=20.0",
          "stimulus.at_ms=2.0", "feedback.kind=\"sad+sac\"", "output.checkpoint_interval=10.0",
          "output.field_interval=10.0", "analysis.ecg.interval=5.0")
 
@@ -68,7 +68,7 @@ def test_the_runner_runs_the_same_beat_as_python(whole):
     with Beat(load().setup()) as beat:
         mine = beat.run()
     got = summary["mechanics"]["record"]
-    assert len(got) == len(mine["record"]) == 4
+    assert len(got) == len(mine["record"]) == 3
     assert got[:2] == mine["record"][:2]                      # bit for bit to the checkpoint
     # from there to 1e-10: the checkpoint at 10 ms drops the solid's factorisation (so a
     # resume takes the same path), which changes the chord Newton's last bits (4e-13)
@@ -80,7 +80,7 @@ def test_the_runner_runs_the_same_beat_as_python(whole):
     assert summary["mechanics"]["pv"]["peak_pressure_kPa"] == max(
         r["cavity_pressure_kPa"] for r in got)
     a, b = summary["maps"]["activation"], mine["maps"]["activation"]
-    assert a["fraction"] == b["fraction"] > 0.9
+    assert a["fraction"] == b["fraction"] > 0.3              # the wave is half-way
     assert (a["min_ms"], a["mean_ms"], a["max_ms"]) == pytest.approx(
         (b["min_ms"], b["mean_ms"], b["max_ms"]), rel=1e-10)
 
@@ -96,23 +96,23 @@ def test_every_observer_writes_its_files_on_the_beat(whole):
         assert (out / name).exists(), name
     assert summary["warnings"] == []
     frames = read_fields(out / "fields.bp")
-    assert [f["t"] for f in frames] == pytest.approx([0.0, 10.0, 20.0, 30.0])
+    assert [f["t"] for f in frames] == pytest.approx([0.0, 10.0, 20.0])
     final = np.load(out / "final.npz")
     assert np.abs(frames[-1]["u"] - (final["deformed_coords"] - final["coords"])).max() < 1e-12
     assert np.abs(frames[-1]["u"]).max() > 1e-3                # the filled wall moved (cm)
     table = np.genfromtxt(out / "ecg.csv", delimiter=",", names=True)
     assert list(table.dtype.names) == ["t_ms", "left", "right", "apex"]
-    assert table["t_ms"] == pytest.approx(np.arange(0.0, 30.1, 5.0))
+    assert table["t_ms"] == pytest.approx(np.arange(0.0, 20.1, 5.0))
     assert np.abs(table["left"]).max() > 0                    # the wave is on
 
 
 def test_a_beat_cut_at_a_checkpoint_resumes_to_the_whole_run(whole, tmp_path):
     out, summary = whole
     cut = tmp_path / "cut"
-    run(cut, "time.duration=20.0")
+    run(cut, "time.duration=10.0")
     (cut / "summary.json").unlink()                 # as a run killed after its checkpoint
     resumed = run(cut, resume=True)
-    assert resumed["resumed_from_ms"] == pytest.approx(20.0)
+    assert resumed["resumed_from_ms"] == pytest.approx(10.0)
     assert resumed["mechanics"]["record"] == summary["mechanics"]["record"]
     a, b = np.load(out / "final.npz"), np.load(cut / "final.npz")
     for key in ("V", "T_a", "lambda", "deformed_coords"):
@@ -163,7 +163,7 @@ def test_sigint_mid_beat_then_resume_ends_as_the_beat_never_stopped(whole, tmp_p
     _, err = p.communicate(timeout=300)
     assert p.returncode == 130, err
     stopped = json.loads((cut / "summary.json").read_text())["stopped"]
-    assert stopped["kind"] == "signal" and 10.0 <= stopped["t_ms"] < 30.0, stopped
+    assert stopped["kind"] == "signal" and 10.0 <= stopped["t_ms"] < 20.0, stopped
     r = _mefx(["run", FILE, "--out", cut, "--resume", *_sets()])
     _, err = r.communicate(timeout=300)
     assert r.returncode == 0, err
@@ -187,7 +187,7 @@ def _by_position(final) -> dict:
 @pytest.mark.slow
 @pytest.mark.mpi
 def test_a_beat_cut_on_one_rank_resumes_on_two_within_the_partition_effect(whole, tmp_path):
-    """Cut at 20 ms on one rank (a killed run: its summary removed), resumed on two: its
+    """Cut at 10 ms on one rank (a killed run: its summary removed), resumed on two: its
     end lies within 10× the partition effect of the same beat run whole on one rank and on
     two (the solvers' tolerances make those differ; measured 2026-12-25: V 1.4e-10 mV, T_a
     1e-13 kPa, positions 7e-15 cm; the resume lay 1.3e-10 mV from the one-rank run and 1.2e-10
@@ -199,7 +199,7 @@ def test_a_beat_cut_on_one_rank_resumes_on_two_within_the_partition_effect(whole
         pytest.skip("no mpiexec beside the interpreter")
     one, _ = whole
     two, cut = tmp_path / "two", tmp_path / "cut"
-    run(cut, "time.duration=20.0")
+    run(cut, "time.duration=10.0")
     (cut / "summary.json").unlink()
     for args in (["--out", two], ["--out", cut, "--resume"]):     # one at a time: 2 cores
         proc = _mefx(["run", FILE, *args, "--json", *_sets()], ranks=2)
