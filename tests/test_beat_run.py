@@ -189,9 +189,9 @@ def _by_position(final) -> dict:
 def test_a_beat_cut_on_one_rank_resumes_on_two_within_the_partition_effect(whole, tmp_path):
     """Cut at 10 ms on one rank (a killed run: its summary removed), resumed on two: its
     end lies within 10× the partition effect of the same beat run whole on one rank and on
-    two (the solvers' tolerances make those differ; measured 2026-12-25: V 1.4e-10 mV, T_a
-    1e-13 kPa, positions 7e-15 cm; the resume lay 1.3e-10 mV from the one-rank run and 1.2e-10
-    from the two-rank one). Nodes are matched by position: the refined EP mesh numbers them
+    two (the solvers' tolerances make those differ; measured 2026-12-25: V 7.7e-10 mV, T_a
+    4e-14 kPa, positions 1.6e-15 cm; the resume lay 7.4e-10 mV from the one-rank run and
+    8.1e-10 from the two-rank one). Nodes are matched by position: the refined EP mesh numbers them
     by partition."""
     from conftest import BIN
 
