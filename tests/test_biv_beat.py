@@ -14,7 +14,6 @@ import pytest
 from dataclasses import replace
 from mpi4py import MPI
 
-pytest.importorskip("circulation")
 pytestmark = pytest.mark.slow      # one beat of 500 ms: ~80 s of one core (module docstring)
 
 from mefx.beat.biventricle import BiventricleCoupling  # noqa: E402
@@ -36,20 +35,27 @@ def _setup(**kw):
                      stimulus_ms=5.0, excite="wall-apex-to-base", policy=policy, **kw)
 
 
+CUT_MS = 460.0
+"""The beat's checkpoint (the run's Checkpointer, the resume test's start)."""
+
+
 @pytest.fixture(scope="module")
-def beat():
+def beat(tmp_path_factory):
     import time
 
+    from mefx.io import checkpoint
+
+    folder = tmp_path_factory.mktemp("biv")
     t0 = time.process_time()
     coupling = BiventricleCoupling(_setup(), BIV, loop_options={"volume_rtol": 1e-5})
     with Simulation(coupling.electro_setup(), MPI.COMM_WORLD, coupling=coupling) as sim:
-        out = sim.run(DURATION)
+        out = sim.run(DURATION, [checkpoint.Checkpointer(folder, CUT_MS, "biv")])
         summary = coupling.summary()
         loop = coupling.loop
         cpu = time.process_time() - t0
         print(f"biventricle beat: {cpu:.1f} s of CPU")
         yield {"out": out, "summary": summary, "coupling": coupling, "loop": loop,
-               "cpu_s": cpu}
+               "cpu_s": cpu, "folder": folder}
 
 
 def _phases(record):
@@ -105,35 +111,21 @@ def test_the_right_ventricle_ejects_into_the_pulmonary_artery(beat):
     assert lost == pytest.approx(through, rel=0.35)
 
 
-def test_a_beat_saved_and_resumed_goes_on_as_the_one_that_did_not_stop(tmp_path):
-    """40 ms (filling, the RV's valves shutting, contraction starting), saved at 20 ms by
-    the run's Checkpointer and resumed in a new coupling: the same records to 1e-10 (the
+def test_a_beat_saved_and_resumed_goes_on_as_the_one_that_did_not_stop(beat):
+    """The beat's checkpoint at 460 ms (isovolumic relaxation and refilling), written by the
+    run's Checkpointer, resumed in a new coupling to 500 ms: the same records to 1e-10 (the
     loop's ODE state, its carried compliance and drift, the Land states and the solid all
-    come back; both runs drop the solid's factorisation at the checkpoint)."""
+    come back; the run that went on dropped the solid's factorisation there too)."""
     from mefx.io import checkpoint
 
-    setup = replace(_setup(), duration=40.0)
-
-    def build():
-        c = BiventricleCoupling(setup, BIV, loop_options={"volume_rtol": 1e-5})
-        return c, Simulation(c.electro_setup(), MPI.COMM_WORLD, coupling=c)
-
-    whole, sim = build()
-    with sim:
-        sim.run(20.0)
-        saver = checkpoint.Checkpointer(tmp_path, 40.0, "biv")
-        saver.start(sim)
-        saver.write(sim)
-        sim.run(40.0)
-        a = [dict(r) for r in whole.record], [dict(r) for r in whole.record_rv]
-    again, sim2 = build()
-    with sim2:
-        checkpoint.restore(sim2, tmp_path, "biv")
-        assert len(again.record) == 3 and sim2.t == pytest.approx(20.0)
-        sim2.run(40.0)
-        b = again.record, again.record_rv
-    for x, y in zip(a, b):
-        assert [r["t_ms"] for r in x] == [r["t_ms"] for r in y] and len(x) == 5
+    again = BiventricleCoupling(_setup(), BIV, loop_options={"volume_rtol": 1e-5})
+    with Simulation(again.electro_setup(), MPI.COMM_WORLD, coupling=again) as sim:
+        checkpoint.restore(sim, beat["folder"], "biv")
+        assert len(again.record) == 47 and sim.t == pytest.approx(CUT_MS)
+        sim.run(DURATION)
+    whole = beat["coupling"]
+    for x, y in ((whole.record, again.record), (whole.record_rv, again.record_rv)):
+        assert [r["t_ms"] for r in x] == [r["t_ms"] for r in y] and len(x) == 51
         for key in ("cavity_pressure_kPa", "cavity_volume_mL", "outflow_mL_per_ms",
                     "T_a_max", "lambda_max"):
             u = [r[key] for r in x]

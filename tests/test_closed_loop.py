@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("circulation")
 
 from circulation.regazzoni2020 import Regazzoni2020  # noqa: E402
 
