@@ -32,24 +32,17 @@ from dataclasses import asdict
 from typing import Callable
 
 import numpy as np
-import ufl
 from mpi4py import MPI
-
-import dolfinx
 
 from mefx.beat.coupling import VentricleCoupling, _Built, log
 from mefx.beat.setup import BeatSetup
 from mefx.circulation import MMHG, CirculationError
 from mefx.circulation.closed_loop import BiventricularLoop, LoopStep
-from mefx.contraction import Land2017
 from mefx.coupling import ElectroSetup
-from mefx.diffusion import IndefiniteDiffusion, check_positive_definite
 from mefx.geometry.biventricle import FACETS, Biventricle
 from mefx.geometry.ventricle import CavityVolume, check_regions
 from mefx.io import names as output_names
-from mefx.kinematics import cell_geometry
-from mefx.projection import CellAverage, LumpedProjection
-from mefx.solid import ActiveStress, CardiacModel, Fixed, Pressure, Solid, SolidDiverged, Spring
+from mefx.solid import SolidDiverged
 from mefx.stimulus import Box, Stimulus, Tagged
 
 CAVITIES = ("lv", "rv")
@@ -125,10 +118,6 @@ class BiventricleCoupling(VentricleCoupling):
                  comm: MPI.Comm = MPI.COMM_WORLD,
                  progress: Callable[[str], None] | None = None,
                  loop_options: dict | None = None):
-        from mefx.beat.meshes import beat_meshes
-        from mefx.cells import OdeModel
-        from mefx.feedback import solid_fibres
-
         if not isinstance(biventricle, Biventricle):
             raise ValueError(f"biventricle must be a mefx.geometry.biventricle.Biventricle, "
                              f"got {type(biventricle).__name__}")
@@ -149,59 +138,15 @@ class BiventricleCoupling(VentricleCoupling):
         self.circulation = _LoopStart(self)
         domain = biventricle.domain(comm)
         check_regions(domain, FACETS)
-        self.domain = domain
-        mesh = domain.mesh
-        V = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
-        field = biventricle.fibres(domain)
-        fibres = solid_fibres(field, mesh)
-        bcs = [Pressure("lv_endocardium", 1.0), Pressure("rv_endocardium", 1.0)]
-        if setup.supports == "fixed-base":
-            bcs.append(Fixed("base"))
-        else:
-            k = setup.spring_kpa_per_cm
-            bcs += [Spring("base", k), Spring("epicardium", k, normal_only=True)]
-        model = CardiacModel(setup.material, ActiveStress("fibre"))
-        self.land = Land2017.load(dict(setup.contraction_parameters))
-        n = V.dofmap.index_map.size_local + V.dofmap.index_map.num_ghosts
-        self.land_states = self.land.initial_states(n)
-        self._land_index = {k: i for i, k in enumerate(self.land.state_names)}
-        tension = self._implicit_tension(V, model, fibres[0]) if setup.implicit_rate else None
-        self.solid = Solid(domain, model, bcs, setup.policy, fibres=fibres, V1=V,
-                           tension=tension)
-        self.solid.reference_residual()
+        self._build(domain, biventricle.fibres(domain), [f"{c}_endocardium" for c in CAVITIES],
+                    0)
         self.cavities = {c: CavityVolume(domain, self.solid.u, region=f"{c}_endocardium")
                          for c in CAVITIES}
         self.reference_volumes = {c: CavityVolume(domain, region=f"{c}_endocardium")()
                                   for c in CAVITIES}
         self.cavity = self.cavities["lv"]
         self.monolithic = None
-        self.fallbacks = 0
-        self._project = LumpedProjection(V)
-        sad = self.sad = setup.sad()
-        I = ufl.Identity(3)
-        self.meshes = beat_meshes(domain, 0, field, V)
-        f0 = self.meshes.fibre(self.solid.f0)
-        if setup.sees_solid:
-            D = sad.reference(*self.meshes.state(self.solid.F, self.solid.S, setup.has_sad), f0)
-        else:
-            D = sad.d0 * I + (sad.d_fibre - sad.d0) * ufl.outer(f0, f0)
-        self.D = D
-        self.ionic = OdeModel.load(setup.ionic_model)
-        self.Ta = np.zeros(n)
-        self.lam = dolfinx.fem.Function(V, name="lambda")
-        self.lam.x.array[:] = 1.0
-        self.dlam = np.zeros(n)
-        self._average = CellAverage(mesh)
-        self._cells = cell_geometry(mesh)
-        self.record: list[dict] = []
         self.record_rv: list[dict] = []
-        self.newton_iterations = 0
-        self.solves = 0
-        self.cuts = 0
-        self.circ_state = None
-        self.stepped = False
-        self._next_say = 0.0
-        self.timings = {"contraction": 0.0, "solid": 0.0, "circulation": 0.0, "feedback": 0.0}
 
     def electro_setup(self) -> ElectroSetup:
         s = self.setup
@@ -258,39 +203,23 @@ class BiventricleCoupling(VentricleCoupling):
                         ("filling", "filling"), flows, (float(y[4] * MMHG),
                                                         float(y[6] * MMHG)), 1, 0)
 
-    # -- after each EP step ------------------------------------------------------------
-    def update(self, t: float, monodomain) -> None:
-        """As VentricleCoupling.update, with both cavities' records."""
-        sim, s = self.sim, self.setup
-        self.stepped = False
-        if sim.n == 0:
-            return
-        t1 = time.perf_counter()
-        self.land.step(self.land_states, 1000.0 * self.meshes.to_solid(self.ca),
-                       self.lam.x.array, self.dlam, t - s.dt, s.dt, self.Ta,
-                       hold_distortions=s.implicit_rate)
-        self.meshes.to_ep(self.Ta, self.Ta_ep.x.array)
-        self.timings["contraction"] += time.perf_counter() - t1
-        if sim.n % s.mech_every:
-            return
-        state = self.circ_state = self._mechanics(self.circ_state)
+    # -- after each EP step (VentricleCoupling.update, with both cavities) -------------
+    def _record(self, state) -> bool:
         self.record.append(self._row_of(state, 0))
         self.record_rv.append(self._row_of(state, 1))
-        self.stepped = True
-        changed = (self.record[-1]["phase"] != self.record[-2]["phase"]
-                   or self.record_rv[-1]["phase"] != self.record_rv[-2]["phase"])
-        n_mech = int(round(s.duration / s.dt_mech))
-        if changed or state.t >= self._next_say - 1e-9 or len(self.record) - 1 == n_mech:
-            (pl, pr), (vl, vr) = state.pressure, state.volume
-            self._say(f"biv-beat {s.feedback}: t = {state.t:6.1f} ms  LV {state.phase[0]:<22} "
-                      f"{pl / MMHG:5.1f} mmHg {vl:7.3f} mL | RV {state.phase[1]:<22} "
-                      f"{pr / MMHG:5.1f} mmHg {vr:7.3f} mL  T_a max "
-                      f"{self.record[-1]['T_a_max']:.1f} kPa")
-            self._next_say = state.t + s.progress_every_ms
+        return (self.record[-1]["phase"] != self.record[-2]["phase"]
+                or self.record_rv[-1]["phase"] != self.record_rv[-2]["phase"])
 
-    def _mechanics(self, state):
+    def _progress_line(self, state) -> str:
+        (pl, pr), (vl, vr) = state.pressure, state.volume
+        return (f"biv-beat {self.setup.feedback}: t = {state.t:6.1f} ms  LV "
+                f"{state.phase[0]:<22} {pl / MMHG:5.1f} mmHg {vl:7.3f} mL | RV "
+                f"{state.phase[1]:<22} {pr / MMHG:5.1f} mmHg {vr:7.3f} mL  T_a max "
+                f"{self.record[-1]['T_a_max']:.1f} kPa")
+
+    def _pressures(self, state):
+        """The loop's step: (p_LV, p_RV) of the solid's volumes, the solid at them."""
         s, sim = self.setup, self.sim
-        self._start_step()
         t0 = time.perf_counter()
         solid_before = self.timings["solid"]
         try:
@@ -301,25 +230,6 @@ class BiventricleCoupling(VentricleCoupling):
                                         - (self.timings["solid"] - solid_before))
         if not np.array_equal(self.solid.factors, np.array(new.pressure)):
             self._volumes(new.pressure, sim.t, "re-solve")      # the accepted pressures
-        # from here as VentricleCoupling._mechanics (λ, ζ, D, the SAC's λ)
-        t0 = time.perf_counter()
-        old = self.lam.x.array.copy()
-        self._project("lambda", self.solid.fibre_stretch, self.lam)
-        if s.implicit_rate:
-            self._advance_distortions(old)
-        if s.sees_solid:
-            self.meshes.update()
-            if s.has_sad:
-                cells = self.meshes.ep_average("D", self.D)
-                mid, size, n_owned = self.meshes.ep_cells
-                check = check_positive_definite(cells[:n_owned], mid[:n_owned], size[:n_owned],
-                                                self.comm)
-                if not check.ok:
-                    raise self._stop("indefinite-diffusion",
-                                     str(IndefiniteDiffusion(check, sim.t)))
-            sim.monodomain.rebuild()
-        self.meshes.to_ep(self.lam.x.array, self.lam_ep.x.array)
-        self.timings["feedback"] += time.perf_counter() - t0
         return new
 
     def _row(self, state) -> dict:
@@ -340,26 +250,9 @@ class BiventricleCoupling(VentricleCoupling):
         state["record_rv"] = list(self.record_rv)
         return state
 
-    def restore_state(self, state: dict) -> None:
-        """As VentricleCoupling.restore_state (its lines, less the one-cavity circulation
-        state), then the loop and the RV's record."""
-        for x, saved in zip(self.land_states, state["land"]):
-            x[:] = saved
-        self.Ta[:], self.dlam[:] = state["T_a"], state["dlambda_dt"]
-        self.lam.x.array[:] = state["lambda"]
-        self.lam_ep.x.array[:] = state["lambda_ep"]
-        self.solid.restore_state(state["solid"])
-        if self.setup.implicit_rate:
-            for k, f in self._step_inputs.items():
-                f.x.array[:] = state["step_inputs"][k]
-            self._u_step.x.array[:] = state["u_step"]
-        else:
-            self.solid.Ta.x.array[:] = self.Ta
-        self.record = [output_names.upgraded(r, output_names.RECORD) for r in state["record"]]
-        c = state["counters"]
-        self.solves, self.newton_iterations = c["solves"], c["newton_iterations"]
-        self.cuts, self.fallbacks, self._next_say = c["cuts"], c["fallbacks"], c["next_say"]
-        self.meshes.to_ep(self.Ta, self.Ta_ep.x.array)
+    def _restore_circulation(self, state: dict) -> None:
+        """The loop (its ODE state, pressures, phases, carried compliance), its last step
+        and the RV's record."""
         circ = state["circulation"]
         step = dict(circ["step"])
         for key in ("pressure", "volume", "phase", "p_arterial"):

@@ -123,19 +123,30 @@ class VentricleCoupling:
 
     def __init__(self, setup: BeatSetup, comm: MPI.Comm = MPI.COMM_WORLD,
                  progress: Callable[[str], None] | None = None):
-        from mefx.beat.meshes import beat_meshes
-        from mefx.cells import OdeModel
-        from mefx.feedback import solid_fibres
-
         self.setup, self.comm, self.progress = setup, comm, progress
         self.circulation = setup.circ()
         domain = setup.ventricle.domain(comm)
         check_regions(domain)
+        self._build(domain, setup.ventricle.fibres(), ("endocardium",), setup.ep_refinement)
+        self.cavity = CavityVolume(domain, self.solid.u)
+        self.monolithic = (MonolithicStep(self.solid, self.cavity, self.circulation)
+                           if setup.coupling == "monolithic" else None)
+
+    def _build(self, domain, fibre_field, pressure_regions, ep_refinement: int) -> None:
+        """What every ventricle's coupling holds: the solid on ``domain`` (fibres of
+        ``fibre_field``, a follower pressure on each of ``pressure_regions``, the setup's
+        supports), Land's states, the EP's mesh (the solid's refined ``ep_refinement``
+        times) with its D, the cell model, the fields and the counters."""
+        from mefx.beat.meshes import beat_meshes
+        from mefx.cells import OdeModel
+        from mefx.feedback import solid_fibres
+
+        setup = self.setup
         self.domain = domain
         mesh = domain.mesh
         V = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
-        fibres = solid_fibres(setup.ventricle.fibres(), mesh)      # P2, unit where evaluated
-        bcs = [Pressure("endocardium", 1.0)]
+        fibres = solid_fibres(fibre_field, mesh)             # P2, unit where evaluated
+        bcs = [Pressure(region, 1.0) for region in pressure_regions]
         if setup.supports == "fixed-base":
             bcs.append(Fixed("base"))
         else:
@@ -152,15 +163,12 @@ class VentricleCoupling:
         # the tolerance's scale: the full pressure on the reference at T_a = 0, fixed here
         # (computed lazily it would hold the T_a of a resumed beat's first solve)
         self.solid.reference_residual()
-        self.cavity = CavityVolume(domain, self.solid.u)
-        self.monolithic = (MonolithicStep(self.solid, self.cavity, self.circulation)
-                           if setup.coupling == "monolithic" else None)
         self.fallbacks = 0
         self._project = LumpedProjection(V)
         sad = self.sad = setup.sad()
         I = ufl.Identity(3)
         # the EP's mesh: the solid's (identity transfers) or the solid's refined
-        self.meshes = beat_meshes(domain, setup.ep_refinement, setup.ventricle.fibres(), V)
+        self.meshes = beat_meshes(domain, ep_refinement, fibre_field, V)
         f0 = self.meshes.fibre(self.solid.f0)
         if setup.sees_solid:
             D = sad.reference(*self.meshes.state(self.solid.F, self.solid.S, setup.has_sad), f0)
@@ -244,16 +252,22 @@ class VentricleCoupling:
         if sim.n % s.mech_every:
             return
         state = self.circ_state = self._mechanics(self.circ_state)     # Steps 2-3
-        self.record.append(self._row(state))
         self.stepped = True
-        changed = state.phase != self.record[-2]["phase"]
+        changed = self._record(state)
         n_mech = int(round(s.duration / s.dt_mech))
         if changed or state.t >= self._next_say - 1e-9 or len(self.record) - 1 == n_mech:
-            r = self.record[-1]
-            self._say(f"lv-beat {s.feedback}: t = {state.t:6.1f} ms  {state.phase:<22} "
-                      f"cavity {state.pressure:6.2f} kPa ({state.pressure / MMHG:5.1f} "
-                      f"mmHg), {state.volume:.4f} mL  T_a max {r['T_a_max']:.1f} kPa")
+            self._say(self._progress_line(state))
             self._next_say = state.t + s.progress_every_ms
+
+    def _record(self, state) -> bool:
+        """The step's row(s); whether a phase changed."""
+        self.record.append(self._row(state))
+        return state.phase != self.record[-2]["phase"]
+
+    def _progress_line(self, state) -> str:
+        return (f"lv-beat {self.setup.feedback}: t = {state.t:6.1f} ms  {state.phase:<22} "
+                f"cavity {state.pressure:6.2f} kPa ({state.pressure / MMHG:5.1f} mmHg), "
+                f"{state.volume:.4f} mL  T_a max {self.record[-1]['T_a_max']:.1f} kPa")
 
     def _say(self, text: str) -> None:
         if self.progress is not None and self.comm.rank == 0:
@@ -370,8 +384,15 @@ class VentricleCoupling:
 
     # -- Steps 2-3 --------------------------------------------------------------------
     def _mechanics(self, state):
-        s, sim = self.setup, self.sim
+        """Steps 2-3: the solid at the circulation's pressure of the step, then λ, ζ, D."""
         self._start_step()
+        new = self._pressures(state)
+        self._after_solid()
+        return new
+
+    def _pressures(self, state):
+        """The circulation's step and the solid at its pressure."""
+        s, sim = self.setup, self.sim
         new = None
         try:
             if self.monolithic is not None:
@@ -386,6 +407,12 @@ class VentricleCoupling:
                 self._solve_at(new.pressure)
         except CirculationError as e:
             raise self._stop("circulation", str(e)) from None
+        return new
+
+    def _after_solid(self) -> None:
+        """After the solid's step: λ, dλ/dt, ζ and T_a at the nodes, D where the feedback
+        sees the solid (checked positive definite with stress terms), the SAC's λ."""
+        s, sim = self.setup, self.sim
         t0 = time.perf_counter()
         old = self.lam.x.array.copy()
         self._project("lambda", self.solid.fibre_stretch, self.lam)
@@ -404,7 +431,6 @@ class VentricleCoupling:
             sim.monodomain.rebuild()
         self.meshes.to_ep(self.lam.x.array, self.lam_ep.x.array)    # the SAC's λ of Step 1
         self.timings["feedback"] += time.perf_counter() - t0
-        return new
 
     def _row(self, state) -> dict:
         owned = self.lam.function_space.dofmap.index_map.size_local     # the solid's nodes
@@ -495,13 +521,16 @@ class VentricleCoupling:
             self._u_step.x.array[:] = state["u_step"]
         else:
             self.solid.Ta.x.array[:] = self.Ta
-        self.circ_state = CirculationState(**state["circulation"])
+        self._restore_circulation(state)
         self.record = [output_names.upgraded(r, output_names.RECORD)     # older checkpoints too
                        for r in state["record"]]
         c = state["counters"]
         self.solves, self.newton_iterations = c["solves"], c["newton_iterations"]
         self.cuts, self.fallbacks, self._next_say = c["cuts"], c["fallbacks"], c["next_say"]
         self.meshes.to_ep(self.Ta, self.Ta_ep.x.array)
+
+    def _restore_circulation(self, state: dict) -> None:
+        self.circ_state = CirculationState(**state["circulation"])
 
     def after_restore(self, monodomain, t: float) -> None:
         if self.setup.sees_solid:       # D is the solid's: the operator of the restored one
