@@ -34,7 +34,7 @@ from typing import Callable
 import numpy as np
 from mpi4py import MPI
 
-from mefx.beat.coupling import VentricleCoupling, _Built, log
+from mefx.beat.coupling import VentricleCoupling, _Built
 from mefx.beat.setup import BeatSetup
 from mefx.circulation import MMHG, CirculationError
 from mefx.circulation.closed_loop import BiventricularLoop, LoopStep
@@ -42,7 +42,6 @@ from mefx.coupling import ElectroSetup
 from mefx.geometry.biventricle import FACETS, Biventricle
 from mefx.geometry.ventricle import CavityVolume, check_regions
 from mefx.io import names as output_names
-from mefx.solid import SolidDiverged
 from mefx.stimulus import Box, Stimulus, Tagged
 
 CAVITIES = ("lv", "rv")
@@ -168,22 +167,9 @@ class BiventricleCoupling(VentricleCoupling):
     def _volumes(self, p, t: float, phase: str = "") -> np.ndarray:
         """The solid's two cavity volumes (mL) under p = (p_LV, p_RV) kPa, the current T_a."""
         p = np.asarray(p, dtype=float)
-        t0 = time.perf_counter()
         self.solid.set_factors(p)
-        try:
-            report = self.solid.solve()
-        except SolidDiverged as e:
-            raise self._stop("mechanics-diverged",
-                             f"{phase} at t = {t:g} ms: the solid cannot carry the cavity "
-                             f"pressures p_LV {p[0]:.4g}, p_RV {p[1]:.4g} kPa with max T_a "
-                             f"{self.Ta.max():.4g} kPa: {str(e).split(';')[0]}") from None
-        finally:
-            self.timings["solid"] += time.perf_counter() - t0
-        self.solves += 1
-        self.newton_iterations += report.iterations
-        self.cuts += report.cuts
-        log.debug("biventricle at t = %g ms, p = %s kPa: %d Newton iterations", t, p,
-                  report.iterations)
+        self._solve(self.solid.solve, f"pressures p_LV {p[0]:.4g}, p_RV {p[1]:.4g} kPa", t,
+                    phase)
         self._check_cells(float(p.max()), t, phase)
         return np.array([self.cavities[c]() for c in CAVITIES])
 

@@ -323,24 +323,31 @@ class VentricleCoupling:
 
     # -- the solid under a trial pressure ---------------------------------------------
     def _volume(self, p: float, t: float, phase: str) -> float:
+        self._solve(lambda: self.solid.solve(p, t=t),
+                    f"pressure {p:.4g} kPa ({p / MMHG:.4g} mmHg)", t, phase)
+        self._check_cells(p, t, phase)
+        return self.cavity()
+
+    def _solve(self, solve, pressure: str, t: float, phase: str):
+        """One solid solve (``solve()``), timed and counted; a solid that diverges stops
+        the run naming the phase, the time and the ``pressure`` it could not carry."""
         t0 = time.perf_counter()
         try:
-            report = self.solid.solve(p, t=t)
+            report = solve()
         except SolidDiverged as e:
             raise self._stop("mechanics-diverged",
                              f"{phase} at t = {t:g} ms: the solid cannot carry the cavity "
-                             f"pressure {p:.4g} kPa ({p / MMHG:.4g} mmHg) with max T_a "
-                             f"{self.Ta.max():.4g} kPa: {str(e).split(';')[0]}") from None
+                             f"{pressure} with max T_a {self.Ta.max():.4g} kPa: "
+                             f"{str(e).split(';')[0]}") from None
         finally:
             self.timings["solid"] += time.perf_counter() - t0
         self.solves += 1
         self.newton_iterations += report.iterations
         self.cuts += report.cuts
-        log.debug("solid at t = %g ms, p = %.6g kPa: %d Newton iterations, %d cuts, %d "
-                  "Jacobians, %.2f s", t, p, report.iterations, report.cuts, report.jacobians,
+        log.debug("solid at t = %g ms, %s: %d Newton iterations, %d cuts, %d Jacobians, "
+                  "%.2f s", t, pressure, report.iterations, report.cuts, report.jacobians,
                   report.wall_s)
-        self._check_cells(p, t, phase)
-        return self.cavity()
+        return report
 
     def _initial_volume(self, p: float) -> float:
         if self.monolithic is not None:
