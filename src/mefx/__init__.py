@@ -4,7 +4,9 @@ The PyPI build of dolfinx links against the MPI that mpi4py loads: ``mpi4py.MPI`
 imported before dolfinx or petsc4py, or ``libmpi.so.12`` is not found. Importing it here,
 first, makes every ``import mefx...`` safe in any order.
 
-The public API (imported on first use, so that ``import mefx`` stays light)::
+The public API (imported on first use, so that ``import mefx`` stays light; the beating
+heart too: ``mefx.load_beat_scenario``, ``mefx.BeatSetup``, ``mefx.Beat``,
+``mefx.LeftVentricle``, ``mefx.Biventricle``, ``mefx.Windkessel``, ...)::
 
     import mefx
     sc = mefx.load_scenario("s.toml")            # or mefx.builtin_scenario("demo")
@@ -62,6 +64,16 @@ _API = {
     "Spring": ("mefx.solid", "Spring"), "ActiveStress": ("mefx.solid", "ActiveStress"),
     "NeoHookean": ("mefx.solid", "NeoHookean"), "MooneyRivlin": ("mefx.solid", "MooneyRivlin"),
     "Guccione": ("mefx.solid", "Guccione"), "HolzapfelOgden": ("mefx.solid", "HolzapfelOgden"),
+    # the beating heart
+    "BeatSetup": ("mefx.beat.setup", "BeatSetup"), "Beat": ("mefx.beat.loop", "Beat"),
+    "VentricleCoupling": ("mefx.beat.coupling", "VentricleCoupling"),
+    "BiventricleCoupling": ("mefx.beat.biventricle", "BiventricleCoupling"),
+    "LeftVentricle": ("mefx.geometry.ventricle", "LeftVentricle"),
+    "Biventricle": ("mefx.geometry.biventricle", "Biventricle"),
+    "Windkessel": ("mefx.circulation.windkessel", "Windkessel"),
+    "BiventricularLoop": ("mefx.circulation.closed_loop", "BiventricularLoop"),
+    "pv_metrics": ("mefx.beat.metrics", "pv_metrics"),
+    "load_beat_scenario": ("mefx.beat.config", "load"),
     # analysis
     "ActivationTimes": ("mefx.analysis.activation", "ActivationTimes"),
     "planar_cv": ("mefx.analysis.cv", "planar_cv"),
