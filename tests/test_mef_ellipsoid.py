@@ -153,3 +153,47 @@ def test_a_scenario_builds_the_bcs_material_and_fibres_it_names():
     assert bcs[0] == Fixed("base", (2,)) and bcs[1] == Spring("epi", 0.5, True)
     assert isinstance(bcs[2], Pressure) and bcs[2].law.factor(100.0) == pytest.approx(0.5)
     assert m.build_loading() is None and m.fibre_field() == EllipsoidFibres((0.7, 1.7), 0.3)
+
+
+LAND_PROBLEM_2 = {"endo": -26.61, "epi": -28.28}
+"""Land et al. 2015, problem 2 (the ellipsoid inflated to 10 kPa, Guccione C = 10 kPa,
+b_f = b_t = b_fs = 1, the base held): the benchmark codes' consensus for the deformed
+endocardial and epicardial apex z, mm."""
+
+
+def problem_2_apex(path: Path, h: float) -> np.ndarray:
+    """The shipped MEF scenario ``path`` (EP, SAD and SAC on) under Land's problem 2: its
+    material and pressure, applied in full at the first step (the solid's continuation
+    ramps it), no stimulus, T_a = 0. The deformed endo/epi apex z after one EP step, mm."""
+    data = scenario.load(path).model_dump(exclude_unset=True)
+    data["mesh"]["h"] = h
+    data["mef"]["ta0"] = 0.0
+    data["stimulus"] = []
+    data["mechanics"] |= {"parameters": {"C": 10.0, "b_f": 1.0, "b_t": 1.0, "b_fs": 1.0},
+                          "rtol": 1e-8}
+    bcs = [dict(b) for b in data["mechanics"]["bcs"]]
+    bcs[1] |= {"value": 10.0, "law": {"kind": "step", "t2": 0.0}}
+    data["mechanics"]["bcs"] = bcs
+    data["time"] = {"dt": 0.1, "duration": 0.1}
+    with Simulation(runner.electro_setup(scenario.from_dict(data, "problem 2"))) as s:
+        s.run(0.1)
+        assert s.stopped is None and s.feedback.mech.load == 1.0
+        endo, epi = data["mesh"].get("endo", (0.7, 1.7)), data["mesh"].get("epi", (1.0, 2.0))
+        x = s.feedback.mech.deformed(np.array([[0.0, 0.0, -endo[1]], [0.0, 0.0, -epi[1]]]))
+    return 10.0 * x[:, 2]
+
+
+def test_under_land_problem_2s_load_the_mef_loop_converges_to_the_published_apex():
+    """The coupled run under load against a number with a source: the scenario's solid,
+    driven by the MEF loop, inflated as Land's problem 2. Straight cells (the scenario's)
+    at h = 4 and 3 mm: endo −26.06, −26.25 mm, epi −27.85, −28.00 (2.1 → 1.3 % and 1.5 →
+    1.0 % from the consensus), each finer mesh nearer; the extrapolation of the pair at
+    the straight cells' geometric order 2 lands within 0.5 % of the consensus (−26.50,
+    −28.20: the spread the benchmark allows its codes)."""
+    coarse, fine = problem_2_apex(SCENARIO, 0.4), problem_2_apex(SCENARIO, 0.3)
+    for k, name in enumerate(("endo", "epi")):
+        published = LAND_PROBLEM_2[name]
+        assert abs(fine[k] - published) < abs(coarse[k] - published), name
+        assert fine[k] == pytest.approx(published, rel=0.02) and fine[k] > published, name
+        extrapolated = fine[k] + (fine[k] - coarse[k]) * 0.3**2 / (0.4**2 - 0.3**2)
+        assert extrapolated == pytest.approx(published, rel=5e-3), (name, extrapolated)

@@ -163,3 +163,15 @@ def test_the_tissue_takes_the_helix_rule_on_the_mesh_it_is_on():
               "fibres": {"kind": "helix", "helix_deg": [70.0, -50.0]}}
     sc = scenario.from_dict({"mesh": mesh, "tissue": tissue}, "s")
     assert sc.diffusion_value().fibres == HelixFibres((0.8, 1.6), (1.1, 1.9), (70.0, -50.0))
+
+
+def test_under_land_problem_2s_load_the_ventricle_lands_in_the_ellipsoids_band():
+    """The left ventricle's MEF scenario under Land's problem 2 (its material and 10 kPa;
+    tests/test_mef_ellipsoid.py shows the ellipsoid's pair of meshes converging to the
+    benchmark's consensus): at h = 3 mm the apex lies as the ellipsoid's does at that size,
+    1.3 % (endo) and 1.0 % (epi) above the consensus; the bands are those rounded up."""
+    from test_mef_ellipsoid import LAND_PROBLEM_2, problem_2_apex
+
+    endo, epi = problem_2_apex(SCENARIO, 0.3)
+    assert LAND_PROBLEM_2["endo"] < endo < LAND_PROBLEM_2["endo"] * (1 - 0.015)
+    assert LAND_PROBLEM_2["epi"] < epi < LAND_PROBLEM_2["epi"] * (1 - 0.012)
