@@ -315,20 +315,12 @@ def _laplace(domain: Domain, V, zero, one, prefix: str):
     return t
 
 
-class LaplaceHelixFibres:
-    """A helix rule on wall coordinates from two Laplace solves on the biventricle's mesh
-    (P1, insulated at the base):
-
-        t_LV:  0 on ``lv_endocardium``, 1 on ``rv_endocardium`` and ``epicardium``,
-        t_RV:  0 on ``rv_endocardium``, 1 on ``epicardium`` (insulated on the LV's),
-
-    the LV's t_LV inside the LV's epicardial spheroid (the LV's wall and the whole septum:
-    the septum's RV face is the LV's "epicardial" side, as in Bayer et al.'s LDRB), the RV's
-    t_RV outside it (the RV's free wall); the rule is discontinuous where the RV's free
-    wall meets the LV's. With g the nodal (lumped L2) projection of ∇t, n = g/|g| (the
-    transmural direction, out of the cavity), e_c = ẑ × n/|ẑ × n| (circumferential,
-    anticlockwise seen from the base; the projection of ŷ where n ∥ ẑ) and e_l = n × e_c
-    (towards the base):
+class WallHelixFibres:
+    """The helix rule on a wall coordinate ``t`` (a scalar field on ``mesh``, 0 at the
+    endocardium, 1 at the epicardium) and a nodal field ``g`` along its gradient: with
+    n = g/|g| (the transmural direction, out of the cavity), e_c = ẑ × n/|ẑ × n|
+    (circumferential, anticlockwise seen from the base; the projection of ŷ where n ∥ ẑ)
+    and e_l = n × e_c (towards the base):
 
         f0 = cos α e_c + sin α e_l,   s0 = n,   n0 = f0 × s0,
         α = α_endo + (α_epi − α_endo) t     (``helix_deg``, degrees),
@@ -337,28 +329,10 @@ class LaplaceHelixFibres:
     surface's normal (on the endocardia and the epicardium t is constant). ``build(V)``
     and ``at_quadrature(mesh, degree)`` as the other fibre fields, on this mesh only."""
 
-    def __init__(self, ventricle: Biventricle, domain: Domain):
+    def __init__(self, mesh, t, g, helix_deg):
         import ufl
 
-        from mefx.geometry.ventricle import check_regions
-        from mefx.projection import LumpedProjection
-
-        check_regions(domain, FACETS)
-        mesh = self.mesh = domain.mesh
-        V = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
-        W = dolfinx.fem.functionspace(mesh, ("Lagrange", 1, (3,)))
-        self.t_lv = _laplace(domain, V, ("lv_endocardium",), ("rv_endocardium", "epicardium"),
-                             "lv")
-        self.t_rv = _laplace(domain, V, ("rv_endocardium",), ("epicardium",), "rv")
-        project = LumpedProjection(W)
-        g_lv = project("g_lv", ufl.grad(self.t_lv), dolfinx.fem.Function(W, name="g_lv"))
-        g_rv = project("g_rv", ufl.grad(self.t_rv), dolfinx.fem.Function(W, name="g_rv"))
-
-        x = ufl.SpatialCoordinate(mesh)
-        s, l = ventricle.lv_epi
-        inside = ufl.le((x[0] ** 2 + x[1] ** 2) / s ** 2 + x[2] ** 2 / l ** 2, 1 + 1e-6)
-        t = ufl.conditional(inside, self.t_lv, self.t_rv)
-        g = ufl.as_vector([ufl.conditional(inside, g_lv[i], g_rv[i]) for i in range(3)])
+        self.mesh = mesh
         n = g / ufl.sqrt(ufl.dot(g, g) + 1e-300)
         ez, ey = ufl.as_vector((0.0, 0.0, 1.0)), ufl.as_vector((0.0, 1.0, 0.0))
         c = ufl.cross(ez, n)
@@ -367,15 +341,17 @@ class LaplaceHelixFibres:
         e_c = ufl.as_vector([ufl.conditional(ufl.gt(cn, 1e-8), c[i] / (cn + 1e-300),
                                              y[i] / (yn + 1e-300)) for i in range(3)])
         e_l = ufl.cross(n, e_c)
-        a0, a1 = (math.radians(a) for a in ventricle.helix_deg)
+        a0, a1 = (math.radians(a) for a in helix_deg)
         alpha = a0 + (a1 - a0) * t
         f = ufl.cos(alpha) * e_c + ufl.sin(alpha) * e_l
         self.wall_coordinate = t
         self.expressions = (f, n, ufl.cross(f, n))
 
+    owner = "the wall's"
+
     def _same_mesh(self, mesh) -> None:
         if mesh is not self.mesh:
-            raise GeometryError("LaplaceHelixFibres: the fibres live on the biventricle's "
+            raise GeometryError(f"{type(self).__name__}: the fibres live on {self.owner} "
                                 "own mesh; another mesh was given")
 
     def build(self, V):
@@ -411,3 +387,42 @@ class LaplaceHelixFibres:
             fn.x.array.reshape(-1, 3)[dofs] = values
             out.append(fn)
         return tuple(out)
+
+
+class LaplaceHelixFibres(WallHelixFibres):
+    """:class:`WallHelixFibres` on wall coordinates from two Laplace solves on the
+    biventricle's mesh (P1, insulated at the base):
+
+        t_LV:  0 on ``lv_endocardium``, 1 on ``rv_endocardium`` and ``epicardium``,
+        t_RV:  0 on ``rv_endocardium``, 1 on ``epicardium`` (insulated on the LV's),
+
+    the LV's t_LV inside the LV's epicardial spheroid (the LV's wall and the whole septum:
+    the septum's RV face is the LV's "epicardial" side, as in Bayer et al.'s LDRB), the RV's
+    t_RV outside it (the RV's free wall); the rule is discontinuous where the RV's free
+    wall meets the LV's. g is the nodal (lumped L2) projection of ∇t."""
+
+    owner = "the biventricle's"
+
+    def __init__(self, ventricle: Biventricle, domain: Domain):
+        import ufl
+
+        from mefx.geometry.ventricle import check_regions
+        from mefx.projection import LumpedProjection
+
+        check_regions(domain, FACETS)
+        mesh = domain.mesh
+        V = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
+        W = dolfinx.fem.functionspace(mesh, ("Lagrange", 1, (3,)))
+        self.t_lv = _laplace(domain, V, ("lv_endocardium",), ("rv_endocardium", "epicardium"),
+                             "lv")
+        self.t_rv = _laplace(domain, V, ("rv_endocardium",), ("epicardium",), "rv")
+        project = LumpedProjection(W)
+        g_lv = project("g_lv", ufl.grad(self.t_lv), dolfinx.fem.Function(W, name="g_lv"))
+        g_rv = project("g_rv", ufl.grad(self.t_rv), dolfinx.fem.Function(W, name="g_rv"))
+
+        x = ufl.SpatialCoordinate(mesh)
+        s, l = ventricle.lv_epi
+        inside = ufl.le((x[0] ** 2 + x[1] ** 2) / s ** 2 + x[2] ** 2 / l ** 2, 1 + 1e-6)
+        t = ufl.conditional(inside, self.t_lv, self.t_rv)
+        g = ufl.as_vector([ufl.conditional(inside, g_lv[i], g_rv[i]) for i in range(3)])
+        super().__init__(mesh, t, g, ventricle.helix_deg)
