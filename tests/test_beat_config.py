@@ -192,12 +192,14 @@ BAD = [
     (["cavity[0].region=base"], "cavity[0].region: the beat's cavity is bounded by the "
                                 "endocardium"),
     (["cavity=[]"], "circulation: a windkessel needs a [[cavity]]"),
-    (["cavity[0].compartment=rv"], "cavity[0].compartment: Input should be 'lv'"),
+    (["cavity[0].compartment=rv"], "cavity[0].compartment: 'rv' is not a compartment of the "
+                                   "windkessel circulation (lv)"),
     (["circulation.R_c=-1.0"], "circulation.R_c: Input should be greater than 0"),
     (["circulation.R_p=0.0"], "circulation.R_p: Input should be greater than 0"),
     (["circulation.C=-0.5"], "circulation.C: Input should be greater than 0"),
     (["circulation.p_ed=0.5"], "circulation.p_ed (0.5 kPa) must not be below p_atrial"),
-    (["circulation.kind=regazzoni"], "circulation.kind: Input should be 'windkessel'"),
+    (["circulation.kind=regazzoni"], "circulation.kind: must be one of windkessel, "
+                                        "regazzoni2020-biventricular (got 'regazzoni')"),
     (["stimulus.at_ms=0.0"], "circulation.filling_ms: not given, the filling ramp lasts "
                              "stimulus.at_ms"),
     (["feedback.kind=sadd"], "feedback.kind: Input should be 'none', 'geometric'"),
@@ -213,7 +215,7 @@ BAD = [
     (["mesh.base_z=1.8"], "mesh.base_z (1.8 cm) must cut the cavity"),
     (["mesh.epi=[0.5, 2.0]"], "mesh.epi [0.5, 2.0] must enclose endo"),
     (["mesh.helix_deg=[200.0, 0.0]"], "mesh.helix_deg[0] must be an angle within ±180°"),
-    (["mesh.kind=slab"], "mesh.kind: Input should be 'lv-ellipsoid'"),
+    (["mesh.kind=slab"], "mesh.kind: must be one of lv-ellipsoid, biventricle"),
     (["ep.refinement=4"], "ep.refinement: Input should be less than or equal to 3"),
     (["ionic.model=nope"], "ionic.model: cell model 'nope': no such file"),
     (['tissue.sigma_l="0.1 mV"'], "tissue.sigma_l: not a conductivity"),
@@ -248,10 +250,13 @@ def test_a_feedback_not_of_the_beat_is_refused_by_setup():
 # -- for mefx run and the docs ---------------------------------------------------------------
 
 def test_only_beat_files_are_beat_scenarios():
-    others = [p for p in sorted((ROOT / "scenarios").rglob("*.toml")) if p.name != FILE.name]
+    beats = {FILE.name, "biv-beat.toml"}
+    others = [p for p in sorted((ROOT / "scenarios").rglob("*.toml")) if p.name not in beats]
     assert len(others) >= 6
     assert [p.name for p in others if config.is_beat_scenario(tomllib.loads(p.read_text()))] == []
     assert config.is_beat_scenario({"kind": "beat"}) and not config.is_beat_scenario({})
+    assert all(config.is_beat_scenario(tomllib.loads((ROOT / "scenarios" / n).read_text()))
+               for n in beats)
 
 
 def test_every_key_is_documented_in_the_generated_reference():
@@ -269,3 +274,137 @@ def test_the_output_and_analysis_tables_pass_through():
     assert sc.output.model_extra["fields"] is True and sc.analysis["ecg"] == {"leads": 3}
     assert sc.analysis["probe"] == [0.85, 0.0, 0.0]           # the file's, kept as written
     assert json.loads(sc.model_dump_json())["output"]["fields"] is True
+
+
+# -- the biventricle's beat file (scenarios/biv-beat.toml) -----------------------------------
+
+BIV_FILE = ROOT / "scenarios" / "biv-beat.toml"
+
+
+def test_the_biventricle_file_at_the_tests_size_builds_what_test_biv_beat_built():
+    """tests/test_biv_beat.py's beat as it was built in Python before the file (its
+    ``_setup`` and ``BiventricleCoupling(_setup(), Biventricle(h=0.8, order=2),
+    loop_options={"volume_rtol": 1e-5})``), and the loop the coupling built by default."""
+    from mefx.beat.biventricle import BiventricleSetup
+    from mefx.geometry.biventricle import Biventricle
+
+    s = config.load(BIV_FILE, size="tiny").setup()
+    assert isinstance(s, BiventricleSetup)
+    policy = replace(BeatSetup().policy, quadrature_degree=2, rtol=1e-6)
+    assert s.beat == BeatSetup(feedback="none", dt=0.1, mech_every=100, duration=500.0,
+                               stimulus_ms=5.0, excite="wall-apex-to-base", policy=policy)
+    assert s.biventricle == Biventricle(h=0.8, order=2)
+    assert s.filling_kpa == pytest.approx((8.0 * MMHG, 4.0 * MMHG), rel=1e-12)
+    assert dict(s.loop_options) == {"substep_ms": 0.5, "volume_rtol": 1e-5,
+                                    "max_iterations": 20, "fd_kpa": 0.01}
+    assert s.scale == pytest.approx(Biventricle().cavity_volume("lv") / 120.0, rel=1e-12)
+    assert (s.duration, s.dt_mech, s.feedback) == (500.0, 10.0, "none")   # read as a beat
+
+
+def test_the_loops_defaults_mirror_the_package_and_the_coupling():
+    """The [circulation] of a biventricle: the vessels' defaults are the package's, the
+    loop's options BiventricularLoop's, and an empty biventricle file (its circulation and
+    cavities not written) gets that loop and both cavities."""
+    import inspect
+
+    from circulation.base import remove_units
+    from circulation.regazzoni2020 import Regazzoni2020
+
+    from mefx.circulation.closed_loop import BiventricularLoop
+
+    pkg = remove_units(Regazzoni2020.default_parameters())["circulation"]
+    c = config.BiventricularCirculation()
+    assert {(a, b): v for a, b, v in c.vessels()} == {
+        (side, k, ): v for side in ("SYS", "PUL") for k, v in pkg[side].items()}
+    loop = inspect.signature(BiventricularLoop).parameters
+    assert {k: loop[k].default for k, _ in c.loop_options()} == dict(c.loop_options())
+    sc = config.from_dict({"kind": "beat", "mesh": {"kind": "biventricle"}})
+    assert sc.circulation == c
+    assert [(x.compartment, x.region) for x in sc.cavity] == [("lv", "lv_endocardium"),
+                                                              ("rv", "rv_endocardium")]
+    given = config.from_dict({"kind": "beat", "mesh": {"kind": "biventricle"},
+                              "circulation": {"volume_rtol": 1e-4}})    # no kind: the mesh's
+    assert given.circulation.kind == "regazzoni2020-biventricular"
+
+
+def test_a_vessel_set_in_the_file_reaches_the_loop():
+    """circulation.systemic.R_AR = 0.5 mmHg s/mL: the loop's systemic arterial resistance,
+    scaled as every resistance (÷ scale); the others the package's."""
+    import tempfile
+
+    from mefx.beat.biventricle import default_loop
+
+    s = config.load(BIV_FILE, ["circulation.systemic.R_AR=0.5"], size="tiny").setup()
+    with tempfile.TemporaryDirectory() as d:
+        loop = default_loop(s.biventricle, s.filling_kpa, d, **s.options())
+        p = loop.model.parameters["circulation"]
+        assert p["SYS"]["R_AR"] == pytest.approx(0.5 / s.scale, rel=1e-12)
+        assert p["PUL"]["R_AR"] == pytest.approx(0.046 / s.scale, rel=1e-12)
+        assert loop.scale == s.scale and loop.volume_rtol == 1e-5
+
+
+BIV_BAD = [
+    (["circulation={ kind = \"windkessel\" }"], "circulation.kind: the biventricle mesh is "
+                                               "loaded by "
+                                          "the regazzoni2020-biventricular circulation, not "
+                                          "windkessel"),
+    (["cavity[0].region=\"endocardium\""], "cavity[0].region: 'endocardium' is not a facet "
+                                           "region of the biventricle mesh"),
+    (["cavity[0].region=\"rv_endocardium\""], "cavity[0].region: the lv cavity is bounded by "
+                                              "lv_endocardium, not 'rv_endocardium'"),
+    (["cavity=[{ compartment = \"lv\", region = \"lv_endocardium\" }]"],
+     "cavity: the regazzoni2020-biventricular circulation "
+                                       "loads two cavities, lv and rv"),
+    (["circulation.systemic.R_AR=-0.7"], "circulation.systemic.R_AR: Input should be greater "
+                                         "than 0"),
+    (["circulation.pulmonary.C_VEN=-16.0"], "circulation.pulmonary.C_VEN: Input should be "
+                                            "greater than 0"),
+    (["circulation.systemic.C_AR=0.0"], "circulation.systemic.C_AR: Input should be greater"),
+    (["circulation.p_lv_filled=-1.0"], "circulation.p_lv_filled: Input should be greater "
+                                       "than or equal to 0"),
+    (["circulation.R_c=1.0"], "circulation.R_c: unknown field; allowed: kind, scaled_to_cavity"),
+    (["circulation.max_iterations=1"], "circulation.max_iterations: Input should be greater"),
+    (["ep.refinement=1"], "ep.refinement: must be 0 on a biventricle mesh"),
+    (["mesh.endo=[1.0, 2.0]"], "mesh.endo: unknown field; allowed: kind, lv_endo, lv_epi"),
+    (["mesh.h=2.5"], "mesh.h (2.5 cm) must be smaller than the ventricle"),
+    (["mesh.base_z=3.9"], "mesh.base_z (3.9 cm) must cut the RV cavity"),
+    (["mesh.order=3"], "mesh.order: Input should be 1 or 2"),
+]
+
+
+@pytest.mark.parametrize("sets, message", BIV_BAD, ids=[b[0][0] for b in BIV_BAD])
+def test_bad_biventricle_input_is_refused_in_one_line_naming_the_key(sets, message):
+    with pytest.raises(ScenarioError) as e:
+        config.load(BIV_FILE, sets)
+    text = str(e.value)
+    assert "\n" not in text
+    assert text.startswith(f"{BIV_FILE}: {message}"), text
+
+
+def test_a_left_ventricle_with_the_closed_loop_is_refused():
+    with pytest.raises(ScenarioError, match=r"circulation\.kind: the lv-ellipsoid mesh is "
+                                            r"loaded by the windkessel circulation, not "
+                                            r"regazzoni2020-biventricular$"):
+        config.load(FILE, ['circulation={ kind = "regazzoni2020-biventricular" }'])
+
+
+BAD_SHAPES = [{"lv_epi": (1.6, 4.5)}, {"rv_epi": (3.0, 1.8, 4.2)}, {"rv_x": -1.0},
+              {"rv_endo": (3.5, 1.9, 3.8), "rv_epi": (3.9, 2.3, 4.2)},
+              {"rv_epi": (3.5, 2.3, 4.2)}, {"base_z": 4.2}, {"base_z": -3.9},
+              {"h": 2.2}, {"helix_deg": (200.0, 0.0)}, {"lv_endo": (-1.7, 4.0)}]
+
+
+@pytest.mark.parametrize("shape", BAD_SHAPES, ids=[str(s) for s in BAD_SHAPES])
+def test_the_files_shape_rules_are_the_biventricles(shape):
+    """Each shape refused by the file's [mesh] (its own copy of the rules: the geometry
+    imports dolfinx) is refused by Biventricle itself, and the defaults pass both."""
+    from mefx.geometry import GeometryError
+    from mefx.geometry.biventricle import Biventricle
+
+    with pytest.raises(GeometryError):
+        Biventricle(**shape)
+    with pytest.raises(ScenarioError, match=r"^f: mesh\."):
+        config.from_dict({"kind": "beat", "mesh": {"kind": "biventricle",
+                                                   **{k: list(v) if isinstance(v, tuple) else v
+                                                      for k, v in shape.items()}}}, "f")
+    assert config.BiventricleMesh().geometry() == Biventricle()

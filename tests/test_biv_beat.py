@@ -10,29 +10,26 @@ Measured (LV / RV): EDV 43.4 / 22.8 mL, ESV 38.1 / 10.2 mL, EF 12 % / 55 %, peak
 90.2 / 23.0 mmHg, stroke work 61.8 / 32.0 mJ, the LV refilling at 490 ms, the RV at
 350 ms."""
 
+from pathlib import Path
+
 import pytest
-from dataclasses import replace
 from mpi4py import MPI
 
 pytestmark = pytest.mark.slow      # one beat of 500 ms: ~80 s of one core (module docstring)
 
-from mefx.beat.biventricle import BiventricleCoupling  # noqa: E402
-from mefx.beat.setup import BeatSetup  # noqa: E402
+from mefx.beat import config  # noqa: E402
 from mefx.circulation import MMHG  # noqa: E402
 from mefx.coupling import Simulation  # noqa: E402
-from mefx.geometry.biventricle import Biventricle  # noqa: E402
 
-BIV = Biventricle(h=0.8, order=2)
-DURATION = 500.0
+FILE = Path(__file__).resolve().parents[1] / "scenarios" / "biv-beat.toml"
+SETUP = config.load(FILE, size="tiny").setup()
+"""The beat file's tiny size (a BiventricleSetup): h 0.8 cm, the EP at Δt 0.1 ms excited apex
+to base at 5 ms, the solid every 10 ms to 1e-6 of its reference residual with quadrature
+degree 2, the loop's volumes to 1e-5 (the same numbers as 1e-8 and 1e-6 to ~1e-6, in 3/4
+of the time)."""
+BIV = SETUP.biventricle
+DURATION = SETUP.duration
 PHASES = ["filling", "isovolumic contraction", "ejection", "isovolumic relaxation", "filling"]
-
-
-def _setup(**kw):
-    # the solid to 1e-6 of its reference residual, the loop's volumes to 1e-5: the same
-    # numbers as 1e-8 and 1e-6 to ~1e-6, in 3/4 of the time
-    policy = replace(BeatSetup().policy, quadrature_degree=2, rtol=1e-6)
-    return BeatSetup(feedback="none", dt=0.1, mech_every=100, duration=DURATION,
-                     stimulus_ms=5.0, excite="wall-apex-to-base", policy=policy, **kw)
 
 
 CUT_MS = 460.0
@@ -47,7 +44,7 @@ def beat(tmp_path_factory):
 
     folder = tmp_path_factory.mktemp("biv")
     t0 = time.process_time()
-    coupling = BiventricleCoupling(_setup(), BIV, loop_options={"volume_rtol": 1e-5})
+    coupling = SETUP.build_coupling()
     with Simulation(coupling.electro_setup(), MPI.COMM_WORLD, coupling=coupling) as sim:
         out = sim.run(DURATION, [checkpoint.Checkpointer(folder, CUT_MS, "biv")])
         summary = coupling.summary()
@@ -118,7 +115,7 @@ def test_a_beat_saved_and_resumed_goes_on_as_the_one_that_did_not_stop(beat):
     come back; the run that went on dropped the solid's factorisation there too)."""
     from mefx.io import checkpoint
 
-    again = BiventricleCoupling(_setup(), BIV, loop_options={"volume_rtol": 1e-5})
+    again = SETUP.build_coupling()
     with Simulation(again.electro_setup(), MPI.COMM_WORLD, coupling=again) as sim:
         checkpoint.restore(sim, beat["folder"], "biv")
         assert len(again.record) == 47 and sim.t == pytest.approx(CUT_MS)

@@ -70,11 +70,13 @@ def _report(result: dict, as_json: bool, out: Path | None) -> None:
     if apd is not None:
         typer.echo(f"APD at the probe: {apd:.1f} ms")
     mech = result.get("mechanics")
-    if mech and "pv" in mech:                  # a beat
-        pv = mech["pv"]
-        typer.echo(f"beat: EDV {pv['EDV_mL']:.4g} mL, ESV {pv['ESV_mL']:.4g} mL, EF "
-                   f"{100 * pv['EF']:.1f} %, peak {pv['peak_pressure_mmHg']:.1f} mmHg"
-                   + ("" if pv["ejected"] else " (no ejection yet)"))
+    if mech and "pv" in mech:                  # a beat (a biventricle's: pv per cavity)
+        pvs = mech["pv"] if "lv" in mech["pv"] else {"": mech["pv"]}
+        for which, pv in pvs.items():
+            typer.echo(f"beat{' ' + which.upper() if which else ''}: EDV {pv['EDV_mL']:.4g} mL, "
+                       f"ESV {pv['ESV_mL']:.4g} mL, EF {100 * (pv['EF'] or 0):.1f} %, peak "
+                       f"{pv['peak_pressure_mmHg']:.1f} mmHg"
+                       + ("" if pv["ejected"] else " (no ejection yet)"))
     elif mech:
         typer.echo(f"mechanics: {mech['scheme']} scheme ({mech['scheme_reason']})")
         if mech.get("fallback"):
@@ -353,7 +355,8 @@ def mechanics(loading: Annotated[str, typer.Option(help="loading preset (mefx me
 def reproduce(name: Annotated[str, typer.Argument(help="baseline-cv | cv-sweep | s1s2 | point | corners | "
                                                  "spiral-drift | chirality | ambiguities | calibration | all (the paper), or "
                                                  "niederer | land (the EP and mechanics benchmarks) | "
-                                                 "lv-beat (one beat of the ventricle per feedback)")],
+                                                 "lv-beat | biv-beat (one beat of the ventricle or the "
+                                                 "biventricle per feedback)")],
               out: Annotated[Path, typer.Option("--out", "-o", help="reproduction folder")] = Path("out/reproduce"),
               quick: Annotated[bool, typer.Option("--quick", help="coarse mesh, short runs: every step, in minutes")] = False,
               workers: Annotated[Optional[int], typer.Option(

@@ -16,7 +16,10 @@ GROUPS = (("community benchmarks", ("niederer", "land"),
            "benchmarks page."),
           ("a beating left ventricle", ("lv-beat",),
            "The beat's model, its sizes and what it measures: the documentation, ventricle "
-           "page."))
+           "page."),
+          ("a beating biventricle", ("biv-beat",),
+           "Both ventricles in a closed loop, its sizes and what it measures: the "
+           "documentation, ventricle page (the biventricle)."))
 """Beside the paper: (the report's name for the group, its experiments, where a reader finds
 their definition), each reproduced by name only (not part of ``all``, which is the paper)."""
 
@@ -28,5 +31,6 @@ NAMES = (*ORDER, *BENCHMARKS, "all")
 MODULES = {"baseline-cv": "baseline_cv", "cv-sweep": "cv_sweep", "s1s2": "s1s2",
            "point": "point", "corners": "corners", "spiral-drift": "spiral_drift",
            "chirality": "chirality", "ambiguities": "ambiguities", "calibration": "calibration",
-           "niederer": "niederer", "land": "land", "lv-beat": "lv_beat"}
+           "niederer": "niederer", "land": "land", "lv-beat": "lv_beat",
+           "biv-beat": "biv_beat"}
 """Name → its module in :mod:`mefx.experiments`."""

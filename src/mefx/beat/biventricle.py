@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 import tempfile
 import time
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from typing import Callable
 
 import numpy as np
@@ -69,22 +69,87 @@ def biventricle_stimuli(setup: BeatSetup, biv: Biventricle) -> tuple[Stimulus, .
 
 
 def default_loop(biv: Biventricle, filling_kpa: tuple[float, float], outdir,
-                 **options) -> BiventricularLoop:
-    """The package's loop sized to the LV's cavity (``scale`` V_LV,ref/120 mL), its atria
-    at rest holding ``filling_kpa`` (the ventricles' pressures at t = 0), the pulmonary
-    veins at the left atrium's pressure."""
+                 scale: float | None = None, vessels=(), **options) -> BiventricularLoop:
+    """The package's loop sized by ``scale`` (None: to the LV's cavity, V_LV,ref/120 mL),
+    ``vessels`` ((side, name, value): the package's ``circulation[side][name]``, side
+    ``SYS`` or ``PUL``, in its units, before scaling) set over its parameters, its atria at
+    rest holding ``filling_kpa`` (the ventricles' pressures at t = 0), the pulmonary veins
+    at the left atrium's pressure; ``options``: BiventricularLoop's keywords."""
     from circulation.base import remove_units
     from circulation.regazzoni2020 import Regazzoni2020
 
     p = remove_units(Regazzoni2020.default_parameters())
+    for side, name, value in vessels:
+        if name not in p["circulation"].get(side, {}):
+            raise ValueError(f"vessels: no {side}.{name} in the loop's circulation")
+        p["circulation"][side][name] = float(value)
     init = remove_units(Regazzoni2020.default_initial_conditions())
-    k = biv.cavity_volume("lv") / HUMAN_LV_ML
+    k = biv.cavity_volume("lv") / HUMAN_LV_ML if scale is None else scale
     p_la, p_ra = (x / MMHG for x in filling_kpa)
     ch = p["chambers"]
     init["V_LA"] = ch["LA"]["V0"] + p_la / ch["LA"]["EB"]     # unscaled: the loop scales
     init["V_RA"] = ch["RA"]["V0"] + p_ra / ch["RA"]["EB"]
     init["p_VEN_PUL"] = p_la
     return BiventricularLoop(outdir, parameters=p, initial_state=init, scale=k, **options)
+
+
+@dataclass(frozen=True)
+class BiventricleSetup:
+    """A beat on the biventricle, as a beat scenario with ``[mesh] kind = "biventricle"``
+    builds it (:meth:`mefx.beat.config.BeatScenario.setup`): ``beat`` (the EP,
+    contraction, solid, feedback and times; its ``ventricle``, ``circulation``,
+    ``coupling`` and ``ep_refinement`` are not read), ``biventricle``, ``filling_kpa``
+    (p_LV, p_RV at t = 0), and the loop's: ``loop_options`` ((name, value):
+    BiventricularLoop's keywords), ``scale`` (the package's loop × scale; None: to the
+    LV's cavity, V_LV/120 mL) and ``vessels`` ((side, name, value) of
+    :func:`default_loop`). Reads as a BeatSetup where a beat does (``feedback``,
+    ``duration``, ``dt_mech``, ``describe``); :meth:`build_coupling` is its coupling."""
+
+    beat: BeatSetup
+    biventricle: Biventricle = Biventricle()
+    filling_kpa: tuple[float, float] = (8.0 * MMHG, 4.0 * MMHG)
+    loop_options: tuple[tuple[str, float], ...] = ()
+    scale: float | None = None
+    vessels: tuple[tuple[str, str, float], ...] = ()
+
+    def __post_init__(self):
+        if not isinstance(self.beat, BeatSetup):
+            raise ValueError(f"beat must be a BeatSetup, got {type(self.beat).__name__}")
+        if not isinstance(self.biventricle, Biventricle):
+            raise ValueError(f"biventricle must be a Biventricle, got "
+                             f"{type(self.biventricle).__name__}")
+
+    def __getattr__(self, name):           # dt, duration, dt_mech, feedback, ...: the beat's
+        if name.startswith("__") or name == "beat":
+            raise AttributeError(name)
+        return getattr(self.beat, name)
+
+    def with_feedback(self, feedback: str) -> "BiventricleSetup":
+        from dataclasses import replace
+
+        return replace(self, beat=replace(self.beat, feedback=feedback))
+
+    def options(self) -> dict:
+        """:func:`default_loop`'s keywords: ``loop_options``, ``scale``, ``vessels``."""
+        return {**dict(self.loop_options), "scale": self.scale, "vessels": self.vessels}
+
+    def build_coupling(self, comm: MPI.Comm = MPI.COMM_WORLD,
+                       progress: Callable[[str], None] | None = None) -> "BiventricleCoupling":
+        return BiventricleCoupling(self.beat, self.biventricle, filling_kpa=self.filling_kpa,
+                                   comm=comm, progress=progress, loop_options=self.options())
+
+    def describe(self) -> dict:
+        """BeatSetup's, with the biventricle and the loop for the ventricle and the
+        Windkessel (what a checkpoint's fingerprint and the summary hold)."""
+        d = self.beat.describe()
+        for key in ("ventricle", "circulation", "coupling", "ep_refinement", "p_arterial0_kPa"):
+            d.pop(key, None)
+        d["biventricle"] = asdict(self.biventricle)
+        d["circulation"] = {"kind": "regazzoni2020-biventricular", "scale": self.scale,
+                            "filling_kPa": list(self.filling_kpa),
+                            **{k: v for k, v in self.loop_options},
+                            "vessels": {f"{a}.{b}": v for a, b, v in self.vessels}}
+        return d
 
 
 class _LoopStart:

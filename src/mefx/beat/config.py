@@ -25,11 +25,12 @@ import math
 import re
 import tomllib
 from pathlib import Path
-from typing import Annotated, Any, Literal, Sequence
+from typing import Annotated, Any, Literal, Sequence, Union
 
-from pydantic import (BaseModel, ConfigDict, Field, ValidationError, field_validator,
-                      model_validator)
+from pydantic import (BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError,
+                      field_validator, model_validator)
 
+from mefx.beat.mesh_file import BeatMeshFile, check_file_beat, local_paths
 from mefx.circulation import MMHG, Circulation, Windkessel
 from mefx.tissue import Tissue, UnitError, quantity
 
@@ -44,6 +45,11 @@ FACET_REGIONS = ("endocardium", "epicardium", "base", "endo", "epi")
 CAVITY_REGIONS = ("endocardium", "endo")
 """The facet regions a cavity of the beat may be: the beat loads the endocardium and
 closes its volume with the base plane."""
+BIV_FACET_REGIONS = ("lv_endocardium", "rv_endocardium", "epicardium", "base")
+"""The facet regions of the ``biventricle`` mesh (mefx.geometry.biventricle.FACETS)."""
+BIV_CAVITIES = {"lv": "lv_endocardium", "rv": "rv_endocardium"}
+"""The biventricle's cavities: compartment → the facet region that bounds it
+(mefx.geometry.biventricle.CAVITIES)."""
 
 PositiveFloat = Annotated[float, Field(gt=0)]
 NonNegFloat = Annotated[float, Field(ge=0)]
@@ -111,6 +117,96 @@ class BeatMesh(_Section):
         rs, rl = self.endo
         zb = self.base_z
         return math.pi * rs ** 2 * ((zb + rl) - (zb ** 3 + rl ** 3) / (3 * rl ** 2))
+
+
+class BiventricleMesh(_Section):
+    """The biventricle (:class:`mefx.geometry.biventricle.Biventricle`), cm: the left
+    ventricle's shell between the spheroids ``lv_endo`` and ``lv_epi`` (short r_s, long r_l)
+    about the origin, the right ventricle's between the ellipsoids ``rv_endo`` and
+    ``rv_epi`` (x, y, z semi-axes) centred at (``rv_x``, 0, 0), wrapped around the septum
+    on the +x side, cut by the base plane z = ``base_z``; tetrahedra of size ``h`` (gmsh),
+    ``order`` 1 or 2, the fibres by the helix rule of ``helix_deg`` on a Laplace wall
+    coordinate. Facet regions: lv_endocardium, rv_endocardium, epicardium, base. Its
+    circulation is the ``regazzoni2020-biventricular`` closed loop, its cavities ``lv``
+    (lv_endocardium) and ``rv`` (rv_endocardium); the EP runs on the solid's own mesh
+    (``ep.refinement`` 0). Defaults: Biventricle's (cavities of 33.10 and 15.72 mL)."""
+
+    kind: Literal["biventricle"] = "biventricle"
+    """``biventricle``: both ventricles, one solid."""
+    lv_endo: tuple[float, float] = (1.7, 4.0)
+    """LV endocardial semi-axes (r_s, r_l), cm."""
+    lv_epi: tuple[float, float] = (2.2, 4.5)
+    """LV epicardial semi-axes (r_s, r_l), cm, each larger than ``lv_endo``'s."""
+    rv_endo: tuple[float, float, float] = (2.6, 1.9, 3.8)
+    """RV endocardial semi-axes (a_x, a_y, a_z), cm."""
+    rv_epi: tuple[float, float, float] = (3.0, 2.3, 4.2)
+    """RV epicardial semi-axes (a_x, a_y, a_z), cm, each larger than ``rv_endo``'s."""
+    rv_x: float = 1.0
+    """The RV ellipsoids' centre on the x axis, cm."""
+    base_z: float = 1.0
+    """The base plane z, cm, cutting both cavities (within ±lv_endo[1] and ±rv_endo[2])."""
+    h: PositiveFloat = 0.4
+    """Cell size, cm, smaller than lv_epi[0]."""
+    order: Literal[1, 2] = 2
+    """Geometry order of the cells: 1 (straight) or 2 (curved)."""
+    helix_deg: tuple[float, float] = (60.0, -60.0)
+    """The fibres' helix angle at the endocardium and at the epicardium, degrees (±180)."""
+
+    @model_validator(mode="after")
+    def _shape(self):
+        # Biventricle's own rules (mefx.geometry.biventricle imports dolfinx), named as here;
+        # tests/test_beat_config.py checks that each shape refused here is refused there
+        for name in ("lv_endo", "lv_epi", "rv_endo", "rv_epi"):
+            if not all(math.isfinite(a) and a > 0 for a in getattr(self, name)):
+                raise ValueError(f"{name} must be positive semi-axes (cm), got "
+                                 f"{list(getattr(self, name))}")
+        for v in ("lv", "rv"):
+            endo, epi = getattr(self, f"{v}_endo"), getattr(self, f"{v}_epi")
+            if not all(b > a for a, b in zip(endo, epi)):
+                raise ValueError(f"{v}_epi {list(epi)} must enclose {v}_endo {list(endo)} "
+                                 "along each axis (a wall thicker than 0)")
+        s, x = self.lv_epi[0], self.rv_x
+        if not math.isfinite(x):
+            raise ValueError(f"rv_x must be a finite offset (cm), got {x!r}")
+        if not x + self.rv_endo[0] > s:
+            raise ValueError(f"rv_endo reaches x = {x + self.rv_endo[0]:g} cm: the RV cavity "
+                             f"must reach beyond the LV's epicardium at x = {s:g} cm")
+        if not x - self.rv_endo[0] > -s:
+            raise ValueError(f"rv_endo reaches x = {x - self.rv_endo[0]:g} cm: the RV cavity "
+                             f"must not reach around the LV (its epicardium at x = {-s:g} cm)")
+        if not x - self.rv_epi[0] > -s:
+            raise ValueError(f"rv_epi reaches x = {x - self.rv_epi[0]:g} cm: the RV must not "
+                             f"reach beyond the LV's epicardium at x = {-s:g} cm")
+        for name, top in (("lv_endo", self.lv_endo[1]), ("rv_endo", self.rv_endo[2])):
+            if not (math.isfinite(self.base_z) and -top < self.base_z < top):
+                raise ValueError(f"base_z ({self.base_z:g} cm) must cut the "
+                                 f"{name[:2].upper()} cavity: strictly between ±{top:g} cm")
+        if not self.h < s:
+            raise ValueError(f"h ({self.h:g} cm) must be smaller than the ventricle: the LV's "
+                             f"short epicardial semi-axis is {s:g} cm")
+        for k, a in enumerate(self.helix_deg):
+            if not (math.isfinite(a) and -180 <= a <= 180):
+                raise ValueError(f"helix_deg[{k}] must be an angle within ±180°, got {a!r}")
+        return self
+
+    def geometry(self):
+        from mefx.geometry.biventricle import Biventricle
+
+        return Biventricle(**{k: (tuple(v) if isinstance(v, (list, tuple)) else v)
+                              for k, v in self.model_dump(exclude={"kind"}).items()})
+
+
+def _kind(default: str):
+    """A tagged union's tag: the table's ``kind``, ``default`` where it names none."""
+    def tag(v):
+        return v.get("kind", default) if isinstance(v, dict) else getattr(v, "kind", None)
+    return Discriminator(tag)
+
+
+MESHES = Annotated[Union[Annotated[BeatMesh, Tag("lv-ellipsoid")],
+                         Annotated[BiventricleMesh, Tag("biventricle")],
+                         Annotated[BeatMeshFile, Tag("file")]], _kind("lv-ellipsoid")]
+"""The beat's ``[mesh]`` by its ``kind`` (none: ``lv-ellipsoid``)."""
 
 
 class BeatTime(_Section):
@@ -337,14 +433,110 @@ class BeatCirculation(_Section):
                            self.max_iterations)
 
 
+class SystemicVessels(_Section):
+    """The systemic arteries and veins of Regazzoni et al. 2020's loop, in the package's
+    units (mmHg, mL, s) for its human heart, before ``scale``: resistances mmHg·s/mL,
+    compliances mL/mmHg, inertances mmHg·s²/mL; defaults the package's."""
+
+    R_AR: PositiveFloat = 0.733
+    """Arterial resistance, mmHg·s/mL."""
+    C_AR: PositiveFloat = 1.372
+    """Arterial compliance, mL/mmHg."""
+    R_VEN: PositiveFloat = 0.32
+    """Venous resistance, mmHg·s/mL."""
+    C_VEN: PositiveFloat = 11.363
+    """Venous compliance, mL/mmHg."""
+    L_AR: PositiveFloat = 0.005
+    """Arterial inertance, mmHg·s²/mL."""
+    L_VEN: PositiveFloat = 0.0005
+    """Venous inertance, mmHg·s²/mL."""
+
+
+class PulmonaryVessels(_Section):
+    """The pulmonary arteries and veins of the loop, units as ``[circulation.systemic]``;
+    defaults the package's."""
+
+    R_AR: PositiveFloat = 0.046
+    """Arterial resistance, mmHg·s/mL."""
+    C_AR: PositiveFloat = 20.0
+    """Arterial compliance, mL/mmHg."""
+    R_VEN: PositiveFloat = 0.0015
+    """Venous resistance, mmHg·s/mL."""
+    C_VEN: PositiveFloat = 16.0
+    """Venous compliance, mL/mmHg."""
+    L_AR: PositiveFloat = 0.0005
+    """Arterial inertance, mmHg·s²/mL."""
+    L_VEN: PositiveFloat = 0.0005
+    """Venous inertance, mmHg·s²/mL."""
+
+
+class BiventricularCirculation(_Section):
+    """Both cavities of the biventricle in Regazzoni et al. 2020's closed loop
+    (:class:`mefx.circulation.closed_loop.BiventricularLoop`, the package ``circulation``):
+    atria, valves, systemic and pulmonary arteries and veins around the two ventricles of
+    the solid. Each mechanics step the loop finds (p_LV, p_RV) that make the solid's two
+    cavity volumes its own (a quasi-Newton over whole solid solves, to ``volume_rtol``),
+    its ODEs advanced by forward Euler sub-steps of at most ``substep_ms``. The package's
+    human loop is sized to the LV's cavity (``scale`` = V_LV/``reference_volume``:
+    volumes and compliances ×, resistances and elastances ÷, the same pressures) with
+    ``scaled_to_cavity``. The beat starts filled: the solid at ``p_lv_filled``,
+    ``p_rv_filled``, the loop's ventricles at the solid's volumes, its atria at those
+    pressures. The chambers and valves are the package's."""
+
+    kind: Literal["regazzoni2020-biventricular"] = "regazzoni2020-biventricular"
+    """``regazzoni2020-biventricular``: the closed loop of both ventricles."""
+    scaled_to_cavity: bool = True
+    """Whether the package's loop is scaled to the LV's cavity (false: the human loop)."""
+    reference_volume: PositiveFloat = 120.0
+    """With ``scaled_to_cavity``: the LV volume the package's loop is written for, mL."""
+    p_lv_filled: NonNegFloat = 8.0 * MMHG
+    """The LV's pressure at t = 0, the solid filled to it, kPa (8 mmHg)."""
+    p_rv_filled: NonNegFloat = 4.0 * MMHG
+    """The RV's pressure at t = 0, kPa (4 mmHg)."""
+    substep_ms: PositiveFloat = 0.5
+    """The loop's forward Euler sub-steps, at most this long, ms."""
+    volume_rtol: PositiveFloat = 1e-6
+    """Relative tolerance on each cavity's volume, |V_solid − V_loop| ≤ rtol V."""
+    max_iterations: int = Field(20, ge=2)
+    """Quasi-Newton iterations per mechanics step."""
+    fd_kpa: PositiveFloat = 0.01
+    """The pressure increment of the finite-difference compliance, kPa."""
+    systemic: SystemicVessels = SystemicVessels()
+    """The systemic vessels (``[circulation.systemic]``)."""
+    pulmonary: PulmonaryVessels = PulmonaryVessels()
+    """The pulmonary vessels (``[circulation.pulmonary]``)."""
+
+    def vessels(self) -> tuple[tuple[str, str, float], ...]:
+        """(side, name, value) of every vessel, side the package's ``SYS`` or ``PUL``."""
+        return tuple((side, k, float(v)) for side, t in (("SYS", self.systemic),
+                                                          ("PUL", self.pulmonary))
+                     for k, v in t.model_dump().items())
+
+    def loop_options(self) -> tuple[tuple[str, Any], ...]:
+        """BiventricularLoop's keywords (:func:`mefx.beat.biventricle.default_loop`'s)."""
+        return (("substep_ms", self.substep_ms), ("volume_rtol", self.volume_rtol),
+                ("max_iterations", self.max_iterations), ("fd_kpa", self.fd_kpa))
+
+
+CIRCULATIONS = Annotated[Union[Annotated[BeatCirculation, Tag("windkessel")],
+                               Annotated[BiventricularCirculation,
+                                         Tag("regazzoni2020-biventricular")]],
+                         _kind("windkessel")]
+"""The beat's ``[circulation]`` by its ``kind`` (none: ``windkessel``)."""
+MESH_CIRCULATION = {"lv-ellipsoid": "windkessel", "biventricle": "regazzoni2020-biventricular"}
+"""Each mesh's circulation kind (and default)."""
+
+
 class BeatCavity(_Section):
     """A cavity the circulation loads: a facet region of the mesh (its pressure a follower
     load there, its volume closed by the base plane) and the circulation's compartment."""
 
     region: str = "endocardium"
-    """The facet region that bounds the cavity: ``endocardium`` (or ``endo``)."""
-    compartment: Literal["lv"] = "lv"
-    """The circulation's compartment the cavity is: ``lv``."""
+    """The facet region that bounds the cavity: ``endocardium`` (or ``endo``) of the
+    lv-ellipsoid; ``lv_endocardium``, ``rv_endocardium`` of the biventricle."""
+    compartment: Literal["lv", "rv"] = "lv"
+    """The circulation's compartment the cavity is: ``lv`` (the windkessel's one), ``lv``
+    or ``rv`` (the biventricular loop's)."""
 
 
 class BeatFeedback(_Section):
@@ -435,8 +627,8 @@ class BeatScenario(_Section):
     """The scenario's name."""
     description: str = ""
     """Free text."""
-    mesh: BeatMesh = BeatMesh()
-    """The left ventricle."""
+    mesh: MESHES = BeatMesh()
+    """The ventricle: ``lv-ellipsoid`` (the left ventricle) or ``biventricle``."""
     time: BeatTime = BeatTime()
     """The EP step, the mechanics step and the beat's length."""
     ionic: BeatIonic = BeatIonic()
@@ -453,10 +645,13 @@ class BeatScenario(_Section):
     """The passive wall."""
     supports: BeatSupports = BeatSupports()
     """What holds the ventricle."""
-    circulation: BeatCirculation = BeatCirculation()
-    """The load behind the valves."""
+    circulation: CIRCULATIONS = BeatCirculation()
+    """The load behind the valves: the ``windkessel`` of the left ventricle or the
+    ``regazzoni2020-biventricular`` loop of the biventricle (the mesh's by default)."""
     cavity: tuple[BeatCavity, ...] = (BeatCavity(),)
-    """The cavities the circulation loads (``[[cavity]]``; one, the endocardium's)."""
+    """The cavities the circulation loads (``[[cavity]]``): the left ventricle's one (its
+    endocardium), the biventricle's two (``lv`` on lv_endocardium, ``rv`` on
+    rv_endocardium; those by default)."""
     feedback: BeatFeedback = BeatFeedback()
     """Mechano-electric feedback."""
     solver: BeatSolver = BeatSolver()
@@ -469,19 +664,55 @@ class BeatScenario(_Section):
     """Named sets of overrides (``[sizes.quick]``: tables of this file's keys, e.g.
     ``mesh.h = 0.4``), merged over the file by ``load(..., size=NAME)``."""
 
-    @field_validator("cavity")
+    @model_validator(mode="before")
     @classmethod
-    def _cavities(cls, v):
-        for k, c in enumerate(v):
-            if c.region not in FACET_REGIONS:
+    def _mesh_defaults(cls, data):
+        """A biventricle's circulation and cavities where the file gives none (and a
+        ``[circulation]`` without ``kind``: the mesh's)."""
+        if not isinstance(data, dict):
+            return data
+        mesh = data.get("mesh")
+        kind = mesh.get("kind", "lv-ellipsoid") if isinstance(mesh, dict) else \
+            getattr(mesh, "kind", "lv-ellipsoid")
+        if kind not in MESH_CIRCULATION or kind == "lv-ellipsoid":
+            return data
+        data = dict(data)
+        circ = data.get("circulation")
+        if circ is None:
+            data["circulation"] = {"kind": MESH_CIRCULATION[kind]}
+        elif isinstance(circ, dict) and "kind" not in circ:
+            data["circulation"] = {"kind": MESH_CIRCULATION[kind], **circ}
+        if kind == "biventricle" and "cavity" not in data:
+            data["cavity"] = [{"compartment": c, "region": r} for c, r in BIV_CAVITIES.items()]
+        return data
+
+    def _check_cavities(self) -> None:
+        mesh, circ, cav = self.mesh.kind, self.circulation.kind, self.cavity
+        if MESH_CIRCULATION.get(mesh, circ) != circ:
+            raise ValueError(f"circulation.kind: the {mesh} mesh is loaded by the "
+                             f"{MESH_CIRCULATION[mesh]} circulation, not {circ}")
+        facets = {"lv-ellipsoid": FACET_REGIONS, "biventricle": BIV_FACET_REGIONS}.get(mesh)
+        compartments = ("lv",) if circ == "windkessel" else tuple(BIV_CAVITIES)
+        for k, c in enumerate(cav):
+            if facets is not None and c.region not in facets:
                 raise ValueError(f"cavity[{k}].region: {c.region!r} is not a facet region of "
-                                 f"the lv-ellipsoid mesh ({', '.join(FACET_REGIONS)})")
-            if c.region not in CAVITY_REGIONS:
+                                 f"the {mesh} mesh ({', '.join(facets)})")
+            if c.compartment not in compartments:
+                raise ValueError(f"cavity[{k}].compartment: {c.compartment!r} is not a "
+                                 f"compartment of the {circ} circulation "
+                                 f"({', '.join(compartments)})")
+            if mesh == "lv-ellipsoid" and c.region not in CAVITY_REGIONS:
                 raise ValueError(f"cavity[{k}].region: the beat's cavity is bounded by the "
                                  f"endocardium, not {c.region!r}")
-        if len(v) > 1:
-            raise ValueError(f"cavity: one cavity (the left ventricle's), got {len(v)}")
-        return v
+            if mesh == "biventricle" and c.region != BIV_CAVITIES[c.compartment]:
+                raise ValueError(f"cavity[{k}].region: the {c.compartment} cavity is bounded "
+                                 f"by {BIV_CAVITIES[c.compartment]}, not {c.region!r}")
+        if circ == "windkessel" and len(cav) > 1:
+            raise ValueError(f"cavity: one cavity (the left ventricle's), got {len(cav)}")
+        if circ == "regazzoni2020-biventricular" and \
+                sorted(c.compartment for c in cav) != sorted(BIV_CAVITIES):
+            raise ValueError(f"cavity: the {circ} circulation loads two cavities, lv and rv, "
+                             f"one each; got {[c.compartment for c in cav]}")
 
     @model_validator(mode="after")
     def _across(self):
@@ -495,9 +726,16 @@ class BeatScenario(_Section):
             raise ValueError(f"stimulus.at_ms ({s.at_ms:g} ms) must come before time.duration "
                              f"({t.duration:g} ms)")
         if not self.cavity:
-            raise ValueError("circulation: a windkessel needs a [[cavity]] to load (region = "
-                             "\"endocardium\")")
-        if self.circulation.filling_ms is None and not s.at_ms > 0:
+            raise ValueError(f"circulation: a {self.circulation.kind} needs a [[cavity]] to "
+                             "load (region = \"endocardium\")")
+        self._check_cavities()
+        if self.mesh.kind == "file":
+            check_file_beat(self)
+        if self.mesh.kind == "biventricle" and self.ep.refinement != 0:
+            raise ValueError(f"ep.refinement: must be 0 on a biventricle mesh (its fibres "
+                             f"live on its own mesh), got {self.ep.refinement}")
+        if self.circulation.kind == "windkessel" and self.circulation.filling_ms is None \
+                and not s.at_ms > 0:
             raise ValueError("circulation.filling_ms: not given, the filling ramp lasts "
                              "stimulus.at_ms, which is 0: give circulation.filling_ms > 0")
         return self
@@ -511,24 +749,44 @@ class BeatScenario(_Section):
 
         if feedback is not None and feedback not in FEEDBACKS:
             raise ValueError(f"feedback: must be one of {', '.join(FEEDBACKS)}, got {feedback!r}")
+        if self.mesh.kind == "biventricle":
+            return self._biventricle_setup(feedback)
         ventricle = self.mesh.geometry()
         circ = self.circulation.build(ventricle.cavity_volume(), self.stimulus.at_ms)
         if circ == default_circulation(ventricle, self.stimulus.at_ms):
             circ = None
+        return BeatSetup(ventricle=ventricle, circulation=circ,
+                         p_arterial=self.circulation.p_arterial, **self._beat_keys(feedback))
+
+    def _beat_keys(self, feedback: str | None) -> dict:
+        """BeatSetup's keywords but the ventricle and its circulation."""
         s, fb = self.stimulus, self.feedback
-        return BeatSetup(
-            ventricle=ventricle, feedback=feedback or fb.kind, ionic_model=self.ionic.model,
+        return dict(
+            feedback=feedback or fb.kind, ionic_model=self.ionic.model,
             tissue=self.tissue.build(), material=self.material.build(),
             supports=self.supports.kind, spring_kpa_per_cm=self.supports.spring_kpa_per_cm,
             dt=self.time.dt, mech_every=self.time.mech_every, duration=self.time.duration,
             stimulus_ms=s.at_ms, stimulus_amplitude=s.amplitude, stimulus_duration=s.duration,
             excite=s.excite, excite_speed=s.excite_speed, excite_band=s.excite_band,
-            circulation=circ, p_arterial=self.circulation.p_arterial, sad_d1=fb.sad_d1,
+            sad_d1=fb.sad_d1,
             sad_d2=fb.sad_d2, gs=fb.gs, potential_range=tuple(fb.potential_range),
             contraction_parameters=tuple(sorted(self.contraction.parameters.items())),
             contraction=self.contraction.name, coupling=self.solver.coupling,
             policy=self.solver.policy(), progress_every_ms=self.output.progress_every_ms,
             ep_refinement=self.ep.refinement)
+
+    def _biventricle_setup(self, feedback: str | None):
+        """The :class:`~mefx.beat.biventricle.BiventricleSetup`: the BeatSetup of the
+        file's EP, contraction, solid, feedback and times (its ventricle and circulation
+        BeatSetup's defaults, not read), the biventricle, the loop's options."""
+        from mefx.beat.biventricle import BiventricleSetup
+        from mefx.beat.loop import BeatSetup
+
+        biv, c = self.mesh.geometry(), self.circulation
+        scale = biv.cavity_volume("lv") / c.reference_volume if c.scaled_to_cavity else 1.0
+        return BiventricleSetup(BeatSetup(**self._beat_keys(feedback)), biv,
+                                (c.p_lv_filled, c.p_rv_filled), c.loop_options(), scale,
+                                c.vessels())
 
 
 # -- reading files ----------------------------------------------------------------------
@@ -544,30 +802,64 @@ def _error(text: str) -> ValueError:
     return ScenarioError(text)
 
 
+def _members(info) -> dict[str, type[BaseModel]]:
+    """A field's tables by their tag: ``{tag: model}`` for a tagged union, ``{"": model}``
+    for one table (or an array of them), {} for a plain value."""
+    import typing
+
+    ann = info.annotation
+    while typing.get_origin(ann) is Annotated:
+        ann = typing.get_args(ann)[0]
+    if typing.get_origin(ann) is tuple:                   # tuple[BeatCavity, ...]
+        ann = typing.get_args(ann)[0]
+    if typing.get_origin(ann) is Union:
+        out = {}
+        for member in typing.get_args(ann):
+            model, *meta = typing.get_args(member)
+            out.update({m.tag: model for m in meta if isinstance(m, Tag)})
+        return out
+    return {"": ann} if isinstance(ann, type) and issubclass(ann, BaseModel) else {}
+
+
+def _walk(loc) -> tuple[tuple, type[BaseModel] | None]:
+    """An error's location without the tags of tagged unions (``mesh.biventricle.h`` is
+    ``mesh.h``) and the table its last part is in (None where that is not a table)."""
+    cls, out, parts = BeatScenario, [], list(loc)
+    while parts:
+        part = parts.pop(0)
+        out.append(part)
+        if isinstance(part, int):
+            continue
+        info = cls.model_fields.get(part) if cls is not None else None
+        members = _members(info) if info is not None else {}
+        if parts and isinstance(parts[0], int):
+            out.append(parts.pop(0))
+        if "" in members:
+            cls = members[""]
+        elif parts and parts[0] in members:
+            cls = members[parts.pop(0)]
+        else:
+            cls = None
+    return tuple(out), cls
+
+
 def _where(loc) -> str:
     out = ""
-    for part in loc:
+    for part in _walk(loc)[0]:
         out += f"[{part}]" if isinstance(part, int) else ("." if out else "") + str(part)
     return out or "(top level)"
 
 
 def _section_at(loc) -> type[BaseModel] | None:
-    cls = BeatScenario
-    for part in loc[:-1]:
-        if isinstance(part, int):
-            continue
-        info = cls.model_fields.get(part) if cls else None
-        if info is None:
-            return None
-        ann = info.annotation
-        if getattr(ann, "__args__", None):          # tuple[BeatCavity, ...]
-            ann = ann.__args__[0]
-        cls = ann if isinstance(ann, type) and issubclass(ann, BaseModel) else None
-    return cls
+    """The table that holds ``loc``'s last part."""
+    return _walk(loc[:-1])[1]
 
 
 def _message(err) -> str:
     where, kind = _where(err["loc"]), err["type"]
+    if kind == "union_tag_invalid":
+        tags = ", ".join(err.get("ctx", {}).get("expected_tags", "").replace("'", "").split(", "))
+        return f"{where}.kind: must be one of {tags} (got {err['ctx'].get('tag')!r})"
     if kind == "extra_forbidden":
         cls = _section_at(err["loc"])
         allowed = f"; allowed: {', '.join(cls.model_fields)}" if cls else ""
@@ -610,7 +902,7 @@ def _local_files(data: dict, folder: Path | None) -> dict:
     model = ionic.get("model") if isinstance(ionic, dict) else None
     if folder is not None and isinstance(model, str) and (folder / model).is_file():
         data = merge(data, {"ionic": {"model": str((folder / model).resolve())}})
-    return data
+    return local_paths(data, folder)
 
 
 def from_dict(data: dict, source: str = "beat scenario", size: str | None = None,

@@ -79,7 +79,9 @@ class Beat:
     """The coupled ventricle of ``setup``. :meth:`run` returns the record (per mechanics
     step: ``t_ms``, ``phase``, ``cavity_pressure_kPa``, ``cavity_volume_mL``, ..., the names
     of :mod:`mefx.io.names`) and the run's numbers. The coupling's public state (``solid``,
-    ``record``, ``Ta``, ``lam``, ``meshes``, ...) reads through the beat."""
+    ``record``, ``Ta``, ``lam``, ``meshes``, ...) reads through the beat. A
+    :class:`~mefx.beat.biventricle.BiventricleSetup` runs the biventricle's coupling (its
+    ``record`` the LV's, ``record_rv`` beside it)."""
 
     def __init__(self, setup: BeatSetup, comm: MPI.Comm = MPI.COMM_WORLD,
                  progress: Callable[[str], None] | None = None,
@@ -90,7 +92,9 @@ class Beat:
         t0 = time.perf_counter()
         self.setup, self.comm, self.progress = setup, comm, progress
         self.observers = tuple(observers)
-        self.coupling = VentricleCoupling(setup, comm, progress)
+        build = getattr(setup, "build_coupling", None)   # a biventricle's (BiventricleSetup)
+        self.coupling = build(comm, progress) if build is not None else \
+            VentricleCoupling(setup, comm, progress)
         self.sim = Simulation(self.coupling.electro_setup(), comm, coupling=self.coupling)
         ionic = self.coupling.ionic
         self.maps = RepolarisationMaps(-40.0, -40.0, ionic.initial_values[ionic.potential])

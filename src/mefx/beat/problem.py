@@ -6,7 +6,9 @@ The beat's own keys are :mod:`mefx.beat.config`'s; ``[output]`` and ``[analysis]
 those of every scenario (:class:`mefx.scenario.OutputConfig`,
 :class:`mefx.scenario.AnalysisConfig`: fields, checkpoints, probes, maps, the pseudo-ECG,
 filaments), validated here with the names they have there. The run's summary holds the
-beat's record and pressure–volume numbers under ``mechanics`` (``record``, ``pv``).
+beat's record and pressure–volume numbers under ``mechanics`` (``record``, ``pv``); a
+biventricle's ``record`` is the LV's, with ``records`` and ``pv`` per cavity (``lv``,
+``rv``).
 """
 
 from __future__ import annotations
@@ -59,9 +61,13 @@ class BeatProblem:
         return self.beat.setup()
 
     def simulation(self, comm: MPI.Comm = MPI.COMM_WORLD):
-        """The coupled run: the ventricle's coupling and the EP it couples to."""
+        """The coupled run: the ventricle's coupling (the biventricle's,
+        :class:`mefx.beat.biventricle.BiventricleCoupling`, for ``[mesh] kind =
+        "biventricle"``) and the EP it couples to."""
         from mefx.beat.coupling import VentricleCoupling
         from mefx.coupling import Simulation
 
-        coupling = VentricleCoupling(self.setup(), comm)
+        setup = self.setup()
+        build = getattr(setup, "build_coupling", None)       # a BiventricleSetup
+        coupling = build(comm) if build is not None else VentricleCoupling(setup, comm)
         return Simulation(coupling.electro_setup(), comm, coupling=coupling)

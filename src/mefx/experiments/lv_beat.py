@@ -82,12 +82,10 @@ EP's refinement (docs: ventricle), so neither size has converged the EP.
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
-import numpy as np
-
-from mefx.experiments.sweep import RESUME
+from mefx.experiments import beats
+from mefx.experiments.beats import CHECKPOINT_MS  # noqa: F401 (a case's default)
 
 NAME = "lv-beat"
 TITLE = "A beating left ventricle with mechano-electric feedback"
@@ -104,24 +102,10 @@ PARAMS = {"h": "mesh.h", "mech_every": "time.mech_every", "duration": "time.dura
 
 
 def scenario_path():
-    from importlib import resources
-
-    return resources.files("mefx").joinpath("scenarios", SCENARIO)
+    return beats.scenario_path(SCENARIO)
 
 
-def _sizes() -> dict:
-    from mefx.beat import config
-
-    out = {}
-    for name in ("full", "quick", "tiny"):
-        sc = config.load(scenario_path(), size=None if name == "full" else name)
-        out[name] = {"size": name, "h": sc.mesh.h, "mech_every": sc.time.mech_every,
-                     "duration": sc.time.duration, "stimulus_ms": sc.stimulus.at_ms,
-                     "ep_refinement": sc.ep.refinement, "excite": sc.stimulus.excite}
-    return out
-
-
-SIZES = _sizes()
+SIZES = beats.read_sizes(SCENARIO, PARAMS)
 """Per size, read from the beat file: the solid's mesh h (cm), the solid every mech_every EP
 steps of 0.05 ms, the beat's duration and when the endocardium is excited (ms), and the EP on
 the solid's mesh refined ep_refinement times, so that the wave crosses the wall (on the
@@ -132,113 +116,39 @@ def sizes(mode) -> dict:
     return SIZES.get(mode.name, SIZES["tiny"])
 
 
-def _toml(value) -> str:
-    return json.dumps(value) if isinstance(value, (str, bool)) else repr(value)
-
-
 def setup_for(params: dict):
     """The case's BeatSetup: the beat file at ``params["size"]`` (its ``[sizes]`` table;
     none: the file as written), the other keys of ``PARAMS`` set over it as ``--set``
     would, and ``params["feedback"]``. Without ``size`` (a case written by hand) the
     ``ep_refinement`` not given is 0 and the ``excite`` not given ``wall-apex-to-base``
     (the sizes of such cases were measured on one mesh)."""
-    from mefx.beat import config
-
-    size = params.get("size")
     given = dict(params)
-    if size is None:
+    if params.get("size") is None:
         given = {"ep_refinement": 0, "excite": "wall-apex-to-base", **given}
-    sets = [f"{key}={_toml(given[k])}" for k, key in PARAMS.items() if k in given]
-    sc = config.load(scenario_path(), sets, size=None if size in (None, "full") else size)
-    return sc.setup(params["feedback"])
+    return beats.load_case(scenario_path(), given, PARAMS).setup(params["feedback"])
 
 
 def case(params: dict, case_dir: Path) -> dict:
-    from mpi4py import MPI
+    from mefx.beat import pv_metrics
 
-    from mefx.beat import Beat, pv_metrics
-    from mefx.beat.outputs import EpicardialActivation, VTXOutput
-
-    case_dir = Path(case_dir)
-    case_dir.mkdir(parents=True, exist_ok=True)
     label = params["feedback"]
-
-    def say(line: str) -> None:
-        print(line, file=sys.stderr, flush=True)
-
-    observers = [VTXOutput(case_dir / "beat.bp"), EpicardialActivation(case_dir)]
-    saved = case_dir / RESUME
-    with Beat(setup_for(params), MPI.COMM_SELF, progress=say, observers=observers) as beat:
-        resumed_at = _resume(beat, saved)
-        if resumed_at is not None:
-            say(f"lv-beat {label}: resumed at t = {resumed_at:g} ms")
-        every = params.get("checkpoint_ms", CHECKPOINT_MS)
-        while True:
-            out = beat.run(until=beat.sim.t + every)
-            if beat.done:
-                break
-            _checkpoint(beat, saved)
-        maps = beat.maps.maps
-    np.savez_compressed(case_dir / "maps.npz", **{k: v for k, v in maps.items()})
+    out, _, _ = beats.run_beat(setup_for(params), case_dir, label,
+                               params.get("checkpoint_ms", CHECKPOINT_MS),
+                               lambda beat, folder: _checkpoint(beat, folder), NAME)
     rec = out["record"]
-    lam = [r["lambda_min"] for r in rec] + [r["lambda_max"] for r in rec]
-    m = pv_metrics(rec)
-    return {"feedback": label, **m, "fibre_stretch_min": float(min(lam)),
-            "fibre_stretch_max": float(max(lam)), "record": rec, "stopped": out["stopped"],
-            "wall_s": out["wall_s"], "newton_iterations": out["newton_iterations"],
-            "solid_solves": out["solid_solves"], "mechanics_steps": out["mechanics_steps"],
-            "ep_steps": out["ep_steps"], "ms_per_ep_step": out["ms_per_ep_step"],
-            "split_s": out["split_s"], "dofs": out["dofs"], "maps": out["maps"],
-            "setup": out["setup"], "outputs": out["outputs"], "resumed_at_ms": resumed_at}
+    return {"feedback": label, **pv_metrics(rec), **beats.fibre_stretch(rec), "record": rec,
+            **beats.run_numbers(out)}
 
 
-CHECKPOINT_MS = 50.0
-"""Beat time between checkpoints of a case (each a few hundred kB at these sizes): a
-reproduction killed mid-beat goes on from the last one when it is run again."""
-
-
-def _checkpoint(beat, folder: Path) -> None:
-    """The beat's state in ``folder`` (the run's checkpoint, :meth:`mefx.beat.Beat.save`:
-    each appears complete or not at all, the older one removed once the new one is there)."""
-    beat.save(folder)
-
-
-def _resume(beat, folder: Path) -> float | None:
-    """Load the checkpoint in ``folder`` (None where there is none)."""
-    from mefx.io.checkpoint import read_meta
-
-    return beat.load(folder) if read_meta(folder) is not None else None
-
-
-def _map_differences(folder: Path, feedbacks) -> dict:
-    """Per node, activation and APD90 of each run minus those of ``none``."""
-    base = folder / "none" / "maps.npz"
-    if not base.exists():
-        return {}
-    ref = np.load(base)
-    out = {}
-    for fb in feedbacks:
-        path = folder / fb / "maps.npz"
-        if fb == "none" or not path.exists():
-            continue
-        d = np.load(path)
-        entry = {}
-        for name in ("activation_ms", "apd90_ms"):
-            diff = d[name] - ref[name]
-            ok = np.isfinite(diff)
-            entry[name.removesuffix("_ms")] = (
-                {"mean_ms": float(diff[ok].mean()), "max_abs_ms": float(np.abs(diff[ok]).max()),
-                 "nodes": int(ok.sum())} if ok.any() else None)
-        out[fb] = entry
-    return out
+_checkpoint = beats.checkpoint
+_resume = beats.resume
+_map_differences = beats.map_differences
 
 
 def _series(run: dict, name: str) -> list:
     """``name`` over a case's record (the names of mefx.io.names; a case stored before them
     read too)."""
-    from mefx.io import names
-
-    return [names.read(x, name, names.RECORD) for x in run["record"]]
+    return beats.series(run["record"], name)
 
 
 def _figures(folder: Path, runs: list[dict]) -> list[dict]:
@@ -311,40 +221,14 @@ def _activation_figures(folder: Path, out: dict) -> list[dict]:
 
 
 def run(ctx) -> dict:
-    from mefx.beat import FEEDBACKS
-    from mefx.experiments.results import row
-    from mefx.experiments.sweep import Case
-
     folder = ctx.folder(NAME)
     size = sizes(ctx.mode)
-    cases = [Case(fb.replace("+", "-"), {"feedback": fb, **size}) for fb in FEEDBACKS]
-    res = ctx.sweep(cases, folder / "runs", "LV beats", fn=case)
-    runs = [res[c.key] for c in cases if "EDV_mL" in res[c.key]]
-    failed = [c.key for c in cases if "EDV_mL" not in res[c.key]]
+    cases, runs, failed = beats.sweep_feedbacks(ctx, folder, size, "LV beats", case)
     diffs = _map_differences(folder / "runs", [c.key for c in cases])
     rows, table = [], []
     for r in runs:
         fb = r["feedback"]
-        act, apd = (r["maps"] or {}).get("activation", {}), (r["maps"] or {}).get("apd90", {})
-        for what, value, unit in (
-                ("EDV", r["EDV_mL"], "mL"), ("ESV", r["ESV_mL"], "mL"), ("EF", r["EF"], ""),
-                ("peak pressure", r["peak_pressure_mmHg"], "mmHg"),
-                ("stroke work", r["stroke_work_mJ"], "mJ"),
-                ("dP/dt max", r["dPdt_max_mmHg_per_s"], "mmHg/s"),
-                ("activation time, mean", act.get("mean_ms"), "ms"),
-                ("activation time, max", act.get("max_ms"), "ms"),
-                ("APD90, mean", apd.get("mean_ms"), "ms"), ("APD90, max", apd.get("max_ms"), "ms"),
-                ("fibre stretch, min", r["fibre_stretch_min"], ""),
-                ("fibre stretch, max", r["fibre_stretch_max"], ""),
-                ("Newton iterations", r["newton_iterations"], ""), ("wall time", r["wall_s"], "s")):
-            rows.append(row(what, value, case=fb, unit=unit))
-        d = diffs.get(fb.replace("+", "-"), {})
-        for name in ("activation", "apd90"):
-            if d.get(name):
-                rows.append(row(f"{name} − none, mean over nodes", d[name]["mean_ms"], case=fb,
-                                unit="ms"))
-                rows.append(row(f"{name} − none, max abs over nodes", d[name]["max_abs_ms"],
-                                case=fb, unit="ms"))
+        rows += beats.pv_rows(r, fb) + beats.run_rows(r, fb) + beats.difference_rows(diffs, fb)
         table.append([fb, f"{r['EDV_mL']:.4f}", f"{r['ESV_mL']:.4f}", f"{100 * (r['EF'] or 0):.2f}",
                       f"{r['peak_pressure_mmHg']:.1f}", f"{r['stroke_work_mJ']:.4f}",
                       f"{r['dPdt_max_mmHg_per_s']:.0f}", r["newton_iterations"],
@@ -358,11 +242,7 @@ def run(ctx) -> dict:
              "Material: Holzapfel-Ogden, Holzapfel & Ogden 2009 Table 1 (kPa); active stress "
              "T_a along the fibres (Land 2017, Ca_i of TP06 in µM); base fixed; Windkessel "
              "scaled to the cavity (V0/120 mL), p_ed 8 mmHg, aortic pressure 80 mmHg at start."]
-    if failed:
-        notes.append(f"FAILED runs: {', '.join(failed)} (see runs/KEY/error.txt)")
-    stopped = [f"{r['feedback']}: {r['stopped']['message']}" for r in runs if r["stopped"]]
-    if stopped:
-        notes.append("Stopped early: " + "; ".join(stopped))
+    notes += beats.stop_notes(runs, failed)
     out = {"experiment": NAME, "title": TITLE, "spec_item": ITEM, "rows": rows, "claims": [],
            "options": {"sizes": size}, "runs": [{k: v for k, v in r.items() if k != "record"}
                                                 for r in runs],
