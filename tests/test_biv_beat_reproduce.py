@@ -78,4 +78,4 @@ def test_biv_beat_is_a_reproduction_beside_lv_beat():
 
     assert "biv-beat" in registry.BENCHMARKS and "biv-beat" in registry.NAMES
     assert module("biv-beat") is biv_beat
-    assert biv_beat.SIZES["tiny"]["h"] == 0.8 and biv_beat.SIZES["quick"]["h"] == 0.6
+    assert biv_beat.SIZES["tiny"]["h"] == 0.8 and biv_beat.SIZES["quick"]["h"] == 0.7

@@ -11,7 +11,7 @@ feedback on one plot, the activation map.
 
 Sizes (``SIZES``, read from the beat file ``scenarios/biv-beat.toml``: the file as written
 and its ``[sizes.quick]``, ``[sizes.tiny]``): ``full`` 800 ms on h = 0.5 cm, the EP at
-0.05 ms, the solid every 5 ms; ``quick`` 500 ms on h = 0.6 cm, the EP at 0.1 ms, the solid
+0.05 ms, the solid every 5 ms; ``quick`` 500 ms on h = 0.7 cm, the EP at 0.1 ms, the solid
 every 10 ms; ``tiny`` (tests/test_biv_beat.py's beat) the same on h = 0.8 cm. The EP runs
 on the solid's own mesh, where a wave started on the endocardium does not cross the wall:
 the wall is excited apex to base (activation prescribed), so the feedbacks act on the EP
