@@ -127,7 +127,8 @@ class VentricleCoupling:
         self.circulation = setup.circ()
         domain = setup.ventricle.domain(comm)
         check_regions(domain)
-        self._build(domain, setup.ventricle.fibres(), ("endocardium",), setup.ep_refinement)
+        self._build(domain, setup.ventricle.fibres(domain), ("endocardium",),
+                    setup.ep_refinement)
         self.cavity = CavityVolume(domain, self.solid.u)
         self.monolithic = (MonolithicStep(self.solid, self.cavity, self.circulation)
                            if setup.coupling == "monolithic" else None)

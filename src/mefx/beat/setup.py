@@ -12,6 +12,7 @@ import numpy as np
 from mefx.circulation import MMHG, Circulation, Windkessel
 from mefx.diffusion import StressAssistedDiffusion
 from mefx.geometry.ventricle import LeftVentricle
+from mefx.geometry.ventricle_file import VentricleFile
 from mefx.solid import HolzapfelOgden, SolverPolicy
 from mefx.stimulus import Box, Stimulus, Tagged
 from mefx.tissue import Tissue
@@ -35,7 +36,8 @@ def _number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
-def default_circulation(ventricle: LeftVentricle, filling_ms: float) -> Circulation:
+def default_circulation(ventricle: LeftVentricle | VentricleFile,
+                        filling_ms: float) -> Circulation:
     """The human Windkessel defaults scaled to the ventricle's cavity (ratio V0/120 mL:
     the same pressures), p_ed 8 mmHg, p_atrial 6 mmHg."""
     return Circulation(Windkessel().scaled(ventricle.cavity_volume() / 120.0),
@@ -70,7 +72,7 @@ class BeatSetup:
     ``ep_refinement``: the EP on the solid's mesh refined uniformly this many times (8^r
     times the cells; :mod:`mefx.beat.meshes`), 0 the one mesh of both."""
 
-    ventricle: LeftVentricle = LeftVentricle(h=0.3)
+    ventricle: LeftVentricle | VentricleFile = LeftVentricle(h=0.3)
     feedback: str = "none"
     ionic_model: str = TP06
     tissue: Tissue = Tissue()
@@ -140,11 +142,16 @@ class BeatSetup:
                     if isinstance(self.circulation, Windkessel) else "")
             raise ValueError(f"beat.circulation must be a mefx.circulation.Circulation or "
                              f"None, got {type(self.circulation).__name__}{hint}")
-        for name, kind in (("ventricle", LeftVentricle), ("tissue", Tissue),
+        for name, kind in (("ventricle", (LeftVentricle, VentricleFile)), ("tissue", Tissue),
                            ("policy", SolverPolicy)):
             if not isinstance(getattr(self, name), kind):
-                raise ValueError(f"beat.{name} must be a {kind.__name__}, got "
+                kinds = kind if isinstance(kind, tuple) else (kind,)
+                names = " or ".join(k.__name__ for k in kinds)
+                raise ValueError(f"beat.{name} must be a {names}, got "
                                  f"{type(getattr(self, name)).__name__}")
+        if isinstance(self.ventricle, VentricleFile) and self.excite != "endocardium":
+            raise ValueError(f"beat.excite: {self.excite!r} needs the lv-ellipsoid's apex and "
+                             "base; a ventricle from a file is excited on its endocardium")
         if not callable(getattr(self.material, "strain_energy", None)):
             raise ValueError(f"beat.material must be a material of mefx.solid (a strain_energy), "
                              f"got {type(self.material).__name__}")

@@ -169,7 +169,9 @@ class LeftVentricle:
                    "endo": d.regions["endo"], "epi": d.regions["epi"]}
         return Domain(d.mesh, self.name, d.tags, regions)
 
-    def fibres(self) -> HelixFibres:
+    def fibres(self, domain: Domain | None = None) -> HelixFibres:
+        """The helix rule (``domain`` is not needed: the rule is in closed form; it is
+        taken so that every ventricle's fibres are asked for alike)."""
         return HelixFibres(self.endo, self.epi, self.helix_deg)
 
     def cavity_domain(self, comm: MPI.Comm = MPI.COMM_WORLD) -> Domain:
