@@ -14,13 +14,9 @@ from mpi4py import MPI
 from mefx import __version__
 from mefx.analysis.activation import ActivationTimes
 from mefx.analysis.apd import ProbeTrace
+from mefx.analysis import registry
 from mefx.analysis.base import Outputs, RunFolder
 from mefx.analysis.cv import centre_line_nodes, planar_cv
-from mefx.analysis.tips import SpiralTips
-from mefx.analysis.ecg import PseudoECG
-from mefx.analysis.filaments import ScrollFilaments
-from mefx.analysis.maps import RepolarisationMaps
-from mefx.analysis.wavelength import WavelengthAt
 from mefx.coupling import ElectroSetup, MechanicsSetup, Simulation
 from mefx.errors import RunFolderError
 from mefx.geometry import Block, Slab
@@ -31,7 +27,6 @@ from mefx.progress import progress_bar
 from mefx.scenario import Scenario, StripStimulus
 from mefx import signals
 from mefx.telemetry import machine, versions
-from mefx.tissue import Tissue
 
 
 def mechanics_setup(sc: Scenario) -> MechanicsSetup | None:
@@ -67,30 +62,26 @@ def local_displacement(sim) -> np.ndarray:
     return fb.displacement().x.array.reshape(-1, d)
 
 
-def analysis_observers(sc: Scenario) -> list:
-    """The optional observers of ``[analysis]``: spiral tips, scroll filaments, pseudo-ECG,
-    AP wavelength."""
-    a, out = sc.analysis, []
-    if a.spiral_tips:
-        out.append(SpiralTips(every=a.tips_every, t_from=a.tips_from_ms,
-                              displacement=local_displacement))
-    if a.scroll_filaments:
-        out.append(ScrollFilaments(every=a.tips_every, t_from=a.tips_from_ms))
-    if a.ecg is not None:
-        t = sc.tissue.build() if sc.tissue is not None else Tissue()
-        out.append(PseudoECG(a.ecg.settings(t.chi * t.cm)))
-    if a.wavelength_at_ms is not None:
-        out.append(WavelengthAt(a.wavelength_at_ms, a.wavelength_threshold, local_displacement))
-        out.append(WavelengthAt(a.wavelength_at_ms, a.wavelength_threshold,
-                                label="wavelength_reference"))
-    return out
+def analysis_observers(sc: Scenario, sim=None, out: Path | None = None,
+                       needs_folder: bool = False) -> list:
+    """The optional observers ``sc`` asks for, as their declarations build them
+    (:mod:`mefx.analysis.registry`), in the registry's order: those for any run, or with
+    ``needs_folder`` those built only for a run with an output folder."""
+    ctx = registry.RunContext(sim, out, local_displacement)
+    return [obs for spec in registry.specs()
+            if spec.needs_folder == needs_folder and spec.declared_in(sc.analysis)
+            for obs in spec.build(sc, ctx)]
 
 
-#: What a run writes into its folder (``clear_outputs`` removes these and nothing else).
-OUTPUTS = ("summary.json", "final.npz", "activation.npz", "activation*.png", "probe.png",
-           "maps.bp", "maps.npz", "apd90.png", "repolarisation.png", "ecg.csv", "ecg.png",
-           "tips.csv", "tips.png", "filaments.csv", "filaments.png", "fields.bp", "fields-*.bp",
-           "fibres.bp", "frames", "checkpoint")
+#: What a run writes into its folder besides its observers' files (``clear_outputs``
+#: removes these and those of :func:`outputs`, nothing else).
+OWN_OUTPUTS = ("summary.json", "final.npz", "activation.npz", "activation*.png", "probe.png",
+               "fields.bp", "fields-*.bp", "fibres.bp", "frames", "checkpoint")
+
+
+def outputs() -> tuple[str, ...]:
+    """Every file (glob pattern) a run may write: its own and its observers'."""
+    return (*OWN_OUTPUTS, *registry.outputs())
 
 
 def clear_outputs(out: Path) -> list[str]:
@@ -99,7 +90,7 @@ def clear_outputs(out: Path) -> list[str]:
     import shutil
 
     removed = []
-    for pattern in OUTPUTS:
+    for pattern in outputs():
         for path in sorted(Path(out).glob(pattern)):
             shutil.rmtree(path) if path.is_dir() else path.unlink()
             removed.append(path.name)
@@ -254,13 +245,12 @@ def _run(sim: Simulation, sc: Scenario, out: Path | None, setup_s: float, show_p
     if moved is not None:
         warnings.append(moved)
         _warn(moved, show_progress)
-    extra = [*analysis_observers(sc), *extra_observers]
+    extra = [*analysis_observers(sc, sim, out), *extra_observers]
     observers = [*maps, probe, *extra]
     if out is not None:
-        if sc.analysis.maps:
-            extra.append(RepolarisationMaps(sc.analysis.activation_threshold,
-                                            sc.analysis.apd_threshold, float(sim.setup.ionic.u_rest)))
-            observers.append(extra[-1])
+        written = analysis_observers(sc, sim, out, needs_folder=True)   # after the caller's
+        extra += written
+        observers += written
         if comm.rank == 0:
             out.mkdir(parents=True, exist_ok=True)
         comm.barrier()
