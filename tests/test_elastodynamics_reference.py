@@ -100,3 +100,16 @@ def test_the_licence_and_provenance_lie_beside_the_data():
     assert "cardiac_benchmark_toolkit" in readme and "e8d4755" in readme
     size = sum(p.stat().st_size for p in reference.ROOT.rglob("*") if p.is_file())
     assert size < 600_000
+
+
+def test_the_docs_page_states_the_consensus_the_data_give():
+    text = " ".join((reference.ROOT.parents[2] / "docs" / "elastodynamics.rst").read_text().split())
+    c = reference.consensus("monoventricle_1", "p0_ux_m")
+    i = int(c.median.argmin())
+    v = reference.consensus("monoventricle_1", "volume_m3")
+    others = reference.consensus("monoventricle_1", "p0_ux_m", exclude=("ambit",))
+    for stated in (f"{c.median[i] / MM:.2f} mm, at t = {c.time_s[i]:.2f} s",
+                   f"between {c.low[i] / MM:.2f} and {c.high[i] / MM:.2f} mm",
+                   f"±{c.half_range[i] / MM:.2f} mm", f"±{others.half_range[i] / MM:.2f} mm",
+                   f"from {v.median[0] / ML:.2f} mL to {v.median.min() / ML:.2f} mL"):
+        assert stated.replace("-", "−") in text, stated
