@@ -1,8 +1,9 @@
 """The elastodynamics benchmark's active stress and pressure laws (mefx.elastodynamics.laws)
 against independent truth: scipy's solve_ivp (DOP853, rtol 1e-12) of the equations as the
 benchmark's definition writes them (typed here, with its parameters, not taken from mefx),
-the order of the integrator measured, the curves' plateaus, peaks and decays against the closed forms of the
-definition with sharp switches, and the FEniCS implementation's own pinned maxima."""
+the order of the integrator measured, the curves' plateaus, peaks and decays against the
+closed forms of the definition with sharp switches, and the FEniCS implementation's own
+pinned maxima."""
 
 import math
 
@@ -158,8 +159,9 @@ def test_pressure_preload_systole_peak_and_decay_follow_the_sharp_switch_closed_
     bs = 5.0 + a_pre_ + a_mid
     target, start = s_mid + s_pre / bs, s_pre / abs(b0) * (1 - math.exp(b0 * 0.17))
     k = np.searchsorted(FINE, 0.47)
-    assert p[k] == pytest.approx(target + (start - target) * math.exp(-bs * (0.47 - 0.17)), rel=5e-3)
-    # the peak just after b falls through zero: (α_max − α_min + α_pre) S⁻ = −(α_min + α_mid)
+    sharp = target + (start - target) * math.exp(-bs * (0.47 - 0.17))
+    assert p[k] == pytest.approx(sharp, rel=5e-3)
+    # the peak just after b falls through 0, where (α_max − α_min + α_pre) S⁻ = −α_min − α_mid
     s0 = -(-30.0 + a_mid) / (5.0 + 30.0 + a_pre_)
     t_b0 = 0.484 + GAMMA * math.atanh(1 - 2 * s0)
     assert t_b0 <= FINE[p.argmax()] <= t_b0 + 5e-4

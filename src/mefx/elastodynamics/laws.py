@@ -67,13 +67,12 @@ def _phi1(z: np.ndarray) -> np.ndarray:
 
 class _Relaxation:
     """ẏ = −λ(t) y + s(t): the shared right-hand side and integrator; a law defines
-    ``rates(t) -> (λ, s)``."""
+    ``rates(t) -> (λ, s)`` and ``rate_sign(t)``, the signed rate (λ its absolute value)."""
 
     def rates(self, t):  # pragma: no cover - each law defines it
         raise NotImplementedError
 
     def rate_sign(self, t):  # pragma: no cover - each law defines it
-        """The signed rate whose |·| is λ and whose |·|₊ drives the source."""
         raise NotImplementedError
 
     def _check(self) -> None:
@@ -90,7 +89,8 @@ class _Relaxation:
     def integrate(self, times, dt: float = BENCHMARK_DT, y0: float = 0.0) -> np.ndarray:
         """y at ``times`` (s, non-decreasing), starting from ``y0`` (Pa) at ``times[0]``,
         by the exponential midpoint rule at steps of at most ``dt`` (s): each interval
-        between two sample times is cut into equal steps."""
+        between two sample times, and between them and the :meth:`kinks`, is cut into
+        equal steps."""
         owner = type(self).__name__
         times = np.asarray(times, float)
         if times.ndim != 1 or times.size == 0 or not np.all(np.isfinite(times)):
@@ -113,7 +113,7 @@ class _Relaxation:
         gain = h * _phi1(-lam * h) * src
         at_pts = np.empty(pts.size)
         at_pts[0] = y = float(y0)
-        ends = set(np.cumsum(n) - 1)
+        ends = set((np.cumsum(n) - 1).tolist())
         k = 1
         for i, (e, g) in enumerate(zip(decay.tolist(), gain.tolist())):
             y = e * y + g
@@ -131,7 +131,7 @@ class _Relaxation:
             return np.empty(0)
         grid = np.linspace(t0, t1, max(2, math.ceil((t1 - t0) / (self.gamma / 8)) + 1))
         r = self.rate_sign(grid)
-        found = []
+        found = grid[1:-1][r[1:-1] == 0.0].tolist()
         for i in np.flatnonzero(np.sign(r[:-1]) * np.sign(r[1:]) < 0):
             lo, hi = grid[i], grid[i + 1]
             s_lo = np.sign(r[i])
@@ -142,7 +142,7 @@ class _Relaxation:
                 else:
                     hi = mid
             found.append(0.5 * (lo + hi))
-        return np.asarray(found)
+        return np.asarray(sorted(found))
 
 
 @dataclass(frozen=True)
@@ -253,7 +253,8 @@ class BestelPressure(_Relaxation):
     def f_pre(self, t):
         """f_pre(t) = S⁺(t − t_sys_pre) S⁻(t − t_dias_pre), in [0, 1]."""
         t = np.asarray(t, float)
-        return switch_on(t - self.t_sys_pre, self.gamma) * switch_off(t - self.t_dias_pre, self.gamma)
+        return (switch_on(t - self.t_sys_pre, self.gamma)
+                * switch_off(t - self.t_dias_pre, self.gamma))
 
     def g_pre(self, t):
         """g_pre(t) = S⁻(t − t_dias_pre): 1 until diastole, then 0."""
@@ -270,4 +271,5 @@ class BestelPressure(_Relaxation):
 
     def rates(self, t):
         b = self.b(t)
-        return np.abs(b), self.sigma_mid * np.maximum(b, 0.0) + self.sigma_pre * np.abs(self.g_pre(t))
+        source = self.sigma_mid * np.maximum(b, 0.0) + self.sigma_pre * np.abs(self.g_pre(t))
+        return np.abs(b), source

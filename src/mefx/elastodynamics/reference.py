@@ -29,8 +29,8 @@ ROOT = Path(__file__).resolve().parents[3] / "benchmarks" / "elastodynamics" / "
 CASES = ("monoventricle_0A", "monoventricle_0B", "monoventricle_1", "biventricle_coarse",
          "biventricle_coarse_p1")
 """Step 0 case A (active stress only, no cavity pressure), case B (cavity pressure only),
-step 1 (both) of the monoventricle, and the coarse biventricle (each code at its second order, and the five
-that also ran at first order)."""
+step 1 (both) of the monoventricle, and the coarse biventricle (each code at its second
+order, and the five that also ran at first order)."""
 
 LABELS = {"carpentry": "CARPentry", "ambit": "Ambit", "4c": "4C", "simula": "Simula",
           "chimera": "CHimeRA", "cheart": "CHeart", "lifex": "lifex",
