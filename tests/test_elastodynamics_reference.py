@@ -93,6 +93,12 @@ def test_a_bad_case_or_column_is_refused_by_name():
         reference.consensus("biventricle_coarse", "volume_m3")
 
 
+def test_a_missing_data_folder_is_named(monkeypatch, tmp_path):
+    monkeypatch.setattr(reference, "ROOT", tmp_path)
+    with pytest.raises(FileNotFoundError, match="monoventricle_1"):
+        reference.load("monoventricle_1")
+
+
 def test_the_licence_and_provenance_lie_beside_the_data():
     licence = (reference.ROOT / "LICENSE").read_text()
     assert licence.startswith("MIT License") and "Reidmen Arostica" in licence

@@ -48,6 +48,9 @@ SAMPLE_TIMES = np.linspace(0.0, 1.0, 101)
 def _folder(case: str) -> Path:
     if case not in CASES:
         raise ValueError(f"reference case must be one of {', '.join(CASES)} (got {case!r})")
+    if not (ROOT / case).is_dir():
+        raise FileNotFoundError(f"no reference curves at {ROOT / case}: they lie in the "
+                                "repository's benchmarks/elastodynamics/reference")
     return ROOT / case
 
 
