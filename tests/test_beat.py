@@ -7,7 +7,7 @@ solid's answer to that problem (and the published apex within the coarse mesh's 
 
 All on a coarse ventricle (h = 0.4 cm: 227 EP nodes, 4 187 solid dofs; at h = 0.5 cm
 Newton stalls near 2.7 kPa on problem 2: the curved cells are too poor there). A beat
-saved mid-ejection resumes to the same loop; serial and 2 ranks give the same one; the
+saved mid-ejection resumes to the same loop; serial, 2 and 4 ranks give the same one; the
 cavity pressure as an unknown of the solid's Newton (the default) gives the secant's."""
 
 import json
@@ -275,51 +275,96 @@ def parallel_setup(ep_refinement: int = 0) -> BeatSetup:
                      ep_refinement=ep_refinement)
 
 
-TWO_RANKS = """
+ON_RANKS = """
 import json, sys
 from pathlib import Path
 sys.path.insert(0, {tests!r})
 from mpi4py import MPI
 from mefx.beat import Beat
 from test_beat import parallel_setup
-root = Path(sys.argv[1])
-with Beat(parallel_setup({refinement})) as beat:
-    beat.run(until=20.0)
-    beat.save(root / "cut")
-    out = beat.run()
-if MPI.COMM_WORLD.rank == 0:
-    (root / "two.json").write_text(json.dumps(out["record"]))
+root, size = Path(sys.argv[1]), MPI.COMM_WORLD.size
+for refinement in {refinements!r}:
+    with Beat(parallel_setup(refinement)) as beat:
+        beat.run(until=20.0)
+        beat.save(root / f"cut{{size}}-{{refinement}}")
+        out = beat.run()
+    if MPI.COMM_WORLD.rank == 0:
+        (root / f"ranks{{size}}-{{refinement}}.json").write_text(json.dumps(out["record"]))
 """
+"""``parallel_setup``'s beat of each refinement on the script's ranks, saved at 20 ms
+(``cut<ranks>-<refinement>``), its record in ``ranks<ranks>-<refinement>.json``."""
+
+
+def beats_on_ranks(folder: Path, ranks: int, refinements) -> Path:
+    """ON_RANKS under ``mpiexec -n ranks`` (one start of the ranks for every refinement)."""
+    from conftest import script_on_ranks
+
+    script_on_ranks(ON_RANKS.format(tests=str(Path(__file__).parent),
+                                    refinements=tuple(refinements)), folder, ranks, 600)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def two_ranks(tmp_path_factory):
+    """Both refinements' beats on 2 ranks, in one mpiexec."""
+    return beats_on_ranks(tmp_path_factory.mktemp("two-ranks"), 2, (0, 1))
+
+
+@pytest.fixture(scope="module")
+def serial_loop():
+    """refinement -> the record of ``parallel_setup``'s beat on this one rank (run once)."""
+    records = {}
+
+    def loop(refinement: int) -> list:
+        if refinement not in records:
+            with Beat(parallel_setup(refinement)) as beat:
+                records[refinement] = beat.run()["record"]
+        return records[refinement]
+    return loop
+
+
+def assert_same_loop(one: list, other: list) -> None:
+    """Through filling and isovolumic contraction, the same phases, and p, V, the
+    Windkessel, the stretch range and the EP's peak to 1e-8 of each series' size."""
+    phases = [r["phase"] for r in one]
+    assert phases == [r["phase"] for r in other]
+    assert phases[1] == "filling" and phases[-1] == "isovolumic contraction"
+    assert one[-1]["cavity_pressure_kPa"] > one[1]["cavity_pressure_kPa"]   # the contraction loads it
+    for key in ("cavity_pressure_kPa", "cavity_volume_mL", "arterial_pressure_kPa",
+                "lambda_min", "lambda_max", "T_a_max", "V_max"):
+        x, y = np.array([r[key] for r in one]), np.array([r[key] for r in other])
+        assert np.abs(x - y).max() <= 1e-8 * np.abs(x).max(), key
 
 
 @pytest.mark.mpi
 @pytest.mark.slow
 @pytest.mark.parametrize("refinement", [0, 1])
-def test_serial_and_two_ranks_give_the_same_pv_loop_and_resume_each_other(tmp_path,
+def test_serial_and_two_ranks_give_the_same_pv_loop_and_resume_each_other(two_ranks,
+                                                                          serial_loop,
                                                                           refinement):
     """The same beat on 1 and 2 ranks (sad+sac through filling and isovolumic contraction;
     the EP on the solid's mesh, or on it refined once, its vertices named partition-free):
     p, V, the Windkessel, the stretch range and the EP's peak agree to 1e-8; the 2-rank
     run's checkpoint at 20 ms resumed on 1 rank ends where both did."""
-    from conftest import script_on_ranks
-
-    script_on_ranks(TWO_RANKS.format(tests=str(Path(__file__).parent), refinement=refinement),
-                    tmp_path, 2, 600)
-    two = json.loads((tmp_path / "two.json").read_text())
+    two = json.loads((two_ranks / f"ranks2-{refinement}.json").read_text())
+    one = serial_loop(refinement)
     with Beat(parallel_setup(refinement)) as beat:
-        one = beat.run()["record"]
-    with Beat(parallel_setup(refinement)) as beat:
-        beat.load(tmp_path / "cut")
+        beat.load(two_ranks / f"cut2-{refinement}")
         resumed = beat.run()["record"]
-    phases = [r["phase"] for r in one]
-    assert phases == [r["phase"] for r in two] == [r["phase"] for r in resumed]
-    assert phases[1] == "filling" and phases[-1] == "isovolumic contraction"
-    assert one[-1]["cavity_pressure_kPa"] > one[1]["cavity_pressure_kPa"]   # the contraction loads it
     for other in (two, resumed):
-        for key in ("cavity_pressure_kPa", "cavity_volume_mL", "arterial_pressure_kPa",
-                    "lambda_min", "lambda_max", "T_a_max", "V_max"):
-            x, y = np.array([r[key] for r in one]), np.array([r[key] for r in other])
-            assert np.abs(x - y).max() <= 1e-8 * np.abs(x).max(), key
+        assert_same_loop(one, other)
+
+
+@pytest.mark.mpi
+@pytest.mark.slow
+def test_four_ranks_oversubscribed_on_the_cores_give_the_serial_pv_loop_as_two_do(tmp_path,
+                                                                                  serial_loop):
+    """``mpiexec -n 4`` whatever the cores (2 here: MPICH's Hydra runs more ranks than
+    cores without a flag; conftest makes the waiting ranks yield): the beat with the EP
+    refined once (its vertices named partition-free across four parts) gives the serial
+    loop to the 2-rank test's 1e-8."""
+    four = beats_on_ranks(tmp_path, 4, (1,))
+    assert_same_loop(serial_loop(1), json.loads((four / "ranks4-1.json").read_text()))
 
 
 @pytest.mark.long
