@@ -286,3 +286,29 @@ def test_a_cavity_the_base_does_not_close_is_refused(folder):
     same = _retagged(folder, "same", lambda mid, values, ids: None)
     assert same.cavity_volume() == pytest.approx(
         file_scenario(folder).mesh.geometry().cavity_volume(), rel=1e-12)
+
+
+def test_the_docs_example_is_a_beat_file_that_reads(folder, tmp_path):
+    """The TOML of docs/ventricle.rst's "Your own ventricle", beside a copy of lv.msh (and
+    of the fibres, for its commented-out file variant), validates as written."""
+    import shutil
+
+    text = (ROOT / "docs" / "ventricle.rst").read_text()
+    block = text.split("relative to the beat file::\n\n", 1)[1]
+    lines = []
+    for line in block.splitlines():
+        if line and not line.startswith("    "):
+            break
+        lines.append(line[4:])
+    shutil.copy(folder / "lv.msh", tmp_path / "my-lv.msh")
+    shutil.copy(folder / "fibres.npz", tmp_path / "my-fibres.npz")
+    example = "\n".join(lines)
+    (tmp_path / "mine.toml").write_text(example)
+    sc = config.load(tmp_path / "mine.toml")
+    assert (sc.mesh.kind, sc.mesh.path) == ("file", str(tmp_path / "my-lv.msh"))
+    assert (sc.mesh.unit, sc.mesh.endocardium, sc.mesh.fibres.kind) == ("mm", "endo", "rule")
+    variant = example.replace('kind = "rule"', "").replace("# kind", "kind").replace(
+        "# path", "path")
+    (tmp_path / "mine.toml").write_text(variant)
+    assert config.load(tmp_path / "mine.toml").mesh.fibres.path == str(tmp_path /
+                                                                        "my-fibres.npz")
