@@ -628,7 +628,8 @@ class BeatScenario(_Section):
     description: str = ""
     """Free text."""
     mesh: MESHES = BeatMesh()
-    """The ventricle: ``lv-ellipsoid`` (the left ventricle) or ``biventricle``."""
+    """The ventricle: ``lv-ellipsoid`` (the left ventricle), ``biventricle`` or ``file``
+    (your own, :mod:`mefx.beat.mesh_file`)."""
     time: BeatTime = BeatTime()
     """The EP step, the mechanics step and the beat's length."""
     ionic: BeatIonic = BeatIonic()

@@ -97,7 +97,8 @@ class BeatMeshFile(_Section):
     surfaces the beat loads (the cavity pressure), holds (the supports) and closes the
     cavity with: the cavity's reference volume is the endocardium closed by the base's
     plane, computed on the mesh. The fibres: ``[mesh.fibres]``. The EP runs on this mesh
-    (``ep.refinement`` 0) and is excited on the endocardium."""
+    or on it refined (``ep.refinement``: the fibres interpolated there) and is excited on
+    the endocardium."""
 
     kind: Literal["file"]
     """``file``: a ventricle read from a mesh file."""
