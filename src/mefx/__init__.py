@@ -70,6 +70,7 @@ _API = {
     "BiventricleCoupling": ("mefx.beat.biventricle", "BiventricleCoupling"),
     "LeftVentricle": ("mefx.geometry.ventricle", "LeftVentricle"),
     "Biventricle": ("mefx.geometry.biventricle", "Biventricle"),
+    "VentricleFile": ("mefx.geometry.ventricle_file", "VentricleFile"),
     "Windkessel": ("mefx.circulation.windkessel", "Windkessel"),
     "BiventricularLoop": ("mefx.circulation.closed_loop", "BiventricularLoop"),
     "pv_metrics": ("mefx.beat.metrics", "pv_metrics"),
