@@ -68,5 +68,5 @@ def build(sc, ctx) -> list:
 
 # built before the wavelength (as ever: a checkpoint holds their states in that order), its
 # key after the wavelength's
-SPEC = builtin(ObserverSpec("ecg", EcgKeys, build, order=20, keys_order=35,
+DECLARED = builtin(ObserverSpec("ecg", EcgKeys, build, order=20, keys_order=35,
                             outputs=("ecg.csv", "ecg.png")))

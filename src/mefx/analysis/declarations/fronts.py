@@ -45,5 +45,5 @@ def check(sc) -> None:
                          "(a box of tetrahedra or a mesh file)")
 
 
-SPEC = builtin(ObserverSpec("fronts", FrontKeys, build, check=check, order=10,
+DECLARED = builtin(ObserverSpec("fronts", FrontKeys, build, check=check, order=10,
                             outputs=("tips.csv", "tips.png", "filaments.csv", "filaments.png")))

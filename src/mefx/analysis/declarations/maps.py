@@ -22,5 +22,5 @@ def build(sc, ctx) -> list:
                                float(ctx.sim.setup.ionic.u_rest))]
 
 
-SPEC = builtin(ObserverSpec("maps", MapsKeys, build, needs_folder=True, order=40,
+DECLARED = builtin(ObserverSpec("maps", MapsKeys, build, needs_folder=True, order=40,
                             outputs=("maps.bp", "maps.npz", "apd90.png", "repolarisation.png")))

@@ -29,4 +29,4 @@ def build(sc, ctx) -> list:
             WavelengthAt(a.wavelength_at_ms, a.wavelength_threshold, label="wavelength_reference")]
 
 
-SPEC = builtin(ObserverSpec("wavelength", WavelengthKeys, build, order=30))
+DECLARED = builtin(ObserverSpec("wavelength", WavelengthKeys, build, order=30))
