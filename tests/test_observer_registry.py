@@ -108,6 +108,17 @@ def test_unregistered_its_key_is_unknown_again():
     assert "toy.txt" not in runner.outputs()
 
 
+def test_a_key_another_observer_declares_is_refused_and_nothing_changes():
+    class Again(Section):
+        maps: bool = False
+        """The maps' key again."""
+
+    before = (scenario.Scenario, registry.specs())
+    with pytest.raises(ValueError, match=r"^analysis.maps: declared by maps and by again$"):
+        registry.register(ObserverSpec("again", Again, build))
+    assert (scenario.Scenario, registry.specs()) == before
+
+
 def test_the_builtin_observers_keep_their_keys_order_and_files():
     """What the runner built and removed by name before the registry, unchanged: the keys
     of [analysis] in the reference's order, the build order (a checkpoint holds the

@@ -85,10 +85,21 @@ _listeners: list[Callable[[], None]] = []
 
 
 def register(spec: ObserverSpec) -> ObserverSpec:
-    """Add (or replace, by name) an observer; the scenario schema is rebuilt with its keys."""
+    """Add (or replace, by name) an observer; the scenario schema is rebuilt with its keys.
+    One whose keys the schema cannot take (a key another observer declares) is refused
+    (``ValueError``) and the registry left as it was."""
     _discover()
+    before = _SPECS.get(spec.name)
     _SPECS[spec.name] = spec
-    _changed()
+    try:
+        _changed()
+    except Exception:
+        if before is None:
+            del _SPECS[spec.name]
+        else:
+            _SPECS[spec.name] = before
+        _changed()
+        raise
     return spec
 
 
