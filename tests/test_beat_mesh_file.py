@@ -13,8 +13,9 @@ wall: the surfaces' names given in the scenario), its fibres written as an ``.np
   6.9°, mean 1.0°). Inside the wall they differ by construction: the harmonic t is not
   the built-in rule's linear family of ellipsoids.
 - A 2 ms beat (40 EP steps, 2 solid steps) from the file with the file's fibres equals
-  the same beat on the built-in ventricle to 1e-10 (measured 2e-12 mV, 8e-14 cm); with
-  the rule's fibres it fills to within 0.5 % of the same volume (measured 0.27 %).
+  the same beat on the built-in ventricle to 1e-10 (measured 2e-12 mV, 8e-14 cm); run by
+  the runner (as ``mefx run``) with the rule's fibres it fills to within 0.5 % of the
+  same volume (measured 0.27 %).
 - Bad input: one line naming the key or the region (and the regions the file has).
 """
 
@@ -185,14 +186,24 @@ def test_a_beat_from_the_file_is_the_beat_of_the_built_in_ventricle(folder, buil
     assert np.abs(u - ref_u).max() <= 1e-10
 
 
-def test_a_beat_with_the_rules_fibres_fills_as_the_built_in_ventricle(folder, built_in_beat):
-    """The Laplace–helix fibres differ from the built-in rule's inside the wall, so the
-    wall is a little softer or stiffer along them: the filled volume within 0.5 %
-    (measured 0.27 %), not equal (> 1e-4)."""
-    record, _, _ = _beat(file_scenario(folder))
+def test_a_run_with_the_rules_fibres_fills_as_the_built_in_ventricle(folder, built_in_beat,
+                                                                    tmp_path):
+    """The scenario run as ``mefx run`` runs it (the runner: preflight, the shipped
+    scenario's outputs and analysis) with the Laplace–helix fibres, which differ from the
+    built-in rule's inside the wall: the filled volume within 0.5 % (measured 0.27 %) of
+    the built-in ventricle's, not equal (> 1e-4); the rule without its angles (0°, 0°)
+    fills more than 0.5 % apart."""
+    from mefx import runner
+    from mefx.beat.problem import BeatProblem
+
+    summary = runner.run(BeatProblem(file_scenario(folder)), tmp_path / "out",
+                         show_progress=False)
+    assert summary.get("stopped") is None, summary.get("stopped")
+    assert (tmp_path / "out" / "summary.json").is_file()
+    volume = summary["mechanics"]["record"][-1]["cavity_volume_mL"]
     ref = built_in_beat[0][-1]["cavity_volume_mL"]
-    assert record[-1]["cavity_volume_mL"] == pytest.approx(ref, rel=5e-3)
-    assert record[-1]["cavity_volume_mL"] != pytest.approx(ref, rel=1e-4)
+    assert volume == pytest.approx(ref, rel=5e-3)
+    assert volume != pytest.approx(ref, rel=1e-4)
 
 
 @pytest.mark.parametrize("mesh, message", [

@@ -57,6 +57,11 @@ class BeatProblem:
     def model_dump(self, mode: str = "json") -> dict:
         return self.beat.model_dump(mode=mode)
 
+    def check_dimensions(self, dim: int, where: str) -> None:
+        """What the preflight asks of a ``[mesh] kind = "file"``: nothing here, as a beat
+        file's vectors are 3D and its ventricle refuses a mesh that is not
+        (:class:`~mefx.geometry.ventricle_file.VentricleFile`)."""
+
     def setup(self):
         return self.beat.setup()
 
