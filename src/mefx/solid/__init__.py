@@ -1,7 +1,9 @@
 """One solid for every problem: strain energies (materials), active stress, a cardiac model
 composing them with a volumetric treatment, boundary conditions on named regions with time
 laws, the solver policy (chord Newton, (load, T_a) continuation) and the problem
-:class:`Solid`; :mod:`mefx.solid.slab` holds the paper's loadings as boundary conditions.
+:class:`Solid` (:mod:`mefx.solid.problem`, its pieces in modules named for what they hold:
+forms, snes, loads, continuation, bordered, checkpointing, derived, fibres);
+:mod:`mefx.solid.slab` holds the paper's loadings as boundary conditions.
 
 The descriptions (materials, active stress, model, bcs, policy) import no dolfinx or UFL:
 a scenario checks them on loading. :class:`Solid` (dolfinx, PETSc) is imported on first
