@@ -49,6 +49,22 @@ def whole(tmp_path_factory):
     return out, run(out)
 
 
+@pytest.fixture(scope="module")
+def cut_at_10(tmp_path_factory):
+    """The beat run to its first checkpoint (10 ms) on one rank, its summary removed: a
+    run killed after that checkpoint. Each test resumes a copy of it."""
+    cut = tmp_path_factory.mktemp("beat") / "cut"
+    run(cut, "time.duration=10.0")
+    (cut / "summary.json").unlink()
+    return cut
+
+
+def copy_of(cut: Path, folder: Path) -> Path:
+    import shutil
+
+    return Path(shutil.copytree(cut, folder / "cut"))
+
+
 def test_the_beat_file_is_a_beat_and_names_its_keys_when_wrong():
     from mefx.beat.problem import BeatProblem
     from mefx.scenario import ScenarioError
@@ -106,11 +122,9 @@ def test_every_observer_writes_its_files_on_the_beat(whole):
     assert np.abs(table["left"]).max() > 0                    # the wave is on
 
 
-def test_a_beat_cut_at_a_checkpoint_resumes_to_the_whole_run(whole, tmp_path):
+def test_a_beat_cut_at_a_checkpoint_resumes_to_the_whole_run(whole, cut_at_10, tmp_path):
     out, summary = whole
-    cut = tmp_path / "cut"
-    run(cut, "time.duration=10.0")
-    (cut / "summary.json").unlink()                 # as a run killed after its checkpoint
+    cut = copy_of(cut_at_10, tmp_path)
     resumed = run(cut, resume=True)
     assert resumed["resumed_from_ms"] == pytest.approx(10.0)
     assert resumed["mechanics"]["record"] == summary["mechanics"]["record"]
@@ -186,7 +200,8 @@ def _by_position(final) -> dict:
 
 @pytest.mark.slow
 @pytest.mark.mpi
-def test_a_beat_cut_on_one_rank_resumes_on_two_within_the_partition_effect(whole, tmp_path):
+def test_a_beat_cut_on_one_rank_resumes_on_two_within_the_partition_effect(whole, cut_at_10,
+                                                                          tmp_path):
     """Cut at 10 ms on one rank (a killed run: its summary removed), resumed on two: its
     end lies within 10× the partition effect of the same beat run whole on one rank and on
     two (the solvers' tolerances make those differ; measured 2026-12-25: V 7.7e-10 mV, T_a
@@ -198,9 +213,7 @@ def test_a_beat_cut_on_one_rank_resumes_on_two_within_the_partition_effect(whole
     if not (BIN / "mpiexec").exists():
         pytest.skip("no mpiexec beside the interpreter")
     one, _ = whole
-    two, cut = tmp_path / "two", tmp_path / "cut"
-    run(cut, "time.duration=10.0")
-    (cut / "summary.json").unlink()
+    two, cut = tmp_path / "two", copy_of(cut_at_10, tmp_path)
     for args in (["--out", two], ["--out", cut, "--resume"]):     # one at a time: 2 cores
         proc = _mefx(["run", FILE, *args, "--json", *_sets()], ranks=2)
         _, err = proc.communicate(timeout=600)
