@@ -197,12 +197,14 @@ def check_closed(domain: Domain, endocardium: str = "endocardium", base: str = "
 class NestedFibres:
     """A fibre field of ``mesh`` (its own vectors there) that also gives them on a mesh
     inside it — the EP's refined mesh (:mod:`mefx.beat.meshes`): the P2 vectors of
-    ``mesh`` interpolated at the other mesh's nodes (dolfinx's non-matching interpolation,
-    points found within a padding of ``PAD`` × the shortest edge, as the refined mesh's
-    chords of a curved surface lie off it by O(h²)): at the nodes of ``mesh`` its own
-    vectors, between them the P2 interpolant (on a wall one cell thick, where the helix
-    turns by 120° across a cell, far from the rule's own vectors there). ``build(V)`` as
-    every fibre field."""
+    ``mesh`` evaluated at the other mesh's nodes, each in the cell of ``mesh`` that holds
+    it (pulled back into every cell whose box, padded by ``PAD`` × the shortest edge, holds
+    the node; the one it lies deepest in), so the choice is the geometry's, not the
+    partition's (dolfinx's non-matching interpolation judges containment by the hull of
+    a curved cell's nodes, and two partitions extrapolated neighbouring cells' fields
+    apart by up to 4°). At the nodes of ``mesh`` its own vectors, between them the P2
+    interpolant (on a wall one cell thick, where the helix turns by 120° across a cell,
+    far from the rule's own vectors there). ``build(V)`` as every fibre field."""
 
     def __init__(self, field, mesh):
         self.field, self.mesh = field, mesh
@@ -215,34 +217,57 @@ class NestedFibres:
         degree = V.ufl_element().embedded_superdegree
         own = self.field.build(dolfinx.fem.functionspace(self.mesh, ("Lagrange", degree)))
         k = len(own)
-        # all the vectors in one field of 3k components: one point search, one pull-back
+        # all the vectors in one field of 3k components: one evaluation
         source = dolfinx.fem.Function(dolfinx.fem.functionspace(
             self.mesh, ("Lagrange", degree, (3 * k,))))
         source.x.array.reshape(-1, k, 3)[:] = np.stack(
             [f.x.array.reshape(-1, 3) for f in own], axis=1)
-        target = dolfinx.fem.Function(dolfinx.fem.functionspace(
-            V.mesh, ("Lagrange", degree, (3 * k,))))
-        imap = V.mesh.topology.index_map(V.mesh.topology.dim)
-        cells = np.arange(imap.size_local + imap.num_ghosts, dtype=np.int32)
-        h = Domain(self.mesh, "").h_min()
-        data = dolfinx.fem.create_interpolation_data(target.function_space,
-                                                     source.function_space, cells,
-                                                     padding=PAD * h)
-        target.interpolate_nonmatching(source, cells, data)
-        target.x.scatter_forward()
         W = dolfinx.fem.functionspace(V.mesh, ("Lagrange", degree, (3,)))
-        values = target.x.array.reshape(-1, k, 3)
+        x = W.tabulate_dof_coordinates()
+        values = source.eval(x, self._holding(x)).reshape(-1, k, 3)
         out = []
         for i, f in enumerate(own):
             g = dolfinx.fem.Function(W, name=f.name)
             g.x.array[:] = values[:, i].ravel()
             out.append(g)
-        n = np.linalg.norm(out[0].x.array.reshape(-1, 3), axis=1)
-        lost = V.mesh.comm.allreduce(int((n == 0).sum()), op=MPI.SUM)
-        if lost:
-            raise GeometryError(f"fibres: {lost} nodes of the refined mesh lie outside the "
-                                "ventricle's mesh")
         return tuple(out)
+
+    def _holding(self, x: np.ndarray) -> np.ndarray:
+        """The local cell of ``mesh`` each point lies deepest in (the largest smallest
+        barycentric coordinate of its pull-back)."""
+        import dolfinx
+
+        mesh = self.mesh
+        h = Domain(mesh, "").h_min()
+        tree = dolfinx.geometry.bb_tree(mesh, mesh.topology.dim, padding=PAD * h)
+        candidates = dolfinx.geometry.compute_collisions_points(tree, x)
+        counts = np.diff(candidates.offsets)
+        if (counts == 0).any():
+            i = int(np.flatnonzero(counts == 0)[0])
+            raise GeometryError(f"fibres: the refined mesh's node at "
+                                f"{np.round(x[i], 6).tolist()} cm lies outside the "
+                                "ventricle's mesh")
+        cells = candidates.array
+        point = np.repeat(np.arange(len(x)), counts)
+        depth = np.full(len(cells), -np.inf)
+        cmap, nodes = mesh.geometry.cmaps[0], mesh.geometry.dofmaps[0]
+        order = np.argsort(cells, kind="stable")
+        starts = np.flatnonzero(np.r_[True, np.diff(cells[order]) != 0])
+        for group in np.split(order, starts[1:]):
+            geometry = mesh.geometry.x[nodes[cells[group[0]]]]
+            try:
+                X = cmap.pull_back(x[point[group]], geometry)
+            except RuntimeError:          # Newton lost on a point far outside: one by one
+                X = np.full((len(group), 3), -np.inf)
+                for j, p in enumerate(point[group]):
+                    try:
+                        X[j] = cmap.pull_back(x[p:p + 1], geometry)[0]
+                    except RuntimeError:
+                        pass
+            depth[group] = np.minimum(X.min(axis=1), 1.0 - X.sum(axis=1))
+        best = np.lexsort((-depth, point))                 # by point, deepest first
+        first = np.r_[0, np.cumsum(counts)[:-1]]
+        return cells[best[first]].astype(np.int32)
 
 
 def laplace_wall_fibres(domain: Domain, helix_deg, endocardium: str = "endocardium",
