@@ -207,9 +207,39 @@ HEAVY_FIRST = ("test_reproduce.py", "test_docs.py", "test_beat.py", "test_load_p
                "test_biv_beat.py", "test_beat_run.py",
                "test_mef3d.py", "test_resume_any_ranks.py", "test_land_converged.py",
                "test_stop_summary.py", "test_scenario_files.py", "test_parallel.py",
-               "test_niederer.py", "test_beat_feedbacks.py", "test_beat_metrics.py")
+               "test_land.py", "test_niederer.py", "test_beat_feedbacks.py",
+               "test_beat_metrics.py")
+
+#: Modules without MPI or long runs, each timed alone (s, all its tests, -p no:xdist, on the
+#: 2 cores shared with other work, 2026-12-25): handed out last, longest first, so the
+#: workers end on many short modules (a worker takes its next module while its last two
+#: tests run) and finish together. Any module named in neither list goes between the two.
+LIGHT_LAST = {
+    "test_figures.py": 43.8, "test_mef_closed_form.py": 37.8, "test_beat_mesh_file.py": 37.4,
+    "test_cells.py": 36.2, "test_docs_match_code.py": 15.6, "test_output_names.py": 15.5,
+    "test_config_light.py": 13.3, "test_circulation.py": 12.3, "test_cli_set.py": 11.4,
+    "test_closed_loop.py": 11.4, "test_tissue.py": 10.2, "test_ionic.py": 7.8,
+    "test_mef_regions.py": 7.6, "test_contraction.py": 7.6, "test_beat_config.py": 4.2,
+    "test_materials.py": 4.0, "test_symmetry.py": 3.7, "test_observer_registry.py": 3.4,
+    "test_report_contents.py": 3.2, "test_observer_outputs.py": 3.1, "test_atomic.py": 2.8,
+    "test_ionic_current.py": 2.6, "test_colour_ranges.py": 2.6, "test_ventricle.py": 2.3,
+    "test_cli_help.py": 2.0, "test_probe_placement.py": 1.9, "test_maps.py": 1.7,
+    "test_errors.py": 1.6, "test_solid_springs.py": 0.6, "test_elastodynamics_laws.py": 0.3,
+    "test_models_validated.py": 0.3, "test_report_groups.py": 0.2, "test_overrides.py": 0.2,
+    "test_docs_generated.py": 0.1, "test_elastodynamics_reference.py": 0.1,
+    "test_projection.py": 0.1, "test_window.py": 0.1, "test_scenarios_and_stimuli.py": 0.0,
+    "test_setup_validated.py": 0.0, "test_scenario_validated_once.py": 0.0}
+
+
+def module_order(name: str) -> tuple:
+    """Where a module's tests go: HEAVY_FIRST in its order, then the modules in neither
+    list (in collection order: the sort is stable), then LIGHT_LAST longest first."""
+    if name in HEAVY_FIRST:
+        return 0, HEAVY_FIRST.index(name), ""
+    if name in LIGHT_LAST:
+        return 2, -LIGHT_LAST[name], name
+    return 1, 0, ""
 
 
 def pytest_collection_modifyitems(config, items):
-    rank = {name: k for k, name in enumerate(HEAVY_FIRST)}
-    items.sort(key=lambda item: rank.get(Path(str(item.fspath)).name, len(rank)))
+    items.sort(key=lambda item: module_order(Path(str(item.fspath)).name))
