@@ -114,7 +114,8 @@ def test_every_observer_writes_its_files_on_the_beat(whole):
     frames = read_fields(out / "fields.bp")
     assert [f["t"] for f in frames] == pytest.approx([0.0, 10.0, 20.0])
     final = np.load(out / "final.npz")
-    assert np.abs(frames[-1]["u"] - (final["deformed_coords"] - final["coords"])).max() < 1e-12
+    moved = final["deformed_coords"] - final["coords"]
+    assert np.abs(frames[-1]["u"] - moved).max() <= 2.0 ** -24 * np.abs(moved).max() + 1e-12  # float32
     assert np.abs(frames[-1]["u"]).max() > 1e-3                # the filled wall moved (cm)
     table = np.genfromtxt(out / "ecg.csv", delimiter=",", names=True)
     assert list(table.dtype.names) == ["t_ms", "left", "right", "apex"]

@@ -203,7 +203,9 @@ def test_two_ranks_match_one_on_a_3d_coupled_run(tmp_path, request, scheme, k):
     frames = read_fields(one / "fields.bp", ("u", "V"))
     np.testing.assert_array_equal(frames[-1]["coords"], frames[0]["coords"])
     dist, _ = cKDTree(final["deformed_coords"]).query(frames[-1]["coords"] + frames[-1]["u"])
-    assert dist.max() < 1e-12 and len(frames[-1]["u"]) == len(final["coords"])
+    # fields.bp's default float32: the geometry, computed in float32, within a few roundings
+    float32 = 16 * 2.0 ** -24 * np.abs(final["coords"]).max()
+    assert dist.max() < float32 and len(frames[-1]["u"]) == len(final["coords"])
     assert np.abs(frames[-1]["u"]).max() > 1e-3
 
 

@@ -99,7 +99,8 @@ def test_fields_bp_holds_the_fields_of_final_npz_on_the_reference_slab_with_u(tm
     final.npz node by node, the geometry is the reference slab and X + u the deformed one
     of final.npz."""
     path = tmp_path / "s.toml"
-    path.write_text(coupled(duration=10.0))
+    path.write_text(coupled(duration=10.0).replace(        # every field, in double
+        "[output]", '[output]\nfields = "all"\nfield_precision = "double"'))
     out = tmp_path / "out"
     assert mefx("run", path, "--out", out, "--json").returncode == 0
     final = np.load(out / "final.npz")

@@ -209,7 +209,8 @@ def test_the_curved_left_ventricle_writes_its_fields_on_the_reference_mesh_with_
 
     out = tmp_path / "lv2"
     summary = run(FILES["lv-mef"], out, steps=CUT,
-                  extra=("mesh.order=2", "output.fields=true", "output.field_interval=0.1"))
+                  extra=("mesh.order=2", "output.fields=true", "output.field_interval=0.1",
+                         "output.field_precision=double"))
     assert summary.get("stopped") is None, summary.get("stopped")
     assert summary["scenario"]["mesh"]["order"] == 2
     frames = read_fields(out / "fields.bp")

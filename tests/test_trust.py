@@ -227,7 +227,8 @@ def test_fields_are_chosen_by_name_and_interval_and_the_mesh_is_written_once(tmp
     import adios2
 
     out = tmp_path / "pick"
-    r = mefx.run(small(output={"fields": {"V": 1.0, "v": 3.0}}), out, show_progress=False)
+    r = mefx.run(small(output={"fields": {"V": 1.0, "v": 3.0}, "field_precision": "double"}), out,
+                 show_progress=False)
     a, b = read_fields(out / "fields-1ms.bp"), read_fields(out / "fields-3ms.bp")
     assert [f["t"] for f in a] == pytest.approx(np.arange(0.0, 6.01, 1.0))
     assert [f["t"] for f in b] == pytest.approx([0.0, 3.0, 6.0])

@@ -117,9 +117,11 @@ def _electrodes(electrodes: dict, sim) -> list[str]:
 
 def field_groups(sc: Scenario, sim) -> dict[float, tuple[str, ...]]:
     """Interval (ms) → the field names written at it, for this run."""
+    from mefx.io.fields import DEFAULT_MECHANICS
+
     potential = (POTENTIAL,)
     mechanics = ("T_a", "lambda", *sim.feedback.output) if sim.feedback is not None else ()
-    default = (*potential, *mechanics)
+    default = (*potential, *(DEFAULT_MECHANICS if mechanics else ()))
     return sc.output.field_groups(default, (*potential, *sim.states, *mechanics))
 
 

@@ -214,7 +214,8 @@ def _writers(sc: Scenario, sim: Simulation, out: Path, resumed_from) -> list:
             else f"fields-{interval:g}ms"
         if resumed_from is not None:
             stem += f"-from-{resumed_from:g}ms"
-        writers.append(FieldWriter(out / f"{stem}.bp", names, interval, sc.output.mesh))
+        writers.append(FieldWriter(out / f"{stem}.bp", names, interval, sc.output.mesh,
+                                   sc.output.field_precision))
     if sc.output.snapshots:
         writers.append(figures.Snapshots(out / "frames", sc.output.snapshots))
     return writers

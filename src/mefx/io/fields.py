@@ -9,6 +9,26 @@ import numpy as np
 import dolfinx
 
 
+PRECISIONS = ("single", "double")
+"""How :class:`FieldWriter` writes the fields' values: ``single`` (float32, the default)
+or ``double`` (float64). float32 rounds each value to a relative 2⁻²⁴ ≈ 6e-8: V in mV to
+~6e-6 mV, u of a millimetre to ~1e-8 cm; the node coordinates (dolfinx computes them in
+float32 from the reference nodes: a few roundings) of a 6.2 cm slab to ~7e-7 cm. The
+solid's Newton stops at a relative 1e-6 of its residual and the EP's Krylov solve at a
+relative 1e-8, so what float32 drops lies below what the solvers resolve.
+final.npz and the checkpoints stay double whatever this says."""
+
+DEFAULT_MECHANICS: tuple[str, ...] = ()
+"""What ``[output] fields = true`` writes beside V with mechanics: nothing but the
+displacement u (written whatever is named), so that a 4 s, 40 x 40 coupled slab's
+fields.bp at the 2 ms default stays under 100 MB. Per node and frame, in float32, a scalar
+costs 4 bytes, u 12 (three components, z = 0 on a slab) and the node ids and ghost flags
+that dolfinx's VTXWriter writes in every frame 9 more: that slab (1681 nodes, 2001 frames)
+writes 86.6 MB with V and u, 100.5 MB with T_a beside them, 114.4 MB with λ too, 170.1 MB
+with all seven fields (305.0 MB in double); ``benchmarks/fields_size.py`` measures these.
+T_a, λ = abs(F f0), J = det F, p and the eigenvalues of D are one name away
+(``fields = "all"`` or a list); λ and J also follow from u (ParaView's Gradient)."""
+
 MESHES = ("reference", "deformed")
 """How :class:`FieldWriter` writes a mesh that moves (with mechanics): ``reference``, the
 reference mesh X once with the displacement u beside the fields (x = X + u; ParaView's
@@ -17,7 +37,8 @@ on the moving mesh x = X + u (its geometry and cells again in each frame)."""
 
 
 class FieldWriter:
-    """Observer writing the named P1 fields every ``interval`` ms (and at the start). The
+    """Observer writing the named P1 fields every ``interval`` ms (and at the start), in
+    float32 unless ``precision = "double"`` (:data:`PRECISIONS`). The
     mesh is written once, in the first frame; with mechanics the displacement ``u`` is
     written beside the fields (names: :mod:`mefx.io.names`) and, with ``mesh =
     "deformed"``, every frame is on the deformed mesh x = X + u instead (:data:`MESHES`).
@@ -27,10 +48,13 @@ class FieldWriter:
     category = "output"
 
     def __init__(self, path: Path, names: tuple[str, ...] = ("V",), interval: float = 1.0,
-                 mesh: str = "reference"):
+                 mesh: str = "reference", precision: str = "single"):
         if mesh not in MESHES:
             raise ValueError(f"FieldWriter mesh: {mesh!r} is not one of {MESHES}")
+        if precision not in PRECISIONS:
+            raise ValueError(f"FieldWriter precision: {precision!r} is not one of {PRECISIONS}")
         self.path, self.names, self.interval, self.mesh = Path(path), tuple(names), interval, mesh
+        self.precision = precision
         self._writer = None
 
     def start(self, sim):
@@ -43,23 +67,28 @@ class FieldWriter:
                 self._deformed = DeformedGeometry(fb.ep_displacement)
         policy = dolfinx.io.VTXMeshPolicy.update if self._deformed is not None \
             else dolfinx.io.VTXMeshPolicy.reuse
-        self._writer = dolfinx.io.VTXWriter(sim.comm, self.path, funcs, engine="BP4",
+        self._single = SinglePrecision(funcs) if self.precision == "single" else None
+        written = funcs if self._single is None else self._single.functions
+        self._writer = dolfinx.io.VTXWriter(sim.comm, self.path, written, engine="BP4",
                                             mesh_policy=policy)
         self._every = max(1, int(round(self.interval / sim.dt)))
         self.frames = 0
         self._write(sim)
 
     def _write(self, sim):
-        if self._feedback is None:
-            self._writer.write(sim.t)
-        elif self._deformed is None:
+        if self._feedback is not None:
             self._feedback.refresh_output()
-            self._writer.write(sim.t)
+        if self._deformed is None:
+            self._put(sim.t)
         else:
-            self._feedback.refresh_output()
             with self._deformed:
-                self._writer.write(sim.t)
+                self._put(sim.t, moved=True)
         self.frames += 1
+
+    def _put(self, t: float, moved: bool = False):
+        if self._single is not None:
+            self._single.refresh(geometry=moved)
+        self._writer.write(t)
 
     def after_step(self, sim):
         if sim.n % self._every == 0:
@@ -73,9 +102,61 @@ class FieldWriter:
                     "reference (written once); deformed x = X + u: warp by u, scale 1")
         return {"fields" if self.path.name == "fields.bp" else f"fields:{self.path.name}": {
             "path": self.path.name, "format": "VTX (ADIOS2 BP4)", "frames": self.frames,
+            "dtype": "float32" if self._single is not None else "float64",
             "interval_ms": self.interval,
             "names": [*self.names, *([fb.ep_displacement.name] if fb is not None else [])],
             "geometry": geometry}}
+
+
+class SinglePrecision:
+    """float32 copies of P1 fields for dolfinx's ``VTXWriter<float>``, which writes the
+    values in the mesh's own floating type: a float32 twin of the fields' mesh (the same
+    topology and geometry dofmap, its node coordinates rounded to float32), a float32
+    function on it for each field, with the field's own dofmap, so that :meth:`refresh`
+    copies the values (ghosts included) entry by entry. The twin's coordinates, written
+    once, are X to a few float32 roundings: ~7e-7 cm on a 6.2 cm slab."""
+
+    def __init__(self, functions):
+        import basix.ufl
+        import ufl
+        from dolfinx import cpp as _cpp
+
+        mesh = functions[0].function_space.mesh
+        g, cmap = mesh.geometry, mesh.geometry.cmaps[0]
+        self.source, self._x = list(functions), g.x
+        element = dolfinx.fem.coordinate_element(mesh.topology.cell_type, cmap.degree,
+                                                 cmap.variant, dtype=np.float32)
+        geometry = dolfinx.mesh.create_geometry(g.index_map(), g.dofmaps[0], element,
+                                                g.x.astype(np.float32), g.input_global_indices)
+        twin = _cpp.mesh.Mesh_float32(mesh.comm, mesh.topology._cpp_object,
+                                      geometry._cpp_object)
+        coordinates = _single(mesh.ufl_domain().ufl_coordinate_element(), basix.ufl)
+        self.mesh = dolfinx.mesh.Mesh(twin, ufl.Mesh(coordinates))
+        self.functions = []
+        for f in self.source:              # VTXWriter checks that they share one mesh
+            e = _single(f.function_space.ufl_element(), basix.ufl)
+            fe = dolfinx.fem.finiteelement(mesh.topology.cell_type, e, np.float32)
+            space = _cpp.fem.FunctionSpace_float32(twin, fe._cpp_object,
+                                                   f.function_space.dofmap._cpp_object)
+            self.functions.append(dolfinx.fem.Function(
+                dolfinx.fem.FunctionSpace(self.mesh, e, space), name=f.name, dtype=np.float32))
+        self.refresh()
+
+    def refresh(self, geometry: bool = False) -> None:
+        """The fields' current values, rounded to float32 (and, with ``geometry``, the
+        mesh's current node coordinates: a moved mesh)."""
+        for f, single in zip(self.source, self.functions):
+            single.x.array[:] = f.x.array
+        if geometry:
+            self.mesh.geometry.x[:] = self._x
+
+
+def _single(e, basix_ufl):
+    """The float32 twin of a (blocked) Basix UFL element."""
+    sub = e.sub_elements[0] if e.block_size > 1 else e
+    return basix_ufl.element(sub.element_family, sub.cell_type, sub.degree,
+                             sub.lagrange_variant, shape=e.reference_value_shape or None,
+                             discontinuous=sub.discontinuous, dtype=np.float32)
 
 
 def write_static(path: Path, functions) -> None:
