@@ -79,3 +79,37 @@ def test_biv_beat_is_a_reproduction_beside_lv_beat():
     assert "biv-beat" in registry.BENCHMARKS and "biv-beat" in registry.NAMES
     assert module("biv-beat") is biv_beat
     assert biv_beat.SIZES["tiny"]["h"] == 0.8 and biv_beat.SIZES["quick"]["h"] == 0.7
+
+
+class _Built(Exception):
+    pass
+
+
+def test_mefx_run_builds_the_biventricles_coupling_for_a_biventricle_file(monkeypatch):
+    """BeatProblem.simulation asks the BiventricleSetup for its coupling (stopped there: the
+    coupling itself is test_biv_beat's), the left ventricle's file for VentricleCoupling."""
+    from mefx import scenario
+    from mefx.beat import coupling as lv_coupling
+    from mefx.beat.biventricle import BiventricleSetup
+
+    def built(self, comm=None, progress=None):
+        raise _Built(type(self).__name__)
+
+    monkeypatch.setattr(BiventricleSetup, "build_coupling", built)
+    monkeypatch.setattr(lv_coupling.VentricleCoupling, "__init__", built)
+    with pytest.raises(_Built, match="^BiventricleSetup$"):
+        scenario.load(biv_beat.scenario_path()).simulation()
+    with pytest.raises(_Built, match="^VentricleCoupling$"):
+        scenario.load(biv_beat.scenario_path().parent / "lv-beat.toml").simulation()
+
+
+def test_mefx_run_prints_each_ventricles_numbers(capsys):
+    from mefx import cli
+
+    runs = _runs()
+    mech = {"pv": {"lv": runs[0]["lv"], "rv": runs[0]["rv"]}}
+    cli._report({"steps": 1, "wall_s": 1.0, "ms_per_step": 1.0, "ranks": 1,
+                 "mechanics": mech}, False, None)
+    out = capsys.readouterr().out
+    assert "beat LV: EDV 10 mL, ESV 6 mL, EF 40.0 %" in out
+    assert "beat RV: EDV 5 mL, ESV 2 mL, EF 60.0 %" in out
