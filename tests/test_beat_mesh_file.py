@@ -215,7 +215,8 @@ def test_a_run_with_the_rules_fibres_fills_as_the_built_in_ventricle(folder, bui
     ({"fibres": {"kind": "file"}}, "mesh.fibres.path must be given"),
     ({"fibres": {"kind": "file", "path": "short.npz"}},
      r"mesh.fibres.path .*short.npz: f0 holds 9 vectors, points 10: one vector per point"),
-    ({"fibres": {"helix_deg": [200.0, 0.0]}}, r"mesh.fibres.helix_deg\[0\] must be an angle within ±180°, got 200.0$"),
+    ({"fibres": {"helix_deg": [200.0, 0.0]}},
+     r"mesh.fibres.helix_deg\[0\] must be an angle within ±180°, got 200.0$"),
 ])
 def test_bad_mesh_tables_are_refused_naming_the_key(folder, mesh, message):
     np.savez(folder / "short.npz", points=np.zeros((10, 3)), f0=np.ones((9, 3)))
