@@ -3,8 +3,10 @@ of one solid, the Regazzoni 2020 loop around them (mefx.circulation.closed_loop)
 
 One coarse beat (h = 0.8 cm curved cells, 1289 of them; quadrature degree 2; the EP at
 Δt 0.1 ms on the solid's mesh, excited apex to base; the solid every 10 ms) is run once
-for the module: 94 s of one core (process time; 2 min wall on a shared machine), of which
-the filling at t = 0 takes ~17 s (its first increment from the reference needs 4 cuts).
+for the module, built from the beat file's tiny size (scenarios/biv-beat.toml,
+``[sizes.tiny]``): 87–91 s of one core (process time; 4–9 min of wall on a machine at a
+load of 4 to 9), of which the filling at t = 0 takes ~9 s (mefx.beat.biventricle.FILLING:
+no cut; 20.5 s with the four increments it had, 4 cuts).
 
 Measured (LV / RV): EDV 43.4 / 22.8 mL, ESV 38.1 / 10.2 mL, EF 12 % / 55 %, peak pressure
 90.2 / 23.0 mmHg, stroke work 61.8 / 32.0 mJ, the LV refilling at 490 ms, the RV at

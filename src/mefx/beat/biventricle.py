@@ -45,6 +45,12 @@ from mefx.io import names as output_names
 from mefx.stimulus import Box, Stimulus, Tagged
 
 CAVITIES = ("lv", "rv")
+FILLING = (1 / 64, 1 / 16, 0.25, 0.5, 0.75, 1.0)
+"""The fractions of ``filling_kpa`` the solid is filled through at t = 0. From the reference
+Newton converges at 1/64 of 8 mmHg, not at 1/16 (continuation cuts 1/4 to 1/64), and then
+at most ×4 per increment: at h = 0.8 cm 6 solves, 56 Newton iterations and no cut, where
+(1/4, 1/2, 3/4, 1) took 4 cuts and 145 iterations (20.5 against 9.2 s of CPU) for the same
+volumes to 1e-14."""
 HUMAN_LV_ML = 120.0
 """The LV volume the package's loop is sized for (its default V_LV 118.5 mL)."""
 
@@ -239,10 +245,10 @@ class BiventricleCoupling(VentricleCoupling):
         return np.array([self.cavities[c]() for c in CAVITIES])
 
     def _start(self) -> LoopStep:
-        """t = 0: the solid filled to ``filling_kpa`` (in four equal increments), the loop's
-        ventricles set to its volumes."""
+        """t = 0: the solid filled to ``filling_kpa`` in :data:`FILLING` increments, the
+        loop's ventricles set to its volumes."""
         p = np.array(self.filling_kpa)
-        for f in (0.25, 0.5, 0.75, 1.0):       # Newton from the reference diverges at once
+        for f in FILLING:
             V = self._volumes(f * p, 0.0, "filling")
         self.loop.set_volumes(V)
         self.loop.pressures = p.copy()
