@@ -113,3 +113,11 @@ def test_mefx_run_prints_each_ventricles_numbers(capsys):
     out = capsys.readouterr().out
     assert "beat LV: EDV 10 mL, ESV 6 mL, EF 40.0 %" in out
     assert "beat RV: EDV 5 mL, ESV 2 mL, EF 60.0 %" in out
+
+
+def test_the_repository_file_is_the_packaged_one():
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1] / "scenarios" / "biv-beat.toml"
+    assert repo.read_text() == biv_beat.scenario_path().read_text()
+    assert config.is_beat_scenario(config.tomllib.loads(repo.read_text()))
