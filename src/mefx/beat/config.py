@@ -496,7 +496,7 @@ class BiventricularCirculation(_Section):
     substep_ms: PositiveFloat = 0.5
     """The loop's forward Euler sub-steps, at most this long, ms."""
     volume_rtol: PositiveFloat = 1e-6
-    """Relative tolerance on each cavity's volume, |V_solid − V_loop| ≤ rtol V."""
+    """Relative tolerance on each cavity's volume, ``|V_solid − V_loop| ≤ rtol V``."""
     max_iterations: int = Field(20, ge=2)
     """Quasi-Newton iterations per mechanics step."""
     fd_kpa: PositiveFloat = 0.01
