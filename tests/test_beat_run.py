@@ -219,6 +219,8 @@ def test_a_beat_cut_on_one_rank_resumes_on_two_within_the_partition_effect(whole
         proc = _mefx(["run", FILE, *args, "--json", *_sets()], ranks=2)
         _, err = proc.communicate(timeout=600)
         assert proc.returncode == 0, err
+    resumed = json.loads((cut / "summary.json").read_text())      # not a run from 0
+    assert resumed["ranks"] == 2 and resumed["resumed_from_ms"] == pytest.approx(10.0)
     x1, x2, xr = (_by_position(np.load(p / "final.npz")) for p in (one, two, cut))
     for key in ("V", "Ca_i", "T_a", "lambda", "deformed_coords"):
         effect = float(np.abs(x1[key] - x2[key]).max())
