@@ -155,6 +155,17 @@ def test_the_circulation_scaled_to_the_cavity_or_given():
     assert s.p_arterial == 9.0 and base.setup().p_arterial == 80.0 * MMHG
 
 
+def test_an_excitation_at_t0_takes_the_filling_the_file_gives():
+    """With ``stimulus.at_ms = 0`` the default filling (as long as the wait) does not exist;
+    a file that gives ``circulation.filling_ms`` gets that ramp, not a CirculationError from
+    comparing with the default."""
+    v0 = LeftVentricle(h=0.35).cavity_volume()
+    s = config.load(FILE, ["stimulus.at_ms=0.0", "circulation.filling_ms=40.0"]).setup()
+    assert s.stimulus_ms == 0.0
+    assert s.circ() == Circulation(Windkessel().scaled(v0 / 120.0), filling_ms=40.0,
+                                   volume_rtol=5e-7)
+
+
 # -- --set and sizes --------------------------------------------------------------------------
 
 def test_set_changes_a_key_and_nothing_else():

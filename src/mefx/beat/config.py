@@ -754,7 +754,8 @@ class BeatScenario(_Section):
             return self._biventricle_setup(feedback)
         ventricle = self.mesh.geometry()
         circ = self.circulation.build(ventricle.cavity_volume(), self.stimulus.at_ms)
-        if circ == default_circulation(ventricle, self.stimulus.at_ms):
+        # the default fills over stimulus.at_ms: none exists for an excitation at t = 0
+        if self.stimulus.at_ms > 0 and circ == default_circulation(ventricle, self.stimulus.at_ms):
             circ = None
         return BeatSetup(ventricle=ventricle, circulation=circ,
                          p_arterial=self.circulation.p_arterial, **self._beat_keys(feedback))
