@@ -180,6 +180,8 @@ class BiventricleCoupling(VentricleCoupling):
     ``reference_volumes``, ``loop`` and ``circ_state`` (the loop's last
     :class:`~mefx.circulation.closed_loop.LoopStep`)."""
 
+    label = "biv-beat"
+
     scheme = "biventricle-beat"
 
     def __init__(self, setup: BeatSetup, biventricle: Biventricle,
@@ -269,7 +271,7 @@ class BiventricleCoupling(VentricleCoupling):
 
     def _progress_line(self, state) -> str:
         (pl, pr), (vl, vr) = state.pressure, state.volume
-        return (f"biv-beat {self.setup.feedback}: t = {state.t:6.1f} ms  LV "
+        return (f"{self.label} {self.setup.feedback}: t = {state.t:6.1f} ms  LV "
                 f"{state.phase[0]:<22} {pl / MMHG:5.1f} mmHg {vl:7.3f} mL | RV "
                 f"{state.phase[1]:<22} {pr / MMHG:5.1f} mmHg {vr:7.3f} mL  T_a max "
                 f"{self.record[-1]['T_a_max']:.1f} kPa")

@@ -118,6 +118,9 @@ class VentricleCoupling:
     ``cavity``, ``stepped`` (the EP step just taken ended a mechanics step), the counters
     ``solves``, ``newton_iterations``, ``cuts``, ``fallbacks`` and ``timings`` (s)."""
 
+    label = "lv-beat"
+    """What its progress and stop lines begin with."""
+
     category = "mechanics"
     scheme = "beat"
 
@@ -266,7 +269,7 @@ class VentricleCoupling:
         return state.phase != self.record[-2]["phase"]
 
     def _progress_line(self, state) -> str:
-        return (f"lv-beat {self.setup.feedback}: t = {state.t:6.1f} ms  {state.phase:<22} "
+        return (f"{self.label} {self.setup.feedback}: t = {state.t:6.1f} ms  {state.phase:<22} "
                 f"cavity {state.pressure:6.2f} kPa ({state.pressure / MMHG:5.1f} mmHg), "
                 f"{state.volume:.4f} mL  T_a max {self.record[-1]['T_a_max']:.1f} kPa")
 

@@ -145,7 +145,7 @@ class Beat:
                 self.stopped = {"kind": st.kind, "t_ms": st.t,
                                 "phase": getattr(st, "phase", self.coupling.circ_state.phase),
                                 "message": str(st)}
-                self.coupling._say(f"lv-beat {s.feedback}: stopped: {st}")
+                self.coupling._say(f"{self.coupling.label} {s.feedback}: stopped: {st}")
             elif sim.interrupted:
                 self._interrupted(sim.interrupted, checkpoint)
         if self.done and self._finished is None:
