@@ -139,7 +139,7 @@ def test_the_documented_set_lines_load():
     lines = [line for doc in ("README.md", "docs/getting-started.rst")
              for line in (ROOT / doc).read_text().splitlines()
              if "mefx run" in line and "--set" in line]
-    assert len(lines) == 3, lines          # planar-cv, the beat, my.toml
+    assert len(lines) == 4, lines          # planar-cv, the two beats, my.toml
     for line in lines:
         sets = re.findall(r"--set (\S+)", line)
         path = re.search(r"mefx run (\S+)", line).group(1)

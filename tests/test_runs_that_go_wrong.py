@@ -89,7 +89,7 @@ def test_a_solid_that_diverges_mid_run_stops_it_with_exit_4_and_readable_outputs
     assert final["t_ms"] == pytest.approx(1.0)
     for name in ("V", "v", "w", "T_a", "lambda", "deformed_coords"):
         assert np.all(np.isfinite(final[name])), name
-    frames = read_fields(out / "fields.bp", ("V", "lambda"))
+    frames = read_fields(out / "fields.bp", ("V", "u"))
     assert [f["t"] for f in frames] == pytest.approx([0.0, 0.5])
     assert np.all(np.isfinite(frames[-1]["V"]))
 
@@ -123,7 +123,9 @@ def two_rank_runs(tmp_path_factory):
     killed just after its 10 ms checkpoint."""
     root = tmp_path_factory.mktemp("resume2")
     for name, duration in (("whole", 20.0), ("cut", 10.0)):
-        (root / f"{name}.toml").write_text(coupled(duration=duration))
+        # fields.bp in double, so the resumed frames are checked to 1e-12 as final.npz is
+        (root / f"{name}.toml").write_text(coupled(duration=duration).replace(
+            "[output]", '[output]\nfield_precision = "double"'))
         r = mefx_cmd("run", root / f"{name}.toml", "--out", root / name, "--json", ranks=2)
         assert r.returncode == 0, r.stderr
     (root / "cut" / "summary.json").unlink()
