@@ -145,3 +145,26 @@ def test_the_runner_names_no_optional_observer():
                            "RepolarisationMaps"}
     for key in ("spiral_tips", "scroll_filaments", "ecg", "wavelength", "analysis.maps"):
         assert key not in source, key
+
+
+def test_the_preflight_names_no_optional_observer_and_asks_each_its_own():
+    """What the built mesh cannot give an observer is the observer's preflight hook: the
+    preflight module names none of their keys, and a toy's hook is heard before the run."""
+    from mefx import preflight
+
+    source = Path(preflight.__file__).read_text()
+    for key in ("spiral_tips", "scroll_filaments", "analysis.ecg", "electrodes", "wavelength"):
+        assert key not in source, key
+
+    def refuse(sc, sim):
+        return ["analysis.toy_count: the toy needs more than 1 cm"] if sc.analysis.toy_count else []
+
+    registry.register(ObserverSpec("toy", ToyKeys, build, preflight=refuse))
+    try:
+        with pytest.raises(scenario.ScenarioError, match="analysis.toy_count: the toy needs"):
+            runner.run(scenario.from_dict(with_analysis(toy_count=True), "toy"), None,
+                       show_progress=False)
+        runner.run(scenario.from_dict(with_analysis(toy_count=False), "toy"), None,
+                   show_progress=False)
+    finally:
+        registry.unregister("toy")

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 from mpi4py import MPI
 
+from mefx.analysis import registry
 from mefx.io.names import POTENTIAL
 from mefx.scenario import BallStimulus, BoxStimulus, Scenario, ScenarioError
 
@@ -71,47 +72,14 @@ def _outputs_the_mesh_cannot_take(sc: Scenario, sim) -> list[str]:
         why = figures.cannot_draw(dim, cell)
         if why:
             out.append(f"output.snapshots: {why}")
-    a = sc.analysis
-    if a.spiral_tips and (dim != 2 or cell != "triangle"):
-        out.append(f"analysis.spiral_tips: tips are found on a 2D mesh of triangles; this mesh "
-                   f"is {dim}D of {cell}s (on 3D tetrahedra use scroll_filaments)")
-    if a.scroll_filaments and (dim != 3 or cell != "tetrahedron"):
-        out.append(f"analysis.scroll_filaments: filaments need a 3D mesh of tetrahedra; this "
-                   f"mesh is {dim}D of {cell}s")
-    if a.wavelength_at_ms is not None and sc.mesh.kind != "slab":
-        out.append("analysis.wavelength_at_ms: the wavelength is read on the slab's centre line; "
-                   f"this is a {sc.mesh.kind} mesh")
-    if a.ecg is not None:
-        out += _electrodes(a.ecg.electrodes, sim)
+    for spec in registry.specs():
+        if spec.preflight is not None and spec.declared_in(sc.analysis):
+            out += spec.preflight(sc, sim)
     names = field_names(sc, sim)
     try:
         sim.output_functions(names)
     except KeyError as e:
         out.append(f"output.fields: {e.args[0]}")
-    return out
-
-
-def _electrodes(electrodes: dict, sim) -> list[str]:
-    """Each electrode has the mesh's dimension (or 3 on a 2D mesh: a height above it) and
-    lies outside the tissue, where the pseudo-ECG's integrand is not singular."""
-    import dolfinx.geometry as dg
-
-    dim = sim.mesh.geometry.dim
-    out, tree = [], None
-    for name, p in electrodes.items():
-        if len(p) not in (dim, 3):
-            out.append(f"analysis.ecg.electrodes.{name}: {len(p)} components on a {dim}D mesh")
-            continue
-        if len(p) == 3 and dim == 2 and p[2] != 0.0:
-            continue                              # above the slab's plane
-        if tree is None:
-            tree = dg.bb_tree(sim.mesh, dim)
-        point = np.zeros((1, 3))
-        point[0, : len(p)] = p
-        cells = dg.compute_colliding_cells(sim.mesh, dg.compute_collisions_points(tree, point), point)
-        if sim.comm.allreduce(len(cells.links(0)), op=MPI.SUM):
-            out.append(f"analysis.ecg.electrodes.{name}: {tuple(p)} lies inside the tissue, "
-                       "where the volume-conductor integral is singular; place it outside")
     return out
 
 

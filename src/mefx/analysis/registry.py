@@ -58,6 +58,8 @@ class ObserverSpec:
     ``needs_folder``: built only for a run with an output folder, after the caller's own
     observers (a map that is only ever written, never summarised). ``check(sc)``: a rule
     the whole scenario must satisfy, raising ``ValueError("analysis.<key>: ...")``.
+    ``preflight(sc, sim)``: what the built mesh cannot give it, one line naming the key each
+    (:mod:`mefx.preflight` reports them before the first step; collective).
     ``order``: where it stands among the others: the order they are built in (the order of
     their states in a checkpoint, which a resume checks, and of their numbers in
     summary.json); equal orders keep the order of registration. ``keys_order``: where its
@@ -70,6 +72,7 @@ class ObserverSpec:
     outputs: tuple[str, ...] = ()
     needs_folder: bool = False
     check: Callable[[Any], None] | None = None
+    preflight: Callable[[Any, Any], list[str]] | None = None
     order: float = 100.0
     keys_order: float | None = None
 

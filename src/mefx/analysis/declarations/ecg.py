@@ -66,7 +66,35 @@ def build(sc, ctx) -> list:
     return [PseudoECG(sc.analysis.ecg.settings(t.chi * t.cm))]
 
 
+def preflight(sc, sim) -> list[str]:
+    """Each electrode has the mesh's dimension (or 3 on a 2D mesh: a height above it) and
+    lies outside the tissue, where the pseudo-ECG's integrand is not singular."""
+    if sc.analysis.ecg is None:
+        return []
+    import dolfinx.geometry as dg
+    import numpy as np
+    from mpi4py import MPI
+
+    electrodes, dim = sc.analysis.ecg.electrodes, sim.mesh.geometry.dim
+    out, tree = [], None
+    for name, p in electrodes.items():
+        if len(p) not in (dim, 3):
+            out.append(f"analysis.ecg.electrodes.{name}: {len(p)} components on a {dim}D mesh")
+            continue
+        if len(p) == 3 and dim == 2 and p[2] != 0.0:
+            continue                              # above the slab's plane
+        if tree is None:
+            tree = dg.bb_tree(sim.mesh, dim)
+        point = np.zeros((1, 3))
+        point[0, : len(p)] = p
+        cells = dg.compute_colliding_cells(sim.mesh, dg.compute_collisions_points(tree, point), point)
+        if sim.comm.allreduce(len(cells.links(0)), op=MPI.SUM):
+            out.append(f"analysis.ecg.electrodes.{name}: {tuple(p)} lies inside the tissue, "
+                       "where the volume-conductor integral is singular; place it outside")
+    return out
+
+
 # built before the wavelength (as ever: a checkpoint holds their states in that order), its
 # key after the wavelength's
-DECLARED = builtin(ObserverSpec("ecg", EcgKeys, build, order=20, keys_order=35,
-                            outputs=("ecg.csv", "ecg.png")))
+DECLARED = builtin(ObserverSpec("ecg", EcgKeys, build, preflight=preflight, order=20,
+                                keys_order=35, outputs=("ecg.csv", "ecg.png")))

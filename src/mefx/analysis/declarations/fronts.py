@@ -45,5 +45,19 @@ def check(sc) -> None:
                          "(a box of tetrahedra or a mesh file)")
 
 
-DECLARED = builtin(ObserverSpec("fronts", FrontKeys, build, check=check, order=10,
-                            outputs=("tips.csv", "tips.png", "filaments.csv", "filaments.png")))
+def preflight(sc, sim) -> list[str]:
+    a, dim, cell = sc.analysis, sim.mesh.geometry.dim, sim.mesh.topology.cell_name()
+    out = []
+    if a.spiral_tips and (dim != 2 or cell != "triangle"):
+        out.append(f"analysis.spiral_tips: tips are found on a 2D mesh of triangles; this mesh "
+                   f"is {dim}D of {cell}s (on 3D tetrahedra use scroll_filaments)")
+    if a.scroll_filaments and (dim != 3 or cell != "tetrahedron"):
+        out.append(f"analysis.scroll_filaments: filaments need a 3D mesh of tetrahedra; this "
+                   f"mesh is {dim}D of {cell}s")
+    return out
+
+
+DECLARED = builtin(ObserverSpec("fronts", FrontKeys, build, check=check, preflight=preflight,
+                                order=10,
+                                outputs=("tips.csv", "tips.png", "filaments.csv",
+                                         "filaments.png")))

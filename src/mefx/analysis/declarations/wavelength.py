@@ -29,4 +29,12 @@ def build(sc, ctx) -> list:
             WavelengthAt(a.wavelength_at_ms, a.wavelength_threshold, label="wavelength_reference")]
 
 
-DECLARED = builtin(ObserverSpec("wavelength", WavelengthKeys, build, order=30))
+def preflight(sc, sim) -> list[str]:
+    if sc.analysis.wavelength_at_ms is not None and sc.mesh.kind != "slab":
+        return ["analysis.wavelength_at_ms: the wavelength is read on the slab's centre line; "
+                f"this is a {sc.mesh.kind} mesh"]
+    return []
+
+
+DECLARED = builtin(ObserverSpec("wavelength", WavelengthKeys, build, preflight=preflight,
+                                order=30))
