@@ -20,8 +20,9 @@ demo: $(STAMP)
 	$(VENV)/bin/mefx demo --out out/demo
 
 # one pytest worker per core, at most 4 (a test module stays on one worker: its fixtures
-# are built once), the modules handed out longest first (tests/conftest.py HEAVY_FIRST;
-# xdist would order them by their number of tests); JOBS=0 runs it in this one process
+# are built once), the heavy modules first and the light ones last, longest first
+# (tests/conftest.py HEAVY_FIRST, LIGHT_LAST; xdist would order them by their number of
+# tests); JOBS=0 runs it in this one process
 JOBS ?= $(shell n=$$(nproc 2>/dev/null || echo 2); [ $$n -gt 4 ] && n=4; echo $$n)
 # every test, the long lane (-m long) included: what CI runs (.ci/run)
 test: $(STAMP) browser
