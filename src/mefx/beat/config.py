@@ -154,39 +154,14 @@ class BiventricleMesh(_Section):
 
     @model_validator(mode="after")
     def _shape(self):
-        # Biventricle's own rules (mefx.geometry.biventricle imports dolfinx), named as here;
-        # tests/test_beat_config.py checks that each shape refused here is refused there
-        for name in ("lv_endo", "lv_epi", "rv_endo", "rv_epi"):
-            if not all(math.isfinite(a) and a > 0 for a in getattr(self, name)):
-                raise ValueError(f"{name} must be positive semi-axes (cm), got "
-                                 f"{list(getattr(self, name))}")
-        for v in ("lv", "rv"):
-            endo, epi = getattr(self, f"{v}_endo"), getattr(self, f"{v}_epi")
-            if not all(b > a for a, b in zip(endo, epi)):
-                raise ValueError(f"{v}_epi {list(epi)} must enclose {v}_endo {list(endo)} "
-                                 "along each axis (a wall thicker than 0)")
-        s, x = self.lv_epi[0], self.rv_x
-        if not math.isfinite(x):
-            raise ValueError(f"rv_x must be a finite offset (cm), got {x!r}")
-        if not x + self.rv_endo[0] > s:
-            raise ValueError(f"rv_endo reaches x = {x + self.rv_endo[0]:g} cm: the RV cavity "
-                             f"must reach beyond the LV's epicardium at x = {s:g} cm")
-        if not x - self.rv_endo[0] > -s:
-            raise ValueError(f"rv_endo reaches x = {x - self.rv_endo[0]:g} cm: the RV cavity "
-                             f"must not reach around the LV (its epicardium at x = {-s:g} cm)")
-        if not x - self.rv_epi[0] > -s:
-            raise ValueError(f"rv_epi reaches x = {x - self.rv_epi[0]:g} cm: the RV must not "
-                             f"reach beyond the LV's epicardium at x = {-s:g} cm")
-        for name, top in (("lv_endo", self.lv_endo[1]), ("rv_endo", self.rv_endo[2])):
-            if not (math.isfinite(self.base_z) and -top < self.base_z < top):
-                raise ValueError(f"base_z ({self.base_z:g} cm) must cut the "
-                                 f"{name[:2].upper()} cavity: strictly between ±{top:g} cm")
-        if not self.h < s:
-            raise ValueError(f"h ({self.h:g} cm) must be smaller than the ventricle: the LV's "
-                             f"short epicardial semi-axis is {s:g} cm")
-        for k, a in enumerate(self.helix_deg):
-            if not (math.isfinite(a) and -180 <= a <= 180):
-                raise ValueError(f"helix_deg[{k}] must be an angle within ±180°, got {a!r}")
+        # Biventricle's own rules, from the module of them that loads no dolfinx
+        from mefx.errors import GeometryError
+        from mefx.geometry.shape_rules import check_biventricle
+
+        try:
+            check_biventricle(self)
+        except GeometryError as e:
+            raise ValueError(str(e).replace("biventricle.", "")) from None
         return self
 
     def geometry(self):

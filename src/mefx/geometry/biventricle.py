@@ -33,18 +33,10 @@ from mpi4py import MPI
 import dolfinx
 
 from mefx.geometry.domain import Domain, GeometryError
-from mefx.geometry.ventricle import _check_angles, _real
+from mefx.geometry.shape_rules import check_biventricle
 
 FACETS = ("lv_endocardium", "rv_endocardium", "epicardium", "base")
 CAVITIES = {"lv": "lv_endocardium", "rv": "rv_endocardium"}
-
-
-def _check_axes(name: str, value, count: int) -> None:
-    if not (isinstance(value, (tuple, list)) and len(value) == count
-            and all(_real(a) and a > 0 for a in value)):
-        which = "two positive semi-axes (short, long" if count == 2 else \
-            "three positive semi-axes (x, y, z"
-        raise GeometryError(f"biventricle.{name} must be {which}; cm), got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -78,49 +70,7 @@ class Biventricle:
     helix_deg: tuple[float, float] = (60.0, -60.0)
 
     def __post_init__(self):
-        _check_axes("lv_endo", self.lv_endo, 2)
-        _check_axes("lv_epi", self.lv_epi, 2)
-        _check_axes("rv_endo", self.rv_endo, 3)
-        _check_axes("rv_epi", self.rv_epi, 3)
-        for v, (endo, epi) in (("lv", (self.lv_endo, self.lv_epi)),
-                               ("rv", (self.rv_endo, self.rv_epi))):
-            thin = [a - b for a, b in zip(epi, endo)]
-            if min(thin) <= 0:
-                axis = ("short", "long")[int(np.argmin(thin))] if v == "lv" else \
-                    "xyz"[int(np.argmin(thin))]
-                raise GeometryError(f"biventricle.{v}_epi {tuple(epi)} must enclose "
-                                    f"biventricle.{v}_endo {tuple(endo)}: the wall is "
-                                    f"{min(thin):g} cm thick along {axis}")
-        if not _real(self.rv_x):
-            raise GeometryError(f"biventricle.rv_x must be an offset (cm), got {self.rv_x!r}")
-        s = self.lv_epi[0]
-        if not self.rv_x + self.rv_endo[0] > s:
-            raise GeometryError(f"biventricle.rv_endo reaches x = {self.rv_x + self.rv_endo[0]:g}"
-                                f" cm: the RV cavity must reach beyond the LV's epicardium at "
-                                f"x = {s:g} cm")
-        if not self.rv_x - self.rv_endo[0] > -s:
-            raise GeometryError(f"biventricle.rv_endo reaches x = {self.rv_x - self.rv_endo[0]:g}"
-                                f" cm: the RV cavity must not reach around the LV (its "
-                                f"epicardium at x = {-s:g} cm)")
-        if not self.rv_x - self.rv_epi[0] > -s:
-            raise GeometryError(f"biventricle.rv_epi reaches x = {self.rv_x - self.rv_epi[0]:g}"
-                                f" cm: the RV must not reach beyond the LV's epicardium on the "
-                                f"septum's far side, x = {-s:g} cm")
-        if not _real(self.base_z):
-            raise GeometryError(f"biventricle.base_z must be a height (cm), got {self.base_z!r}")
-        for name, top in (("lv_endo", self.lv_endo[1]), ("rv_endo", self.rv_endo[2])):
-            if not -top < self.base_z < top:
-                raise GeometryError(f"biventricle.base_z ({self.base_z:g} cm) must cut the "
-                                    f"{name[:2].upper()} cavity, between {-top:g} and {top:g} cm")
-        if not (_real(self.h) and self.h > 0):
-            raise GeometryError(f"biventricle.h must be a positive cell size (cm), "
-                                f"got {self.h!r}")
-        if self.h >= s:
-            raise GeometryError(f"biventricle.h ({self.h:g} cm) must be smaller than the "
-                                f"ventricle: the LV's short epicardial semi-axis is {s:g} cm")
-        if isinstance(self.order, bool) or self.order not in (1, 2):
-            raise GeometryError(f"biventricle.order must be 1 or 2, got {self.order!r}")
-        _check_angles("biventricle", self.helix_deg)
+        check_biventricle(self)
 
     @property
     def name(self) -> str:

@@ -18,35 +18,17 @@ breaks (a mesh written cannot be read back). mefx avoids h5py.
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass
 
 import numpy as np
 from mpi4py import MPI
 
 from mefx.geometry.domain import Domain, GeometryError
+from mefx.geometry.shape_rules import _check_angle, _check_angles, _real  # noqa: F401
 from mefx.geometry.fibres import _FibreField, _unit
 
 REGIONS = ("endocardium", "epicardium", "base")
 ALIASES = {"endo": "endocardium", "epi": "epicardium"}
-
-
-def _real(value) -> bool:
-    return (isinstance(value, numbers.Real) and not isinstance(value, bool)
-            and math.isfinite(value))
-
-
-def _check_angle(name: str, value: float) -> None:
-    if not (_real(value) and -180 <= value <= 180):
-        raise GeometryError(f"{name} must be an angle within ±180°, got {value!r}")
-
-
-def _check_angles(prefix: str, helix_deg) -> None:
-    if not (isinstance(helix_deg, (tuple, list)) and len(helix_deg) == 2):
-        raise GeometryError(f"{prefix}.helix_deg must be two angles (endocardium, "
-                            f"epicardium) in degrees, got {helix_deg!r}")
-    for k, a in enumerate(helix_deg):
-        _check_angle(f"{prefix}.helix_deg[{k}]", a)
 
 
 def _check_shell(prefix: str, endo, epi) -> None:
