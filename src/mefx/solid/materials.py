@@ -7,7 +7,9 @@ nondimensional. Each material is a frozen dataclass whose docstring prints its �
 ``strain_energy(C, fibres)`` returns it as UFL, ``fibres`` the (f0, s0, n0) unit vectors in
 the reference configuration (None for isotropic ones); ``fibres_needed`` says how many of
 them it reads. The incompressibility constraint is not part of Ψ: the cardiac model
-(:mod:`mefx.solid.model`) adds −p (J − 1) or a volumetric penalty.
+(:mod:`mefx.solid.model`) adds −p (J − 1) or a volumetric penalty. The one exception is
+:class:`BenchmarkHolzapfelOgden`, the elastodynamics benchmark's compressible law, whose Ψ
+holds the benchmark's own κ/4 (J² − 1 − 2 ln J) (SI units).
 """
 
 from __future__ import annotations
@@ -175,6 +177,85 @@ class HolzapfelOgden:
 
 
 @dataclass(frozen=True)
+class BenchmarkHolzapfelOgden:
+    """The cardiac elastodynamics benchmark's Holzapfel–Ogden law (Aróstica et al. 2025;
+    its FEniCS implementation, finsberg/cardiac_benchmark ``material.py``), compressible,
+    read on C itself (not on C̄):
+
+        Ψ = a/(2b) (e^{b (Ī1 − 3)} − 1)
+          + Σ_{i = f, s} a_i/(2 b_i) χ(I4i) (e^{b_i (I4i − 1)²} − 1)
+          + a_fs/(2 b_fs) (e^{b_fs I8fs²} − 1)
+          + κ/4 (J² − 1 − 2 ln J),
+
+    Ī1 = J^(−2/3) tr C (the only isochoric invariant), I4f = f0·C f0, I4s = s0·C s0,
+    I8fs = f0·C s0 (of C, not C̄), J = √det C, and the smoothed Heaviside
+
+        χ(x) = 1/(1 + e^{−k (x − 1)}) = ½ (1 + tanh(k (x − 1)/2)),
+
+    so the fibres and sheets resist stretch only (k → ∞: the switch of
+    :class:`HolzapfelOgden`); written with tanh, whose derivative does not overflow at
+    any k. The volumetric term is the benchmark's κ/4 (J² − 1 − 2 ln J) (S_vol =
+    κ/2 (J² − 1) C⁻¹), not :class:`mefx.solid.model.Penalty`'s κ/2 (J − 1)² on C̄: a model
+    using this material adds no volumetric term of its own (``compressible``: κ > 0).
+    The benchmark's active term τ/2 (I4f − 1) is the active stress's, not Ψ's.
+
+    Defaults: the benchmark's parameters in SI units (a, a_f, a_s, a_fs, κ in Pa; b's and
+    k nondimensional). a > 0 and every b > 0 (each term is divided by its b), a_f, a_s,
+    a_fs ≥ 0 (0 leaves the term out), k > 0, κ ≥ 0 (0: no volumetric term, for an
+    incompressible model)."""
+
+    a: float = 59.0
+    b: float = 8.023
+    a_f: float = 18472.0
+    b_f: float = 16.026
+    a_s: float = 2481.0
+    b_s: float = 11.12
+    a_fs: float = 216.0
+    b_fs: float = 11.436
+    k: float = 100.0
+    kappa: float = 1e6
+    fibres_needed = 2
+
+    def __post_init__(self):
+        owner = "BenchmarkHolzapfelOgden"
+        positive(owner, "a", self.a)
+        for name in ("a_f", "a_s", "a_fs", "kappa"):
+            nonnegative(owner, name, getattr(self, name))
+        for name in ("b", "b_f", "b_s", "b_fs", "k"):
+            positive(owner, name, getattr(self, name))
+
+    @property
+    def compressible(self) -> bool:
+        """It carries its own volumetric energy (κ > 0): read it on C, add no penalty."""
+        return self.kappa > 0
+
+    def heaviside(self, x):
+        """χ(x) of the docstring (UFL)."""
+        import ufl
+
+        return 0.5 * (1 + ufl.tanh(0.5 * self.k * (x - 1)))
+
+    def strain_energy(self, C, fibres=None):
+        import ufl
+
+        if fibres is None or len(fibres) < 2:
+            raise ValueError("a Holzapfel–Ogden material needs the fibre and sheet directions")
+        f, s = fibres[0], fibres[1]
+        J = ufl.sqrt(ufl.det(C))
+        i1 = J ** (-2.0 / 3.0) * ufl.tr(C)
+        i4f, i4s, i8fs = ufl.inner(f, C * f), ufl.inner(s, C * s), ufl.inner(f, C * s)
+        psi = (self.a / (2 * self.b) * (ufl.exp(self.b * (i1 - 3)) - 1)
+               + self.a_f / (2 * self.b_f) * self.heaviside(i4f)
+               * (ufl.exp(self.b_f * (i4f - 1) ** 2) - 1)
+               + self.a_s / (2 * self.b_s) * self.heaviside(i4s)
+               * (ufl.exp(self.b_s * (i4s - 1) ** 2) - 1)
+               + self.a_fs / (2 * self.b_fs) * (ufl.exp(self.b_fs * i8fs ** 2) - 1))
+        if self.kappa > 0:
+            psi = psi + 0.25 * self.kappa * (J ** 2 - 1 - 2 * ufl.ln(J))
+        return psi
+
+
+@dataclass(frozen=True)
 class Isochoric:
     """``material``'s Ψ read on the isochoric part of C: Ψ(C̄), C̄ = J^(−2/3) C, J² = det C.
     With the incompressible model's −p (J − 1) the continuum problem is the same (J = 1,
@@ -220,5 +301,7 @@ def pk2(material, F, fibres=None):
 def describe(material) -> dict:
     if isinstance(material, Isochoric):
         return {**describe(material.material), "read": "isochoric (Ψ of C̄ = J^(−2/3) C)"}
+    if isinstance(material, BenchmarkHolzapfelOgden):
+        return {"material": "holzapfel-ogden-benchmark", **asdict(material)}
     name = next(k for k, v in MATERIALS.items() if isinstance(material, v))
     return {"material": name, **asdict(material)}
