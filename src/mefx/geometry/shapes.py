@@ -46,13 +46,19 @@ class TruncatedEllipsoid:
     """The ventricle of Land et al. 2015: the shell between the ellipsoids
     x = (r_s sin u cos v, r_s sin u sin v, r_l cos u) with (r_s, r_l) = ``endo`` and ``epi``,
     cut by the base plane z = ``base_z``; tetrahedra of size ``h`` (mesh units, mm for the
-    benchmark). Regions: base, endo, epi (facets) and wall (cells)."""
+    benchmark). Regions: base, endo, epi (facets) and wall (cells).
+
+    ``base_z_epi`` (None: ``base_z``) puts the base's epicardial rim at another height:
+    the base is then the cone through the endocardial rim (at z = ``base_z``) and the
+    epicardial one (the elastodynamics benchmark's, whose rims sit at cos u = 5/17 and
+    5/20 of each ellipsoid's long semi-axis)."""
 
     endo: tuple[float, float] = (7.0, 17.0)
     epi: tuple[float, float] = (10.0, 20.0)
     base_z: float = 5.0
     h: float = 2.0
     order: int = 1
+    base_z_epi: float | None = None
 
     def __post_init__(self):
         semi_axes("TruncatedEllipsoid", "endo", self.endo)
@@ -65,6 +71,15 @@ class TruncatedEllipsoid:
         if not -self.endo[1] < self.base_z < self.epi[1]:
             raise GeometryError(f"TruncatedEllipsoid.base_z must cut the ellipsoids, between "
                                 f"{-self.endo[1]:g} and {self.epi[1]:g} (got {self.base_z!r})")
+        if self.base_z_epi is not None:
+            finite("TruncatedEllipsoid", "base_z_epi", self.base_z_epi, GeometryError)
+            if not -self.epi[1] < self.base_z_epi < self.epi[1]:
+                raise GeometryError(f"TruncatedEllipsoid.base_z_epi must cut the epicardium, "
+                                    f"between {-self.epi[1]:g} and {self.epi[1]:g} "
+                                    f"(got {self.base_z_epi!r})")
+            if not self._rims()[1] > self._rims()[0]:
+                raise GeometryError("TruncatedEllipsoid.base_z_epi: the base's epicardial rim "
+                                    "must lie outside its endocardial one")
         positive("TruncatedEllipsoid", "h", self.h, GeometryError)
         integer("TruncatedEllipsoid", "order", self.order, 1, GeometryError)
 
@@ -87,14 +102,14 @@ class TruncatedEllipsoid:
                 shells.append(s)
             wall, _ = occ.cut([(3, shells[0])], [(3, shells[1])])
             big = 2 * max(self.epi)
-            box = occ.addBox(-big, -big, self.base_z, 2 * big, 2 * big, big)
-            wall, _ = occ.cut(wall, [(3, box)])
+            wall = self._cut_base(occ, wall, big)
             occ.synchronize()
             surfaces = {"base": [], "endo": [], "epi": []}
             curved = []
+            rise = abs(self._rim_heights()[1] - self.base_z)      # the base's own extent in z
             for _, tag in gmsh.model.getBoundary(wall, oriented=False):
                 z0, z1 = gmsh.model.getBoundingBox(2, tag)[2::3]
-                if abs(z1 - z0) < 1e-3 * self.epi[1]:       # OCC pads its boxes a little
+                if abs(z1 - z0) < rise + 1e-3 * self.epi[1]:  # OCC pads its boxes a little
                     surfaces["base"].append(tag)
                 else:
                     curved.append((occ.getMass(2, tag), tag))
@@ -105,6 +120,31 @@ class TruncatedEllipsoid:
             for k, (name, tags) in enumerate(surfaces.items(), start=1):
                 gmsh.model.addPhysicalGroup(2, tags, k, name=name)
         return mesh_solid(comm, self.h, self.order, self.name)
+
+    def _rim_heights(self) -> tuple[float, float]:
+        return self.base_z, self.base_z if self.base_z_epi is None else self.base_z_epi
+
+    def _rims(self) -> tuple[float, float]:
+        """The radii of the base's endocardial and epicardial rims."""
+        return tuple(rs * np.sqrt(max(0.0, 1 - (z / rl) ** 2))
+                     for (rs, rl), z in zip((self.endo, self.epi), self._rim_heights()))
+
+    def _cut_base(self, occ, wall, big: float):
+        """The wall below the base: a plane, or the cone through both rims (the solid
+        cone kept where it narrows upwards, removed where it widens)."""
+        (ze, zp), (re, rp) = self._rim_heights(), self._rims()
+        if ze == zp:
+            box = occ.addBox(-big, -big, ze, 2 * big, 2 * big, big)
+            return occ.cut(wall, [(3, box)])[0]
+        slope = (zp - ze) / (rp - re)                   # dz/dρ along the base
+        z_axis = ze - slope * re                        # where the cone meets the axis
+        if slope < 0:                                   # keep {z < z_axis + slope ρ}
+            low = -2 * big
+            cone = occ.addCone(0, 0, low, 0, 0, z_axis - low, (z_axis - low) / -slope, 0)
+            return occ.intersect(wall, [(3, cone)])[0]
+        high = 2 * big                                  # remove {z > z_axis + slope ρ}
+        cone = occ.addCone(0, 0, z_axis, 0, 0, high - z_axis, 0, (high - z_axis) / slope)
+        return occ.cut(wall, [(3, cone)])[0]
 
     @staticmethod
     def cells_spanning_wall(domain: Domain) -> float:
