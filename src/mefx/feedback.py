@@ -371,7 +371,7 @@ class LoadPathFeedback(MechanicalFeedback):
             mech.drop_factorisation()
 
     def _bracket(self, s: float, monodomain, t: float) -> tuple[_Node, _Node, float]:
-        continuous = self.setup.law.kind in ("sin2", "rise")
+        continuous = self.setup.law.kind in ("sin2", "rise", "pulse")
         if continuous and not self._nodes:
             self._build(monodomain, True, s, t)
         if not continuous and s not in self._s_of_node:

@@ -14,7 +14,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 EDGE_NAMES = ("left", "right", "bottom", "top")
-LAWS = ("constant", "step", "sin2", "rise")
+LAWS = ("constant", "step", "sin2", "rise", "pulse")
 
 
 @dataclass(frozen=True)
@@ -24,7 +24,9 @@ class TimeLaw:
     - ``constant``: s = 1 for all t (the CV study's pre-stretched slab);
     - ``step``:     s = H(t − t2);
     - ``sin2``:     s = sin²(π τ / period) for t ≥ t2, 0 before;
-    - ``rise``:     s = 1 − exp(−τ / tau) for t ≥ t2, 0 before.
+    - ``rise``:     s = 1 − exp(−τ / tau) for t ≥ t2, 0 before;
+    - ``pulse``:    s = sin²(π (t − t2) / period) for t2 ≤ t ≤ t2 + period, 0 elsewhere
+                    (one smooth pulse of length ``period``: an impact, :mod:`mefx.impact`).
 
     The paper writes sin²(π t/400) with absolute t; the [choice] defaults to τ = t − t2
     so the load starts from zero.
@@ -49,13 +51,15 @@ class TimeLaw:
     def factor(self, t: float) -> float:
         if self.kind == "constant":
             return 1.0
-        if t < self.t2:
+        if t < self.t2 or (self.kind == "pulse" and t > self.t2 + self.period):
             return 0.0
         tau = t if self.absolute else t - self.t2
         if self.kind == "step":
             return 1.0
         if self.kind == "sin2":
             return math.sin(math.pi * tau / self.period) ** 2
+        if self.kind == "pulse":
+            return math.sin(math.pi * (t - self.t2) / self.period) ** 2
         return 1.0 - math.exp(-tau / self.tau)
 
 

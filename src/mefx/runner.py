@@ -35,7 +35,9 @@ def mechanics_setup(sc: Scenario) -> MechanicsSetup | None:
 
 
 def electro_setup(sc: Scenario) -> ElectroSetup:
-    return ElectroSetup(geometry=sc.mesh.geometry(), ionic=sc.ionic.cell_model(),
+    from mefx.impact import scenario_geometry
+
+    return ElectroSetup(geometry=scenario_geometry(sc), ionic=sc.ionic.cell_model(),
                         diffusion=sc.diffusion_value(), dt=sc.time.dt, stimuli=sc.stimuli(),
                         mass=sc.monodomain.mass, solver=sc.monodomain.linear_solver(),
                         mechanics=mechanics_setup(sc), ionic_current=sc.ionic.current)

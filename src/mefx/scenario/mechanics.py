@@ -17,14 +17,15 @@ from mefx.solid import (ACTIVE_KINDS as ACTIVE_TERMS, BC_KINDS, MATERIALS, TRACE
 
 
 class TimeLawConfig(_Section):
-    """Load factor in time: constant | step | sin2 | rise, τ = t − t2 unless ``absolute``."""
+    """Load factor in time: constant | step | sin2 | rise | pulse, τ = t − t2 unless
+    ``absolute``."""
 
     kind: Literal[ld.LAWS] = "constant"
     """Shape of the load factor in time."""
     t2: NonNegFloat = 250.0
     """Onset of the load, ms (the S2 time of the paper)."""
     period: PositiveFloat = 400.0
-    """Period of ``sin2``, ms."""
+    """Period of ``sin2``, length of the one ``pulse``, ms."""
     tau: PositiveFloat = 5.0
     """Rise time of ``rise``, ms."""
     absolute: bool = False

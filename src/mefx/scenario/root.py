@@ -9,6 +9,8 @@ from pydantic import Field, PrivateAttr, model_validator
 from mefx import stimulus as stim
 from mefx import tissue
 from mefx.analysis import registry
+from mefx.impact import ImpactConfig
+from mefx.loading import EDGE_NAMES
 from mefx.scenario import output
 from mefx.scenario._base import _Section
 from mefx.scenario.electro import (DiffusionConfig, IonicConfig, MonodomainConfig, TimeConfig,
@@ -47,6 +49,8 @@ class Scenario(_Section):
     """Mechano-electric feedback: SAD, SAC and active tension."""
     tissue: TissueConfig | None = None
     """Tissue in physical units (replaces [diffusion])."""
+    impact: ImpactConfig | None = None
+    """A blow: a pressure pulse on a patch of the surface (:mod:`mefx.impact`)."""
     _mechanics_setup: object = PrivateAttr(None)
 
     @model_validator(mode="after")
@@ -189,6 +193,23 @@ class Scenario(_Section):
         return self
 
     @model_validator(mode="after")
+    def _impact_fits(self):
+        imp = self.impact
+        if imp is None:
+            return self
+        if self.mechanics is None:
+            raise ValueError("impact: a blow is a load on the solid; add [mechanics]")
+        if self.mesh.kind != "slab":
+            raise ValueError(f"impact: the patch is cut from a slab's edge; not on a "
+                             f"{self.mesh.kind} mesh yet")
+        if len(imp.centre) != 2:
+            raise ValueError(f"impact.centre: {len(imp.centre)} components on a slab (2D); give 2")
+        if imp.surface not in EDGE_NAMES:
+            raise ValueError(f"impact.surface: the slab has no boundary region {imp.surface!r}; "
+                             f"it has {', '.join(EDGE_NAMES)}")
+        return self
+
+    @model_validator(mode="after")
     def _mechanics_builds(self):
         """The solid's setup is built here, once, and the run uses it: its rules (those of
         :class:`mefx.feedback.MechanicsSetup` and of what it holds: the scheme against the
@@ -207,11 +228,17 @@ class Scenario(_Section):
 
         m = self.mechanics
         mef = self.mef
-        return MechanicsSetup(m.build_loading(), m.model(), m.newton(), mef.sad(self.diffusion.d0),
+        loading, bcs = m.build_loading(), m.build_bcs()
+        if self.impact is not None:          # the blow joins the solid's conditions
+            from mefx.impact import impact_bcs
+
+            bcs = impact_bcs(bcs, loading, self.mesh.geometry(), m.z_faces, self.impact.build())
+            loading = None
+        return MechanicsSetup(loading, m.model(), m.newton(), mef.sad(self.diffusion.d0),
                               mef.sac(), mef.active_tension(), mef.on_indefinite, m.scheme,
                               LoadPathSettings(**m.load_path.model_dump()), m.solid_coarsening,
                               m.z_faces, m.fibre, self.potential_range(),
-                              bcs=m.build_bcs(), fibres=m.fibre_field(self.mesh))
+                              bcs=bcs, fibres=m.fibre_field(self.mesh))
 
     def mechanics_setup(self):
         """The :class:`mefx.feedback.MechanicsSetup` of [mechanics] and [mef] (None without a
