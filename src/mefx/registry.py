@@ -19,7 +19,10 @@ GROUPS = (("community benchmarks", ("niederer", "land"),
            "page."),
           ("a beating biventricle", ("biv-beat",),
            "Both ventricles in a closed loop, its sizes and what it measures: the "
-           "documentation, ventricle page (the biventricle)."))
+           "documentation, ventricle page (the biventricle)."),
+          ("commotio cordis", ("commotio",),
+           "The impact, the SAC, the outcome rule and the sizes: the documentation, "
+           "commotio page."))
 """Beside the paper: (the report's name for the group, its experiments, where a reader finds
 their definition), each reproduced by name only (not part of ``all``, which is the paper)."""
 
@@ -32,5 +35,5 @@ MODULES = {"baseline-cv": "baseline_cv", "cv-sweep": "cv_sweep", "s1s2": "s1s2",
            "point": "point", "corners": "corners", "spiral-drift": "spiral_drift",
            "chirality": "chirality", "ambiguities": "ambiguities", "calibration": "calibration",
            "niederer": "niederer", "land": "land", "lv-beat": "lv_beat",
-           "biv-beat": "biv_beat"}
+           "biv-beat": "biv_beat", "commotio": "commotio"}
 """Name → its module in :mod:`mefx.experiments`."""

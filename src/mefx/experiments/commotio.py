@@ -1,0 +1,431 @@
+"""Commotio cordis (``mefx reproduce commotio``): a blow to the tissue, timed on the
+pseudo-ECG's T wave, with a stretch-activated current on the fibre stretch — which impact
+times and peak pressures leave nothing, an ectopic beat, or re-entry.
+
+The run (docs: commotio):
+
+1. a prefix: the paper's slab (Fenton–Karma, the paper's parameters; 6.2 cm, the mode's
+   mesh; the paper's Mooney–Rivlin solid, bottom edge held) paced from the left edge at
+   ``CYCLE_MS`` for ``BEATS`` beats, its pseudo-ECG at an electrode ``ELECTRODE`` cm in the
+   slab's plane beyond its right edge, its state saved every ``SAVE_EVERY_MS`` over the last
+   cycle. The T wave's peak of the last beat (:func:`mefx.analysis.outcome.t_wave_peak`:
+   the largest abs(φ) after the last node's activation) is measured there;
+2. impacts (:mod:`mefx.impact`) on a patch of the top edge (centre ``PATCH_CENTRE``,
+   radius ``PATCH_RADIUS_CM``, a 10 ms sin² pulse) at t_T + offset for the scan's offsets
+   and peak pressures, each run from the saved state at or before its time, no pacing
+   after the last beat; SAC on (the non-selective preset :data:`SAC_NONSELECTIVE`) and,
+   at the highest pressure, blocked (g = 0);
+3. each run's outcome by :class:`mefx.analysis.outcome.OutcomeRule`; where it changes
+   between neighbouring offsets the bracket is bisected (resolution ``resolution_ms``);
+4. the window (impact offsets giving re-entry) per pressure, the map, the SAC-blocked
+   comparison, results.json and the report beside Link et al. 1998 and 2003 (reported,
+   never tuned).
+
+Every run is a case of the sweep engine (:mod:`mefx.experiments.sweep`, through
+``ctx.sweep``): the executor the command line picked (a local pool, a Dask scheduler or
+cluster) runs them, and a rerun skips the finished ones.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mefx.analysis.outcome import OUTCOMES, OutcomeRule, t_wave_peak
+from mefx.experiments.context import Context
+from mefx.experiments.prefix import state_folder
+from mefx.experiments.sweep import Case
+
+NAME = "commotio"
+TITLE = "Commotio cordis: a blow in the vulnerable window, SAC on the fibre stretch"
+ITEM = "commotio cordis"
+
+
+# -- the stretch-activated current as the experiments describe it --------------------------
+
+FK_MV = (-85.0, 15.0)
+"""Fenton–Karma's u = 0 and 1 in mV (Fenton & Karma, Chaos 8:20, 1998: V = V_0 + u (V_fi −
+V_0), V_0 = −85 mV, V_fi = +15 mV): the reading that puts a reversal potential in mV on
+the paper's nondimensional scale."""
+
+
+@dataclass(frozen=True)
+class SacChannel:
+    """I = g (λ − 1)₊ (V − E) on the fibre stretch λ: conductance ``g`` (the paper's G_s
+    units, 1/ms on u) and reversal ``e_mv`` (mV). mefx's SAC is G_s (λ − 1)₊ (u_sac − u) in
+    dV/dt, the same current with u_sac = E on the potential's scale."""
+
+    name: str
+    g: float
+    e_mv: float
+    source: str
+
+
+SAC_NONSELECTIVE = SacChannel(
+    "non-selective cation", 0.125, -10.0,
+    "E ≈ −10 mV: the non-selective cation SAC of ventricular myocytes (reversal between about "
+    "−20 and 0 mV; Kohl, Hunter & Noble, Prog Biophys Mol Biol 71:91, 1999; the −10 mV of "
+    "the commotio simulations, Li, Kohl & Trayanova 2004); g = the paper's G_s of case C "
+    "(Loppini et al. 2018), not fitted")
+SAC_POTASSIUM = SacChannel(
+    "K+-selective", 0.0, -90.0,
+    "E_K ≈ −90 mV (a K+-selective SAC, TREK-1-like; Kohl et al. 1999); off (g = 0) unless "
+    "asked for")
+
+
+def equivalent_sac(channels, potential_range=FK_MV) -> dict:
+    """Channels of the same activation (λ − 1)₊, linear in V, summed: one channel of
+    conductance Σg and reversal Σ g E / Σg — the ``[mef]`` gs and u_sac (on the scale of
+    ``potential_range``) that mefx's one SAC takes. g = 0 everywhere: gs 0."""
+    g = sum(c.g for c in channels)
+    v0, v1 = potential_range
+    if g == 0:
+        e = channels[0].e_mv
+    else:
+        e = sum(c.g * c.e_mv for c in channels) / g
+    return {"gs": float(g), "u_sac": float((e - v0) / (v1 - v0))}
+
+
+# -- sizes ------------------------------------------------------------------------------
+
+CYCLE_MS = 400.0
+BEATS = 4
+ELECTRODE = (8.2, 3.1)
+PATCH_CENTRE = (3.1, 6.2)
+PATCH_RADIUS_CM = 0.6
+PULSE_MS = 10.0
+SAVE_EVERY_MS = 10.0
+QUIET_MS = 60.0
+LOAD_PATH = {"initial_nodes": 5, "tol_lambda": 2e-3, "tol_D": 1e-2}
+"""The load-path table's refinement (λ to 2e-3, D to 1 %): at the default 1e-4 / 1e-3 a
+peak of 45 takes ~150 solves per run (~30 s), here ~20."""
+
+
+@dataclass(frozen=True)
+class Sizes:
+    """The scan: ``offsets`` (ms from the T wave's peak), ``peaks`` (pressure, the solid's
+    stress units: the paper's Mooney–Rivlin c1 = 6), each change of outcome bisected to
+    ``resolution_ms``; the rule's ``n_cycles``."""
+
+    n: int
+    dt: float
+    offsets: tuple[float, ...]
+    peaks: tuple[float, ...]
+    resolution_ms: float
+    n_cycles: float
+    tips_every: int
+    ecg_interval: float = 2.0
+
+    def as_dict(self) -> dict:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+def sizes(mode) -> Sizes:
+    if mode.quick:
+        return Sizes(mode.n, mode.dt, tuple(float(o) for o in range(-160, 41, 40)),
+                     (30.0, 40.0, 50.0), 10.0, 2.0, mode.tips_every)
+    return Sizes(mode.n, mode.dt, tuple(float(o) for o in range(-200, 81, 20)),
+                 (20.0, 30.0, 40.0, 50.0, 60.0), 2.0, 3.0, mode.tips_every)
+
+
+# -- the scenarios ------------------------------------------------------------------------
+
+def base_scenario(size: Sizes, name: str, duration: float, sac: dict, impact: dict) -> dict:
+    return {"name": name, "mesh": {"n": size.n}, "time": {"dt": size.dt, "duration": duration},
+            "mechanics": {"bcs": [{"kind": "fixed", "region": "bottom"}],
+                          "load_path": dict(LOAD_PATH)},
+            "mef": {"gs": sac["gs"], "u_sac": sac["u_sac"], "d1": 0.0, "d2_rule": "zero"},
+            "impact": impact,
+            "stimulus": [{"region": "strip", "cells": 3, "period": CYCLE_MS, "count": BEATS}],
+            "analysis": {"ecg": {"electrodes": {"E": list(ELECTRODE)},
+                                 "interval": size.ecg_interval}},
+            "output": {"fields": False}}
+
+
+def last_beat() -> float:
+    return (BEATS - 1) * CYCLE_MS
+
+
+def save_times() -> list[float]:
+    t0 = last_beat()
+    return [round(t0 + k * SAVE_EVERY_MS, 9) for k in range(int(CYCLE_MS / SAVE_EVERY_MS) + 1)]
+
+
+def prefix_case(size: Sizes) -> Case:
+    """The paced slab, no load (peak 0), its state saved over the last cycle."""
+    impact = {"at_ms": 1e6, "peak": 0.0, "centre": list(PATCH_CENTRE), "radius": PATCH_RADIUS_CM,
+              "duration_ms": PULSE_MS}
+    sc = base_scenario(size, "commotio-prefix", last_beat() + CYCLE_MS,
+                       equivalent_sac([SAC_NONSELECTIVE]), impact)
+    return Case("prefix", {"scenario": sc, "save_states": save_times(),
+                           "activations_from": last_beat()})
+
+
+def impact_case(size: Sizes, t_impact: float, peak: float, sac: dict, label: str,
+                rule: OutcomeRule) -> Case:
+    t_impact = round(float(t_impact), 6)
+    lo = max(t for t in save_times() if t <= t_impact + 1e-9)
+    period = size.tips_every * size.dt
+    end = math.ceil((rule.t_check(t_impact) + period) / period - 1e-9) * period
+    impact = {"at_ms": t_impact, "peak": peak, "centre": list(PATCH_CENTRE),
+              "radius": PATCH_RADIUS_CM, "duration_ms": PULSE_MS}
+    sc = base_scenario(size, f"commotio-{label}", round(end, 9), sac, impact)
+    sc["analysis"].update(spiral_tips=True, tips_every=size.tips_every, tips_from_ms=t_impact)
+    return Case(f"{label}_p={peak:g}_t={t_impact:g}",
+                {"scenario": sc, "start_from": str(state_folder("prefix", lo)),
+                 "activations_from": t_impact, "quiet_after": t_impact + PULSE_MS})
+
+
+def run_case(params: dict, case_dir: Path) -> dict:
+    """The case function: one scenario run (as :func:`mefx.experiments.cases.run`) with the
+    impact's activation record (:class:`mefx.analysis.outcome.ImpactActivations`) and,
+    after the pulse, a stop once nothing has been excited for ``QUIET_MS``."""
+    from mpi4py import MPI
+
+    from mefx import runner
+    from mefx import scenario as scn
+    from mefx.analysis.outcome import ImpactActivations
+    from mefx.experiments.cases import DROP
+    from mefx.experiments.display import PROGRESS_FILE, ProgressFile
+    from mefx.experiments.prefix import StateSaver
+    from mefx.experiments.stops import Quiescence
+    from mefx.io import checkpoint
+
+    case_dir = Path(case_dir)
+    sc = scn.from_dict({**params["scenario"], "analysis": {"maps": False,
+                                                           **params["scenario"]["analysis"]}},
+                       f"case {case_dir.name}")
+    observers = [ProgressFile(case_dir / PROGRESS_FILE, sc.time.duration),
+                 ImpactActivations(params["activations_from"])]
+    if params.get("save_states"):
+        fp = checkpoint.fingerprint(sc.model_dump(mode="json"))
+        observers.append(StateSaver(case_dir, params["save_states"], fp))
+    if params.get("quiet_after") is not None:
+        observers.append(Quiescence(QUIET_MS, params["quiet_after"]))
+    start = params.get("start_from")
+    summary = runner.run(sc, case_dir, show_progress=False, comm=MPI.COMM_SELF,
+                         extra_observers=observers,
+                         start_from=case_dir.parent / start if start else None)
+    return {k: v for k, v in summary.items() if k not in DROP}
+
+
+# -- the T wave ----------------------------------------------------------------------------
+
+def read_ecg(case_dir: Path, lead: str = "E") -> tuple[np.ndarray, np.ndarray]:
+    with open(Path(case_dir) / "ecg.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    t = np.array([float(r[next(iter(r))]) for r in rows])
+    return t, np.array([float(r[lead]) for r in rows])
+
+
+def t_peak_of(prefix: dict, case_dir: Path) -> dict:
+    act = prefix["impact_activations"]
+    t, phi = read_ecg(case_dir)
+    peak = t_wave_peak(t, phi, act["last_ms"], last_beat() + CYCLE_MS)
+    return peak | {"activation_complete_ms": act["last_ms"]}
+
+
+# -- the scan and its bisection --------------------------------------------------------
+
+def _bisect_scan(ctx, folder, size, t_peak, peaks, sac, label, rule) -> dict:
+    """{peak: {offset: outcome dict}}: the scan at every peak, then each change of outcome
+    between neighbours bisected (all brackets of a round in one sweep)."""
+    known: dict[float, dict[float, dict]] = {p: {} for p in peaks}
+
+    def evaluate(asks, what):
+        cases = {(p, o): impact_case(size, t_peak + o, p, sac, label, rule) for p, o in asks}
+        out = ctx.sweep(list(cases.values()), folder, f"{NAME}: {label} {what}", fn=run_case)
+        for (p, o), c in cases.items():
+            r = out[c.key]
+            if r.get("failed") or "impact_activations" not in r:
+                known[p][o] = {"outcome": "failed", "reason": r.get("error", "no record"),
+                               "key": c.key}
+                continue
+            rec = rule.of_summary(r, t_peak + o).as_dict()
+            rec |= {"key": c.key, "lambda_max": r["impact_activations"]["lambda_max"],
+                    "stopped": (r.get("stopped") or {}).get("kind"),
+                    "first_activation_ms": r["impact_activations"]["first_ms"]}
+            known[p][o] = rec
+
+    evaluate([(p, o) for p in peaks for o in size.offsets], "scan")
+    brackets = []
+    for p in peaks:
+        offs = list(size.offsets)
+        brackets += [[p, a, b] for a, b in zip(offs, offs[1:])
+                     if known[p][a]["outcome"] != known[p][b]["outcome"]]
+    rnd = 0
+    while True:
+        open_ = [b for b in brackets if b[2] - b[1] > size.resolution_ms + 1e-9]
+        if not open_:
+            break
+        rnd += 1
+        asks = [(p, round(0.5 * (a + b), 6)) for p, a, b in open_]
+        evaluate([a for a in dict.fromkeys(asks) if a[1] not in known[a[0]]], f"bisection {rnd}")
+        nxt = []
+        for (p, a, b), (_, m) in zip(open_, asks):
+            left, mid, right = (known[p][x]["outcome"] for x in (a, m, b))
+            if left != mid:
+                nxt.append([p, a, m])
+            if mid != right:
+                nxt.append([p, m, b])
+        brackets = [b for b in brackets if b not in open_] + nxt
+    return known
+
+
+def windows(known: dict, kinds=("reentry", "sustained")) -> dict:
+    """Per peak: the offsets giving an outcome in ``kinds`` and the window's edges, each the
+    middle of the bracket between the last offset without and the first with (the bracket
+    kept beside it); None where none did."""
+    out = {}
+    for p, runs in known.items():
+        offs = sorted(runs)
+        hit = [o for o in offs if runs[o]["outcome"] in kinds]
+        if not hit:
+            out[p] = None
+            continue
+        lo_i, hi_i = offs.index(hit[0]), offs.index(hit[-1])
+        lower = (offs[lo_i - 1], hit[0]) if lo_i > 0 else (None, hit[0])
+        upper = (hit[-1], offs[hi_i + 1]) if hi_i + 1 < len(offs) else (hit[-1], None)
+        gaps = [o for o in offs[lo_i:hi_i + 1] if runs[o]["outcome"] not in kinds]
+        lo_e = hit[0] if lower[0] is None else 0.5 * (lower[0] + lower[1])
+        hi_e = hit[-1] if upper[1] is None else 0.5 * (upper[0] + upper[1])
+        out[p] = {"lower_ms": lo_e, "upper_ms": hi_e, "width_ms": hi_e - lo_e,
+                  "lower_bracket": list(lower), "upper_bracket": list(upper),
+                  "open_lower": lower[0] is None, "open_upper": upper[1] is None,
+                  "gaps": gaps, "offsets_in": hit}
+    return out
+
+
+# -- the report -------------------------------------------------------------------------
+
+LINK_1998 = ("Link et al., N Engl J Med 338:1805 (1998): VF only for impacts 10–40 ms "
+             "before the T wave's peak (its upslope); at other times at most ectopic beats "
+             "or block")
+LINK_2003 = ("Link et al., J Am Coll Cardiol 41:99 (2003): VF in 0 % of impacts at 20 mph, "
+             "7 % at 25, 68 % at 40, fewer at ≥ 50 mph (the peak LV pressure follows the "
+             "same bell)")
+LINK_WINDOW_MS = (-40.0, -10.0)
+
+
+def outcome_map(path: Path, known: dict, blocked: dict, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colours = {"none": "#cccccc", "premature": "#4c72b0", "reentry": "#dd8452",
+               "sustained": "#c44e52", "failed": "#000000"}
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    rows = [(f"p = {p:g}", runs) for p, runs in sorted(known.items())]
+    rows += [(f"p = {p:g}, SAC blocked", runs) for p, runs in sorted(blocked.items())]
+    for y, (_, runs) in enumerate(rows):
+        for o, r in sorted(runs.items()):
+            ax.scatter(o, y, s=70, c=colours.get(r["outcome"], "#000"), marker="s",
+                       edgecolors="k", linewidths=0.4)
+    ax.axvspan(*LINK_WINDOW_MS, color="#c44e52", alpha=0.12, lw=0)
+    ax.axvline(0.0, color="k", lw=0.8, ls=":")
+    ax.set_yticks(range(len(rows)), [r[0] for r in rows])
+    ax.set_xlabel("impact time − T-wave peak (ms)")
+    ax.set_ylim(-0.7, len(rows) - 0.3)
+    for k in OUTCOMES:
+        ax.scatter([], [], c=colours[k], marker="s", edgecolors="k", linewidths=0.4, label=k)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8, frameon=False)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run(ctx: Context) -> dict:
+    folder = ctx.folder(NAME)
+    size = sizes(ctx.mode)
+    rule = OutcomeRule(CYCLE_MS, size.n_cycles)
+    cases = folder / "cases"
+    pre_case = prefix_case(size)
+    pre = ctx.sweep([pre_case], cases, f"{NAME}: paced prefix", fn=run_case)["prefix"]
+    if pre.get("failed"):
+        raise RuntimeError(f"the paced prefix failed: {pre.get('error')}")
+    tw = t_peak_of(pre, cases / "prefix")
+    t_peak = tw["t_ms"]
+    sac_on = equivalent_sac([SAC_NONSELECTIVE, SAC_POTASSIUM])
+    sac_off = {"gs": 0.0, "u_sac": sac_on["u_sac"]}
+    known = _bisect_scan(ctx, cases, size, t_peak, size.peaks, sac_on, "sac", rule)
+    top = max(size.peaks)
+    blocked = _bisect_scan(ctx, cases, size, t_peak, (top,), sac_off, "blocked", rule)
+    win = windows(known)
+    win_sustained = windows(known, ("sustained",))
+    blocked_win = windows(blocked)
+    scan = {p: [known[p][o]["outcome"] for o in size.offsets] for p in size.peaks}
+    fractions = {p: float(np.mean([k in ("reentry", "sustained") for k in scan[p]]))
+                 for p in size.peaks}
+    in_link = {p: [o for o in sorted(known[p]) if LINK_WINDOW_MS[0] <= o <= LINK_WINDOW_MS[1]]
+               for p in size.peaks}
+    outcome_map(folder / "outcome_map.png", known, blocked,
+                f"Impact outcome, paced at {CYCLE_MS:g} ms; shaded: Link 1998's VF window")
+    rows = []
+    for p in size.peaks:
+        w = win[p]
+        rows.append({"what": f"re-entry window, p = {p:g}", "case": "",
+                     "ours": None if w is None else [w["lower_ms"], w["upper_ms"]],
+                     "paper": "[-40, -10] ms from the T peak (VF)", "unit": "ms",
+                     "tolerance": None, "match": None, "verdict": "—",
+                     "source": LINK_1998, "note": "no re-entry at any offset" if w is None else
+                     f"width {w['width_ms']:g} ms; brackets {w['lower_bracket']}, {w['upper_bracket']}"})
+    notes = [
+        f"Tissue: the paper's Fenton–Karma slab (6.2 cm, {size.n}² squares, dt {size.dt:g} ms) — "
+        "not TP06: a TP06 sheet in which re-entry fits is too large for the quick size "
+        "(its wavelength is ~10 cm); the paper's Mooney–Rivlin solid (c1 = 6, c2 = 2, "
+        "incompressible, plane strain), bottom edge held, load-path scheme.",
+        f"Paced from the left edge every {CYCLE_MS:g} ms ({BEATS} beats; Fenton–Karma has "
+        "no slow memory, the last beat is at steady state to the cell model's precision); "
+        "no pacing after the last beat, so any later activation is the impact's.",
+        f"T wave: lead E at {ELECTRODE} cm (in the slab's plane, beyond its right edge); its "
+        f"peak {t_peak - last_beat():.1f} ms after the last beat ({t_peak:g} ms), after the "
+        f"activation completed at {tw['activation_complete_ms'] - last_beat():.1f} ms; "
+        f"sign {tw['sign']:+d} (discordant with the QRS: a homogeneous slab repolarises in "
+        "the order it activated).",
+        f"Impact: follower pressure on the top edge within {PATCH_RADIUS_CM:g} cm of "
+        f"{PATCH_CENTRE}, sin² pulse of {PULSE_MS:g} ms. SAC: {SAC_NONSELECTIVE.name}, "
+        f"g = {SAC_NONSELECTIVE.g:g}, E = {SAC_NONSELECTIVE.e_mv:g} mV (u_sac = "
+        f"{sac_on['u_sac']:.3f} on Fenton–Karma's −85…+15 mV), {SAC_NONSELECTIVE.source}; "
+        f"K⁺-selective channel g = {SAC_POTASSIUM.g:g}.",
+        "Outcome rule: " + (OutcomeRule.__doc__ or "").split("\n")[0] + f" f₁ ≥ "
+        f"{rule.beat_fraction:g} a beat, f₂ ≥ {rule.reentry_fraction:g} re-entry, tips at "
+        f"t_impact + {rule.n_cycles:g} × {CYCLE_MS:g} ms sustained (mefx.analysis.outcome).",
+        "Not modelled: the chest wall and the ball (the load is a pressure on the tissue), "
+        "a ventricle's geometry, TP06's ionic detail, SAD (off here); the pressure scale is "
+        "the solid's stress unit, not a ball speed: Link 2003's energy axis is compared in "
+        "shape only.",
+    ]
+    measurements = {
+        "t_wave": tw, "sizes": size.as_dict(), "rule": rule.__dict__,
+        "sac": {"on": sac_on, "blocked": sac_off,
+                "channels": [c.__dict__ for c in (SAC_NONSELECTIVE, SAC_POTASSIUM)]},
+        "scan_offsets_ms": list(size.offsets),
+        "outcomes": {f"{p:g}": {f"{o:g}": r for o, r in sorted(known[p].items())} for p in known},
+        "outcomes_sac_blocked": {f"{p:g}": {f"{o:g}": r for o, r in sorted(blocked[p].items())}
+                                 for p in blocked},
+        "windows_reentry": {f"{p:g}": w for p, w in win.items()},
+        "windows_sustained": {f"{p:g}": w for p, w in win_sustained.items()},
+        "windows_sac_blocked": {f"{p:g}": w for p, w in blocked_win.items()},
+        "reentry_fraction_of_scan": {f"{p:g}": f for p, f in fractions.items()},
+        "outcomes_in_link_window": {f"{p:g}": {f"{o:g}": known[p][o]["outcome"] for o in in_link[p]}
+                                    for p in size.peaks},
+        "link_1998": LINK_1998, "link_2003": LINK_2003,
+    }
+    claims = [{"key": "sac-blocked", "claim": "blocking the SAC removes the window",
+               "source": "Link et al. 1998; Quinn et al. 2017", "test":
+               f"no re-entry at p = {top:g} with g = 0", "holds": blocked_win[top] is None,
+               "verdict": "holds" if blocked_win[top] is None else "does not hold", "detail": ""}]
+    (folder / "windows.json").write_text(json.dumps(measurements["windows_reentry"], indent=1))
+    return {"experiment": NAME, "title": TITLE, "spec_item": ITEM, "rows": rows,
+            "claims": claims, "notes": notes, "measurements": measurements,
+            "options": {"sizes": size.as_dict(), "cycle_ms": CYCLE_MS, "beats": BEATS},
+            "figures": [{"file": "outcome_map.png", "caption": "Outcome of each impact: time "
+                         "from the T-wave peak × peak pressure; SAC blocked last"}]}
