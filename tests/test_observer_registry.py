@@ -126,13 +126,13 @@ def test_the_builtin_observers_keep_their_keys_order_and_files():
     assert list(scenario.AnalysisConfig.model_fields) == [
         "activation_threshold", "probe", "apd_threshold", "planar_cv", "spiral_tips",
         "scroll_filaments", "tips_every", "tips_from_ms", "wavelength_at_ms",
-        "wavelength_threshold", "ecg", "maps"]
-    assert [s.name for s in registry.specs()] == ["fronts", "ecg", "wavelength", "maps"]
+        "wavelength_threshold", "ecg", "maps", "points"]
+    assert [s.name for s in registry.specs()] == ["fronts", "ecg", "wavelength", "maps", "points"]
     assert sorted(runner.outputs()) == sorted(
         ("summary.json", "final.npz", "activation.npz", "activation*.png", "probe.png",
          "maps.bp", "maps.npz", "apd90.png", "repolarisation.png", "ecg.csv", "ecg.png",
          "tips.csv", "tips.png", "filaments.csv", "filaments.png", "fields.bp", "fields-*.bp",
-         "fibres.bp", "frames", "checkpoint"))
+         "fibres.bp", "frames", "checkpoint", "points.csv"))
 
 
 def test_the_runner_names_no_optional_observer():
