@@ -142,3 +142,20 @@ def test_the_shell_cuts_its_base_on_the_cone_through_both_rims(base_z_epi):
     with pytest.raises(GeometryError, match=r"^TruncatedEllipsoid\.base_z_epi must cut the "
                                             r"epicardium, between -20 and 20 \(got 21\.0\)$"):
         TruncatedEllipsoid(base_z_epi=21.0)
+
+
+def test_the_axial_cavity_volume_follows_an_affine_motion(built):
+    """x = A X + b with A's first row (a, 0, 0): the rim's plane stays normal to x, so the
+    deformed cavity is det A times the reference one (of this mesh, to round-off); a tilt
+    of that plane (A_xy ≠ 0) is what the formula does not close."""
+    domain, _, _ = built
+    W = dolfinx.fem.functionspace(domain.mesh, ("Lagrange", 2, (3,)))
+    u = dolfinx.fem.Function(W)
+    cavity, ref = AxialCavityVolume(domain, u), AxialCavityVolume(domain)()
+    A = np.array([[0.9, 0.0, 0.0], [0.1, 1.1, 0.05], [-0.2, 0.03, 0.95]])
+    b = np.array([0.004, -0.002, 0.001])
+    u.interpolate(lambda X: (A - np.eye(3)) @ X + b[:, None])
+    assert cavity() == pytest.approx(np.linalg.det(A) * ref, rel=1e-12)
+    A[0, 1] = 0.2
+    u.interpolate(lambda X: (A - np.eye(3)) @ X + b[:, None])
+    assert abs(cavity() / (np.linalg.det(A) * ref) - 1) > 1e-3
