@@ -57,7 +57,8 @@ def test_its_regions_are_the_definitions_surfaces(built):
     b = region_nodes(domain, V, "base")
     assert len(b) > 10
     np.testing.assert_allclose(x[b, 0], xe + (rho[b] - re) * (xp - xe) / (rp - re), atol=1e-9)
-    assert rho[b].min() == pytest.approx(re, abs=1e-8) and rho[b].max() == pytest.approx(rp, abs=1e-8)
+    assert rho[b].min() == pytest.approx(re, abs=1e-8)
+    assert rho[b].max() == pytest.approx(rp, abs=1e-8)
     assert x[:, 0].min() == pytest.approx(-l1) and x[:, 0].max() == pytest.approx(xe)
     assert domain.regions["endocardium"] == domain.regions["endo"]
     assert len(domain.region("wall")[1]) == domain.mesh.topology.index_map(3).size_local
@@ -159,3 +160,42 @@ def test_the_axial_cavity_volume_follows_an_affine_motion(built):
     A[0, 1] = 0.2
     u.interpolate(lambda X: (A - np.eye(3)) @ X + b[:, None])
     assert abs(cavity() / (np.linalg.det(A) * ref) - 1) > 1e-3
+
+
+PARTITIONED = """
+import json, sys
+from pathlib import Path
+from mpi4py import MPI
+import dolfinx
+from mefx.analysis.points import PointProbe
+from mefx.geometry.monoventricle import POINTS, AxialCavityVolume, Monoventricle
+
+mono = Monoventricle(h=0.01, order=2)
+domain = mono.domain(MPI.COMM_WORLD)
+V = dolfinx.fem.functionspace(domain.mesh, ("Lagrange", 1))
+field = mono.fibres(domain)
+probe = PointProbe(domain.mesh, list(POINTS.values()), list(POINTS))
+out = {"volume": AxialCavityVolume(domain)(),
+       "t": probe(field.wall_coordinate).ravel().tolist(),
+       "f0": probe(field.build(V)[0]).tolist()}
+if MPI.COMM_WORLD.rank == 0:
+    (Path(sys.argv[1]) / "mono.json").write_text(json.dumps(out))
+"""
+
+
+def test_two_ranks_build_the_same_ventricle_and_fibres(tmp_path):
+    """The cavity, the wall coordinate and f0 at p0 and p1 on 2 ranks as on 1 (the
+    Laplace solve to 1e-12): the fibres at the benchmark's points do not depend on the
+    partition."""
+    import json
+
+    from conftest import script_on_ranks
+
+    script_on_ranks(PARTITIONED, tmp_path, ranks=1)
+    serial = json.loads((tmp_path / "mono.json").read_text())
+    script_on_ranks(PARTITIONED, tmp_path, ranks=2)
+    parallel = json.loads((tmp_path / "mono.json").read_text())
+    assert parallel["volume"] == pytest.approx(serial["volume"], rel=1e-12)
+    np.testing.assert_allclose(parallel["t"], serial["t"], atol=1e-8)
+    np.testing.assert_allclose(parallel["f0"], serial["f0"], atol=1e-8)
+    assert all(0.2 < t < 0.8 for t in serial["t"])          # both mid-wall

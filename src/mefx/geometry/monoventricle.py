@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
 from mpi4py import MPI
 
 from mefx.checks import integer, positive
