@@ -10,9 +10,9 @@ beat is short here (the solid is what costs: seconds per mechanics step), so it 
 filling and the start of the isovolumic contraction; ``MEFX_DEMO_SIZE=full`` runs 400 ms,
 through ejection.
 
-Observers read the beat without being part of its loop: a VTX file for ParaView (the
-displacement, V, T_a, the fibre stretch and the Cauchy fibre stress) and the activation
-map on the deformed epicardium.
+Observers read the beat without being part of its loop: the run's field writer on the
+solid's mesh, a VTX file for ParaView (the displacement, V, T_a, the fibre stretch and the
+Cauchy fibre stress), and the activation map on the deformed epicardium.
 """
 
 # %%
@@ -25,7 +25,7 @@ import numpy as np
 
 import mefx
 from mefx.beat import Beat, BeatSetup
-from mefx.beat.outputs import ACTIVATION_FIGURE, EpicardialActivation, VTXOutput
+from mefx.beat.outputs import ACTIVATION_FIGURE, EpicardialActivation, solid_writer
 from mefx.circulation import MMHG
 from mefx.geometry.ventricle import LeftVentricle
 
@@ -34,7 +34,7 @@ mech_every = mefx.demo_size(test=100, docs=200)
 setup = BeatSetup(LeftVentricle(h=0.4), feedback="sad", duration=duration, stimulus_ms=2.0,
                   mech_every=mech_every, excite="wall-apex-to-base")
 folder = Path("out/demo-08")
-observers = [VTXOutput(folder / "beat.bp"), EpicardialActivation(folder)]
+observers = [solid_writer(folder / "beat.bp", setup), EpicardialActivation(folder)]
 with Beat(setup, progress=print, observers=observers) as beat:
     result = beat.run()
 print(result["outputs"]["fields"])

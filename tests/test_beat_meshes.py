@@ -322,6 +322,13 @@ def test_refined_once_the_wave_from_the_endocardium_crosses_the_wall(tmp_path):
     # the EP's, each coarse triangle split into 4 by the refinement
     for r in (0, 1):
         assert runs[r]["outputs"]["fields"]["frames"] == runs[0]["outputs"]["fields"]["frames"]
+        assert runs[r]["outputs"]["fields"]["mesh"] == "solid"
+    from mefx.io.fields import read_fields
+
+    solid = [read_fields(tmp_path / f"r{r}" / "beat.bp")[-1] for r in (0, 1)]
+    assert len(solid[0]["coords"]) == runs[0]["dofs"]["ep"] < runs[1]["dofs"]["ep"]
+    order = [np.lexsort(np.round(f["coords"], 9).T) for f in solid]
+    np.testing.assert_array_equal(solid[1]["coords"][order[1]], solid[0]["coords"][order[0]])
     tri = {r: runs[r]["outputs"]["activation_figure"]["triangles"] for r in (0, 1)}
     assert tri[1] == 4 * tri[0]
     surface = np.load(tmp_path / "r1" / "epicardium.npz")

@@ -1,6 +1,6 @@
 """What a beat leaves to look at (mefx.beat.outputs), read back and checked against the beat
-itself and against quantities computed without the observers: the VTX file's fields at the
-last step equal what the beat held, its displacement equals the solid's own point
+itself and against quantities computed without the observers: the VTX file the run's field
+writer writes on the solid's mesh (SolidFields) holds at the last step what the beat held, its displacement equals the solid's own point
 evaluation, and its σ_ff integrates (through the lumped projection) to ∫ f0·CSC f0/(J λ²)
 assembled from S; the epicardium's triangles lie on the epicardial ellipsoid; the
 activation difference against a reference run shifted by a known field.
@@ -19,7 +19,7 @@ import dolfinx
 
 from mefx.beat import Beat, BeatSetup
 from mefx.beat.outputs import (ACTIVATION_FIGURE, FIELDS, SURFACE_FILE, EpicardialActivation,
-                               VTXOutput, activation_difference)
+                               SolidFields, activation_difference, solid_writer)
 from mefx.circulation import Circulation, Windkessel
 from mefx.geometry.ventricle import LeftVentricle
 
@@ -48,8 +48,9 @@ def short_setup() -> BeatSetup:
 def run(tmp_path_factory):
     folder = tmp_path_factory.mktemp("beat_outputs")
     setup = short_setup()
-    observers = [VTXOutput(folder / "fields.bp"),
-                 VTXOutput(folder / "every2.bp", every=2, name="every2"),
+    observers = [solid_writer(folder / "fields.bp", setup),
+                 solid_writer(folder / "every2.bp", setup, every=2, name="every2"),
+                 solid_writer(folder / "single.bp", setup, precision="single", name="single"),
                  EpicardialActivation(folder / "case")]
     got = {"folder": folder}
     with Beat(setup, observers=observers) as beat:
@@ -84,9 +85,9 @@ def run(tmp_path_factory):
             es.after_mechanics(beat, _State(float(t), phase, vol))
         got["es"] = es.finish(beat)
         # as if resumed from a checkpoint: the record holds the steps before
-        resumed = VTXOutput(folder / "fields.bp")
-        resumed.start(beat)
-        got["resumed_vtx"] = resumed.finish(beat)
+        resumed = solid_writer(folder / "fields.bp", setup)
+        resumed.start(beat.sim)
+        got["resumed_vtx"] = resumed.finish(beat.sim)["fields"]
         record = beat.record
         phases = [(0, "filling", 2.5), (10, "filling", 3.0), (20, "isovolumic contraction", 3.0),
                   (30, "ejection", 2.6), (40, "ejection", 2.2), (50, "isovolumic relaxation", 2.2)]
@@ -125,7 +126,9 @@ def test_vtx_holds_every_step_and_the_beats_last_state(run):
     np.testing.assert_allclose(geometry + u, run["deformed"], rtol=0, atol=1e-10)
     assert np.abs(u).max() > 1e-3                         # cm: it moved
     out = run["out"]["outputs"]["fields"]
-    assert out["frames"] == STEPS + 1 and out["names"] == list(FIELDS)
+    assert out["frames"] == STEPS + 1 and sorted(out["names"]) == sorted(FIELDS)
+    assert out["mesh"] == "solid" and out["dtype"] == "float64" and out["units"]["u"] == "cm"
+    assert out["resumed_at_ms"] is None and out["path"] == "fields.bp"
 
 
 def test_vtx_names_its_fields_by_the_outputs_convention(run):
@@ -165,6 +168,23 @@ def test_vtx_every_second_step(run):
     assert t == pytest.approx([0.0, 1.0, 2.0], abs=1e-12)
     np.testing.assert_array_equal(last["lambda"].reshape(-1), run["lam"])
     assert run["out"]["outputs"]["every2"]["frames"] == 3
+
+
+def test_vtx_in_single_precision_is_the_double_one_rounded(run):
+    """precision = "single" on the solid's (curved, P2-geometry) mesh: the same frames, each
+    value the double file's rounded to float32, the nodes within a few float32 roundings
+    (dolfinx computes them in float32 from the float32 geometry nodes: 2 cm x 2^-24 x 8)."""
+    from mefx.io.fields import read_fields
+
+    double, single = (read_fields(run["folder"] / f) for f in ("fields.bp", "single.bp"))
+    assert [f["t"] for f in single] == [f["t"] for f in double]
+    for d, s in zip(double, single):
+        assert s["coords"].dtype == np.float32
+        np.testing.assert_allclose(s["coords"], d["coords"], rtol=0, atol=1e-6)
+        for name in FIELDS:
+            assert s[name].dtype == np.float32, name
+            np.testing.assert_array_equal(s[name], d[name].astype(np.float32), err_msg=name)
+    assert run["out"]["outputs"]["single"]["dtype"] == "float32"
 
 
 def test_epicardium_saved_and_drawn_at_the_end_when_the_beat_did_not_eject(run):
@@ -217,7 +237,7 @@ def test_activation_difference_against_a_reference_shifted_by_a_known_field(run,
 
 def test_a_resumed_beat_writes_a_vtx_file_of_its_own_and_keeps_the_first(run):
     out = run["resumed_vtx"]
-    assert out["path"] == "fields.from-2ms.bp" and out["resumed_at_ms"] == 2.0
+    assert out["path"] == "fields-from-2ms.bp" and out["resumed_at_ms"] == 2.0
     _, t, last, _ = frames(run["folder"] / out["path"])
     assert t == pytest.approx([2.0]) and out["frames"] == 1
     np.testing.assert_array_equal(last["lambda"].reshape(-1), run["lam"])
@@ -237,9 +257,16 @@ def test_a_resumed_beat_reads_the_phases_before_it_from_the_record(run):
 
 
 def test_nonsense_output_settings_are_refused_naming_the_field(tmp_path):
-    for every in (0, 1.5, -2):
+    from mefx.io.fields import FieldWriter
+
+    for every in (0, 1.5, -2, True):
         with pytest.raises(ValueError, match="outputs.every"):
-            VTXOutput(tmp_path / "f.bp", every=every)
+            solid_writer(tmp_path / "f.bp", short_setup(), every=every)
+    for interval in (0.0, -1.0, float("nan"), float("inf"), "1", True):
+        with pytest.raises(ValueError, match="FieldWriter interval"):
+            FieldWriter(tmp_path / "f.bp", interval=interval)
+    with pytest.raises(KeyError, match=r"\['p'\] on the solid's mesh"):
+        SolidFields(None, ("lambda", "p"))
     with pytest.raises(ValueError, match="outputs.at"):
         EpicardialActivation(tmp_path, at="diastole")
 
@@ -250,11 +277,12 @@ from pathlib import Path
 
 import mefx  # noqa: F401  (MPI before dolfinx)
 sys.path.insert(0, {tests!r})
-from test_beat_outputs import EpicardialActivation, VTXOutput, short_setup
+from test_beat_outputs import EpicardialActivation, short_setup, solid_writer
 from mefx.beat import Beat
 folder = Path(sys.argv[1])
-with Beat(short_setup(), observers=[VTXOutput(folder / "fields.bp"),
-                                    EpicardialActivation(folder)]) as beat:
+setup = short_setup()
+with Beat(setup, observers=[solid_writer(folder / "fields.bp", setup),
+                            EpicardialActivation(folder)]) as beat:
     assert beat.run()["stopped"] is None
 """
 

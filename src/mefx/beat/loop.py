@@ -42,10 +42,18 @@ class BeatObserver(Protocol):
     def finish(self, beat: "Beat") -> dict | None: ...
 
 
+def _reads_the_run(observer) -> bool:
+    """Whether ``observer`` is one of the run's (``start(sim)``, ``after_step(sim)``,
+    ``finish(sim)`` returning entries of the result, e.g.
+    :class:`mefx.io.fields.FieldWriter`) rather than a :class:`BeatObserver`."""
+    return not hasattr(observer, "after_mechanics")
+
+
 class _BeatObservers:
-    """The run's observer for the beat's own: the maps (every EP step) and the
-    :class:`BeatObserver` s (after each mechanics step), started once for the whole beat
-    however many ``run`` calls it takes; the beat finishes them when it ends."""
+    """The run's observer for the beat's own: the maps (every EP step), the run's
+    observers passed to the beat (every EP step) and the :class:`BeatObserver` s (after
+    each mechanics step), started once for the whole beat however many ``run`` calls it
+    takes; the beat finishes them when it ends."""
 
     category = "analysis"
 
@@ -62,13 +70,15 @@ class _BeatObservers:
         self.started = True
         self.beat._start_maps()
         for o in self.observers:
-            o.start(self.beat)
+            o.start(sim) if _reads_the_run(o) else o.start(self.beat)
 
     def after_step(self, sim) -> None:
         self.beat.maps.after_step(sim)
         coupling = self.beat.coupling
-        if coupling.stepped:
-            for o in self.observers:
+        for o in self.observers:
+            if _reads_the_run(o):
+                o.after_step(sim)
+            elif coupling.stepped:
                 o.after_mechanics(self.beat, coupling.circ_state)
 
     def finish(self, sim) -> dict:
@@ -81,7 +91,10 @@ class Beat:
     of :mod:`mefx.io.names`) and the run's numbers. The coupling's public state (``solid``,
     ``record``, ``Ta``, ``lam``, ``meshes``, ...) reads through the beat. A
     :class:`~mefx.beat.biventricle.BiventricleSetup` runs the biventricle's coupling (its
-    ``record`` the LV's, ``record_rv`` beside it)."""
+    ``record`` the LV's, ``record_rv`` beside it). ``observers``: :class:`BeatObserver` s
+    and the run's own observers (those without ``after_mechanics``, e.g. the field writer
+    :class:`mefx.io.fields.FieldWriter`: every EP step, their ``finish`` entries merged
+    into ``outputs``)."""
 
     def __init__(self, setup: BeatSetup, comm: MPI.Comm = MPI.COMM_WORLD,
                  progress: Callable[[str], None] | None = None,
@@ -150,7 +163,10 @@ class Beat:
                 self._interrupted(sim.interrupted, checkpoint)
         if self.done and self._finished is None:
             maps = self.maps.finish(sim)
-            self._finished = (maps, {o.name: o.finish(self) for o in self.observers})
+            outputs = {}
+            for o in self.observers:
+                outputs.update(o.finish(sim) if _reads_the_run(o) else {o.name: o.finish(self)})
+            self._finished = (maps, outputs)
         maps, outputs = self._finished or ({}, {})
         return self._result(self.stopped, maps, outputs)
 

@@ -1,13 +1,14 @@
 """What a beat leaves to look at: observers of :class:`mefx.beat.Beat` (``observers=[...]``)
 and the figures drawn from what they saved.
 
-- :class:`VTXOutput`: the ventricle for ParaView (ADIOS2 VTX, a ``.bp`` folder) at every
-  k-th mechanics step: the displacement ``u`` (cm; the mesh is the reference one, written
-  once: warp by ``u``), the potential ``V`` (mV), ``T_a`` (kPa), the fibre stretch
-  ``lambda`` and the Cauchy fibre stress ``sigma_ff`` = f·σf (kPa), f = F f0/|F f0|, all on
-  the solid's P1 space (u interpolated from the solid's P2 displacement, exact at the
-  vertices; σ_ff by the lumped L2 projection the beat uses for λ; V at the solid's
-  vertices, which are EP vertices where the EP is on a refined mesh).
+- :class:`SolidFields`: the ventricle's fields on the solid's mesh for the run's field
+  writer (:class:`mefx.io.fields.FieldWriter`, ``source=SolidFields``; :func:`solid_writer`
+  builds one for every k-th mechanics step): the displacement ``u`` (cm; the mesh is the
+  reference one, written once: warp by ``u``), the potential ``V`` (mV), ``T_a`` (kPa), the
+  fibre stretch ``lambda`` and the Cauchy fibre stress ``sigma_ff`` = f·σf (kPa),
+  f = F f0/|F f0|, all on the solid's P1 space (u interpolated from the solid's P2
+  displacement, exact at the vertices; σ_ff by the lumped L2 projection the beat uses for
+  λ; V at the solid's vertices, which are EP vertices where the EP is on a refined mesh).
 - :class:`EpicardialActivation`: the epicardium (its triangles, reference and deformed
   node positions) at end-systole and at the end of the beat, saved as ``epicardium.npz``
   beside the activation map drawn on the deformed epicardium (``activation_deformed.png``).
@@ -29,6 +30,7 @@ from mefx.io.names import DISPLACEMENT, POTENTIAL
 
 FIELDS = (DISPLACEMENT, POTENTIAL, "T_a", "lambda", "sigma_ff")
 """What beat.bp holds, by the names of :mod:`mefx.io.names`."""
+UNITS = {DISPLACEMENT: "cm", POTENTIAL: "mV", "T_a": "kPa", "lambda": "1", "sigma_ff": "kPa"}
 SURFACE_FILE = names.EPICARDIUM
 SURFACE_KEYS = ("coords", "triangles", "deformed_coords_end", "deformed_coords_end_systole",
                 "t_end_ms", "t_end_systole_ms", "activation_ms")
@@ -56,65 +58,64 @@ def _resumed(beat) -> bool:
     return len(beat.record) > 1
 
 
-class VTXOutput:
-    """Observer: :data:`FIELDS` at the start (the filled state at t = 0) and after every
-    ``every``-th mechanics step (counted from the beat's first), as VTX (BP4) at ``path``;
-    the step value is the beat's time (ms). ``finish`` closes the file and returns what it
-    holds. A beat resumed from a checkpoint at time t writes ``<stem>.from-<t>ms.bp``
-    beside ``path``, from the restored state on: a VTX file cannot be appended to, and the
-    frames before t stay where the first run wrote them."""
+class SolidFields:
+    """The ventricle's fields on the solid's mesh, for
+    :class:`mefx.io.fields.FieldWriter` (``source=SolidFields``: a ``.bp`` of their own
+    beside the EP mesh's ``fields.bp``): the displacement ``u`` (cm, the solid's P2 field
+    interpolated at its vertices, exact there) and ``names`` among :data:`FIELDS`' others,
+    all on the solid's P1 space — V (mV) at the solid's vertices (EP vertices where the EP
+    is on a refined mesh: injection), T_a (kPa) and λ as the beat holds them, σ_ff = f·σf
+    (kPa, f = F f0/|F f0|) by the lumped L2 projection the beat uses for λ. ``sim`` is the
+    beat's run (its ``feedback`` the ventricle's coupling)."""
 
-    def __init__(self, path: Path, every: int = 1, name: str = "fields"):
-        if not (isinstance(every, int) and every >= 1):
-            raise ValueError(f"outputs.every must be an integer >= 1, got {every!r}")
-        self.path, self.every, self.name = Path(path), every, name
-        self._writer = None
-        self.frames = 0
+    mesh_name = "solid"
 
-    def start(self, beat) -> None:
+    def __init__(self, sim, names: tuple[str, ...]):
         from mefx.projection import LumpedProjection
 
-        V = beat.lam.function_space         # the solid's P1 (the EP's on one mesh)
-        self._u = _p1_vector(beat)
-        self._f = {n: dolfinx.fem.Function(V, name=n) for n in FIELDS[1:]}
-        self._project = LumpedProjection(V)
-        self._sigma_ff = fibre_cauchy_stress(beat.solid)
-        self.resumed_at = float(beat.sim.t) if _resumed(beat) else None
-        if self.resumed_at is not None:
-            self.path = self.path.with_name(f"{self.path.stem}.from-{self.resumed_at:g}ms"
-                                            f"{self.path.suffix}")
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._writer = dolfinx.io.VTXWriter(beat.comm, self.path, [self._u, *self._f.values()],
-                                            engine="BP4",
-                                            mesh_policy=dolfinx.io.VTXMeshPolicy.reuse)
-        self._steps = len(beat.record) - 1
-        self._write(beat, beat.sim.t)
+        known = FIELDS[1:]
+        missing = [n for n in names if n not in known]
+        if missing:
+            raise KeyError(f"no output field(s) {missing} on the solid's mesh; it has "
+                           f"{sorted(known)}")
+        self._sim, self._coupling = sim, sim.feedback
+        V = self._coupling.lam.function_space    # the solid's P1 (the EP's on one mesh)
+        gdim = V.mesh.geometry.dim
+        self.displacement = dolfinx.fem.Function(
+            dolfinx.fem.functionspace(V.mesh, ("Lagrange", 1, (gdim,))), name=DISPLACEMENT)
+        self._f = {n: dolfinx.fem.Function(V, name=n) for n in names}
+        if "sigma_ff" in self._f:
+            self._project = LumpedProjection(V)
+            self._sigma_ff = fibre_cauchy_stress(self._coupling.solid)
+        self.functions = [self.displacement, *self._f.values()]
+        self.units = {n: UNITS[n] for n in (DISPLACEMENT, *names)}
 
-    def _write(self, beat, t: float) -> None:
-        f = self._f
-        self._u.interpolate(beat.solid.displacement())
-        f["V"].x.array[:] = beat.meshes.to_solid(beat.sim.u.x.array)
-        f["T_a"].x.array[:] = beat.Ta
-        f["lambda"].x.array[:] = beat.lam.x.array
-        self._project("sigma_ff", self._sigma_ff, f["sigma_ff"])
-        self._writer.write(float(t))
-        self.frames += 1
+    def refresh(self) -> None:
+        c, f = self._coupling, self._f
+        self.displacement.interpolate(c.solid.displacement())
+        if POTENTIAL in f:
+            f[POTENTIAL].x.array[:] = c.meshes.to_solid(self._sim.u.x.array)
+        if "T_a" in f:
+            f["T_a"].x.array[:] = c.Ta
+        if "lambda" in f:
+            f["lambda"].x.array[:] = c.lam.x.array
+        if "sigma_ff" in f:
+            self._project("sigma_ff", self._sigma_ff, f["sigma_ff"])
 
-    def after_mechanics(self, beat, state) -> None:
-        self._steps += 1
-        if self._steps % self.every == 0:
-            self._write(beat, state.t)
 
-    def finish(self, beat) -> dict:
-        if self._writer is not None:
-            self._writer.close()
-            self._writer = None
-        return {"path": self.path.name, "format": "VTX (ADIOS2 BP4)", "frames": self.frames,
-                "every_mechanics_steps": self.every, "names": list(FIELDS),
-                "resumed_at_ms": self.resumed_at,
-                "geometry": "reference mesh written once; warp by u (cm)",
-                "units": {"u": "cm", "V": "mV", "T_a": "kPa", "lambda": "1",
-                          "sigma_ff": "kPa"}}
+def solid_writer(path: Path, setup, every: int = 1, precision: str = "double",
+                 name: str = "fields"):
+    """The field writer of a beat's :data:`FIELDS` on the solid's mesh at ``path``: the
+    filled state at t = 0 and every ``every``-th mechanics step (``setup.dt_mech``), in
+    double unless ``precision = "single"``, the step value the beat's time (ms); a beat
+    resumed from a checkpoint at time t writes ``<stem>-from-<t>ms.bp`` beside ``path``,
+    from the restored state on (the frames before t stay where the first run wrote them)."""
+    from mefx.io.fields import FieldWriter
+
+    if isinstance(every, bool) or not (isinstance(every, int) and every >= 1):
+        raise ValueError(f"outputs.every must be an integer >= 1, got {every!r}")
+    return FieldWriter(path, FIELDS[1:], every * setup.dt_mech, precision=precision,
+                       source=SolidFields, name=name, name_resumed=True)
 
 
 def epicardial_triangles(beat) -> np.ndarray | None:

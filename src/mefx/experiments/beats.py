@@ -69,18 +69,18 @@ def say(line: str) -> None:
 def run_beat(setup, case_dir: Path, label: str, checkpoint_ms: float,
              save: Callable, name: str, wrap: Callable = lambda o: o) -> tuple[dict, dict, object]:
     """One beat of ``setup`` (a BeatSetup or BiventricleSetup) in ``case_dir``: its fields
-    (``beat.bp``) and epicardial activation written there (each observer passed through
-    ``wrap``), saved by ``save(beat, folder)`` every ``checkpoint_ms`` into
-    ``case_dir/resume`` and resumed from there where a save is; returns the run's result,
-    the maps and the coupling."""
+    (``beat.bp``, on the solid's mesh: :func:`mefx.beat.outputs.solid_writer`) and
+    epicardial activation written there (that observer passed through ``wrap``), saved
+    by ``save(beat, folder)`` every ``checkpoint_ms`` into ``case_dir/resume`` and resumed
+    from there where a save is; returns the run's result, the maps and the coupling."""
     from mpi4py import MPI
 
     from mefx.beat import Beat
-    from mefx.beat.outputs import EpicardialActivation, VTXOutput
+    from mefx.beat.outputs import EpicardialActivation, solid_writer
 
     case_dir = Path(case_dir)
     case_dir.mkdir(parents=True, exist_ok=True)
-    observers = [wrap(VTXOutput(case_dir / "beat.bp")), wrap(EpicardialActivation(case_dir))]
+    observers = [solid_writer(case_dir / "beat.bp", setup), wrap(EpicardialActivation(case_dir))]
     saved = case_dir / RESUME
     with Beat(setup, MPI.COMM_SELF, progress=say, observers=observers) as beat:
         resumed_at = resume(beat, saved)

@@ -36,6 +36,26 @@ Warp By Vector on u, scale factor 1, shows the deformed state); ``deformed``, ev
 on the moving mesh x = X + u (its geometry and cells again in each frame)."""
 
 
+class EPFields:
+    """What :class:`FieldWriter` writes by default: the run's named P1 fields on the EP's
+    mesh (:meth:`mefx.coupling.Simulation.output_functions`) and, with mechanics, the
+    displacement ``u`` carried there (``displacement``; None without mechanics)."""
+
+    mesh_name = "EP"
+
+    def __init__(self, sim, names: tuple[str, ...]):
+        self._feedback = fb = sim.feedback
+        self.functions = sim.output_functions(names)
+        self.displacement = None if fb is None else fb.ep_displacement
+        if self.displacement is not None:
+            self.functions.append(self.displacement)
+
+    def refresh(self) -> None:
+        """The fields' values now (the feedback's output-only fields and u brought up)."""
+        if self._feedback is not None:
+            self._feedback.refresh_output()
+
+
 class FieldWriter:
     """Observer writing the named P1 fields every ``interval`` ms (and at the start), in
     float32 unless ``precision = "double"`` (:data:`PRECISIONS`). The
@@ -43,28 +63,49 @@ class FieldWriter:
     written beside the fields (names: :mod:`mefx.io.names`) and, with ``mesh =
     "deformed"``, every frame is on the deformed mesh x = X + u instead (:data:`MESHES`).
     On curved cells (a P2 geometry) the P1 fields are written at their dofs, the vertices:
-    ParaView shows straight cells through the (deformed) vertices."""
+    ParaView shows straight cells through the (deformed) vertices.
+
+    ``source``: which mesh's fields, built at the start as ``source(sim, names)``, an
+    object with ``functions`` (P1 fields on one mesh, the displacement among them where
+    there is one), ``displacement`` (that Function or None), ``refresh()`` (the values
+    now), ``mesh_name`` and optionally ``units`` (name → unit, said in :meth:`finish`):
+    :class:`EPFields` (the default, the EP's mesh) or a second mesh's, e.g. the
+    ventricle's solid (:class:`mefx.beat.outputs.SolidFields`), into a ``.bp`` of its own.
+    ``name``: the key of :meth:`finish`'s entry (default ``fields`` for ``fields.bp``,
+    else ``fields:<file name>``). ``name_resumed``: a run that starts from a restored
+    state (steps already taken) writes ``<stem>-from-<t>ms.bp`` beside ``path`` instead,
+    from that state on, as the runner names a resumed run's files (a VTX file cannot be
+    appended to)."""
 
     category = "output"
 
     def __init__(self, path: Path, names: tuple[str, ...] = ("V",), interval: float = 1.0,
-                 mesh: str = "reference", precision: str = "single"):
+                 mesh: str = "reference", precision: str = "single", source=EPFields,
+                 name: str | None = None, name_resumed: bool = False):
         if mesh not in MESHES:
             raise ValueError(f"FieldWriter mesh: {mesh!r} is not one of {MESHES}")
         if precision not in PRECISIONS:
             raise ValueError(f"FieldWriter precision: {precision!r} is not one of {PRECISIONS}")
+        if isinstance(interval, bool) or not (isinstance(interval, (int, float))
+                                              and np.isfinite(interval) and interval > 0):
+            raise ValueError(f"FieldWriter interval: {interval!r} is not a time > 0 (ms)")
         self.path, self.names, self.interval, self.mesh = Path(path), tuple(names), interval, mesh
-        self.precision = precision
+        self._asked = self.path
+        self.precision, self.source, self.name = precision, source, name
+        self.name_resumed = name_resumed
         self._writer = None
 
     def start(self, sim):
-        funcs = sim.output_functions(self.names)
-        fb = sim.feedback
-        self._feedback, self._deformed = fb, None
-        if fb is not None:
-            funcs.append(fb.ep_displacement)
-            if self.mesh == "deformed":
-                self._deformed = DeformedGeometry(fb.ep_displacement)
+        src = self._source = self.source(sim, self.names)
+        self.resumed_at = float(sim.t) if self.name_resumed and sim.n > 0 else None
+        p = self._asked
+        self.path = p if self.resumed_at is None else \
+            p.with_name(f"{p.stem}-from-{self.resumed_at:g}ms{p.suffix}")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        funcs = list(src.functions)
+        self._deformed = None
+        if src.displacement is not None and self.mesh == "deformed":
+            self._deformed = DeformedGeometry(src.displacement)
         policy = dolfinx.io.VTXMeshPolicy.update if self._deformed is not None \
             else dolfinx.io.VTXMeshPolicy.reuse
         self._single = SinglePrecision(funcs) if self.precision == "single" else None
@@ -76,8 +117,7 @@ class FieldWriter:
         self._write(sim)
 
     def _write(self, sim):
-        if self._feedback is not None:
-            self._feedback.refresh_output()
+        self._source.refresh()
         if self._deformed is None:
             self._put(sim.t)
         else:
@@ -96,16 +136,25 @@ class FieldWriter:
 
     def finish(self, sim):
         self._writer.close()
-        fb = self._feedback
-        geometry = ("reference (written once)" if fb is None else
+        u = self._source.displacement
+        geometry = ("reference (written once)" if u is None else
                     "deformed" if self._deformed is not None else
                     "reference (written once); deformed x = X + u: warp by u, scale 1")
-        return {"fields" if self.path.name == "fields.bp" else f"fields:{self.path.name}": {
-            "path": self.path.name, "format": "VTX (ADIOS2 BP4)", "frames": self.frames,
-            "dtype": "float32" if self._single is not None else "float64",
-            "interval_ms": self.interval,
-            "names": [*self.names, *([fb.ep_displacement.name] if fb is not None else [])],
-            "geometry": geometry}}
+        name = self.name or ("fields" if self.path.name == "fields.bp"
+                             else f"fields:{self.path.name}")
+        entry = {"path": self.path.name, "format": "VTX (ADIOS2 BP4)", "frames": self.frames,
+                 "dtype": "float32" if self._single is not None else "float64",
+                 "interval_ms": self.interval,
+                 "names": [*self.names, *([u.name] if u is not None else [])],
+                 "geometry": geometry}
+        if self._source.mesh_name != EPFields.mesh_name:
+            entry["mesh"] = self._source.mesh_name
+        units = getattr(self._source, "units", None)
+        if units:
+            entry["units"] = dict(units)
+        if self.name_resumed:
+            entry["resumed_at_ms"] = self.resumed_at
+        return {name: entry}
 
 
 class SinglePrecision:
