@@ -11,15 +11,17 @@ use."""
 
 from mefx.solid.active import ACTIVE_KINDS, ActiveStress
 from mefx.solid.bcs import BC_KINDS, Displacement, Fixed, Pressure, Spring, Traction
+from mefx.solid.dynamics import Dynamics, density_in
 from mefx.solid.materials import (MATERIALS, TRACES, Guccione, HolzapfelOgden, Isochoric,
                                   MooneyRivlin, NeoHookean, pk2)
 from mefx.solid.model import CardiacModel, Incompressible, Penalty
 from mefx.solid.policy import SolidDiverged, SolveReport, SolverPolicy
 
-__all__ = ["ACTIVE_KINDS", "ActiveStress", "BC_KINDS", "CardiacModel", "Displacement", "Fixed",
-           "Guccione", "HolzapfelOgden", "Incompressible", "Isochoric", "MATERIALS", "MooneyRivlin",
-           "NeoHookean", "Penalty", "Pressure", "Solid", "SolidDiverged", "SolveReport",
-           "SolverPolicy", "Spring", "TRACES", "Traction", "pk2", "unit_fibre"]
+__all__ = ["ACTIVE_KINDS", "ActiveStress", "BC_KINDS", "CardiacModel", "Displacement", "Dynamics",
+           "Fixed", "Guccione", "HolzapfelOgden", "Incompressible", "Isochoric", "MATERIALS",
+           "MooneyRivlin", "NeoHookean", "Penalty", "Pressure", "Solid", "SolidDiverged",
+           "SolveReport", "SolverPolicy", "Spring", "TRACES", "Traction", "density_in", "pk2",
+           "unit_fibre"]
 
 
 def __getattr__(name: str):

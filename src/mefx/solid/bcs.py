@@ -12,15 +12,16 @@ the factor 1 at every t).
                           on the endocardium pushes the wall out of the cavity;
 - :class:`Spring`         a linear spring (Robin): traction −k u per reference area, or
                           −k (u·N) N with ``normal_only`` (k in stress units per length;
-                          the usual epicardium / base support of ventricle models). Its
-                          stiffness is not scaled by the load factor.
+                          the usual epicardium / base support of ventricle models), with a
+                          damper c: −(k u + c u̇), −(k u·N + c u̇·N) N (a dynamic solid,
+                          :mod:`mefx.solid.dynamics`). Not scaled by the load factor.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mefx.checks import finite, is_real, name
+from mefx.checks import finite, is_real, name, nonnegative
 from mefx.loading import TimeLaw
 
 
@@ -116,12 +117,15 @@ class Pressure:
 
 @dataclass(frozen=True)
 class Spring:
-    """Traction −``stiffness`` u (or −stiffness (u·N) N with ``normal_only``) on
-    ``region``: stiffness in stress units per length, not scaled by the load factor."""
+    """Traction −(``stiffness`` u + ``damping`` u̇) on ``region`` (or, with
+    ``normal_only``, −(stiffness u·N + damping u̇·N) N: no tangential traction); stiffness
+    in stress units per length, damping in stress·time per length (0: a plain spring; > 0
+    needs a dynamic solid for u̇); neither scaled by the load factor."""
 
     region: str
     stiffness: float
     normal_only: bool = False
+    damping: float = 0.0
     law = None
     loaded = False
 
@@ -132,6 +136,7 @@ class Spring:
         finite("Spring", "stiffness", self.stiffness)
         if not isinstance(self.normal_only, bool):
             raise ValueError(f"Spring.normal_only must be true or false (got {self.normal_only!r})")
+        nonnegative("Spring", "damping", self.damping)
 
 
 BC_KINDS = {"fixed": Fixed, "displacement": Displacement, "traction": Traction,

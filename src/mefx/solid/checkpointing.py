@@ -22,9 +22,12 @@ class SolidCheckpoint:
             self._checkpoint_Ta = np.zeros_like(self.Ta.x.array)
         known = self.converged_Ta is not None
         self._checkpoint_Ta[:] = self.converged_Ta if known else 0.0
-        return {"state": Nodal(self.state), "load": self.factors.tolist(),
-                "converged_load": self.converged_factors.tolist(), "has_converged_T_a": known,
-                "converged_T_a": Nodal(self.V1, self._checkpoint_Ta)}
+        out = {"state": Nodal(self.state), "load": self.factors.tolist(),
+               "converged_load": self.converged_factors.tolist(), "has_converged_T_a": known,
+               "converged_T_a": Nodal(self.V1, self._checkpoint_Ta)}
+        if self.dynamics is not None:       # u_prev, v, a and the last step's end (dynamics)
+            out["dynamics"] = self._dynamic_checkpoint()
+        return out
 
     def restore_state(self, state: dict) -> None:
         self.state.x.array[:] = state["state"]
@@ -47,4 +50,6 @@ class SolidCheckpoint:
                              else None)
         if self._theta is not None:          # a tension of F: Ta is the converged one
             self.Ta.x.array[:] = 0.0 if self.converged_Ta is None else self.converged_Ta
+        if self.dynamics is not None:
+            self._dynamic_restore(state.get("dynamics", {}))
         self.drop_factorisation()

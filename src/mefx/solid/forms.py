@@ -1,5 +1,7 @@
 """The solid's weak form: the stress term, incompressibility's constraint and each
-boundary condition's term or Dirichlet data (the equations: :mod:`mefx.solid.problem`).
+boundary condition's term or Dirichlet data (the equations: :mod:`mefx.solid.problem`);
+with dynamics the inertia ρ a_{n+1−α_m} and the springs' dampers, the stress, springs and
+pressures at the generalised midpoint (:mod:`mefx.solid.dynamics`).
 
 Each loaded condition's data are Constants (with their base values and a label), so the
 load factors (:mod:`mefx.solid.loads`) change them without rebuilding the form."""
@@ -23,13 +25,17 @@ def weak_form(solid, u, v, q):
     domain, mesh, model, W = solid.domain, solid.mesh, solid.model, solid.W
     gdim, tdim = mesh.geometry.dim, mesh.topology.dim
     fdim = tdim - 1
-    F, S, J = solid.F, solid.S, solid.J
+    # the stress and the boundary terms at the midpoint (quasi-static: F, S, J, u themselves)
+    F, S, J, Je, ue, ve = (solid.F_eval, solid.S_eval, solid.J, solid.J_eval, solid.u_eval,
+                           solid.v_eval)
     qd = solid.policy.quadrature_degree
     dx = ufl.dx(domain=mesh, metadata={"quadrature_degree": qd})
     ds = ufl.Measure("ds", domain=mesh, subdomain_data=domain.tags.get(fdim),
                      metadata={"quadrature_degree": qd})
     N = ufl.FacetNormal(mesh)
     residual = ufl.inner(F * S, ufl.grad(v)) * dx
+    if solid.dynamics is not None and solid.dynamics.density > 0:
+        residual += solid._rho * ufl.inner(solid.a_mid, v) * dx
     if q is not None:
         residual += q * (J - 1.0) * dx
     usub = (lambda c: W.sub(0).sub(c)) if model.incompressible else (lambda c: W.sub(c))
@@ -74,12 +80,19 @@ def weak_form(solid, u, v, q):
                 consts.append((c, float(bc.normal), f"{bc.region}.traction"))
             elif isinstance(bc, Pressure):
                 c = dolfinx.fem.Constant(mesh, PETSc.ScalarType(0.0))
-                residual += c * ufl.inner(J * ufl.inv(F).T * N, v) * dS
+                residual += c * ufl.inner(Je * ufl.inv(F).T * N, v) * dS
                 consts.append((c, float(bc.value), f"{bc.region}.pressure"))
             elif isinstance(bc, Spring):
                 k = bc.stiffness
-                residual += (k * ufl.dot(u, N) * ufl.dot(v, N) if bc.normal_only
-                             else k * ufl.inner(u, v)) * dS
+                residual += (k * ufl.dot(ue, N) * ufl.dot(v, N) if bc.normal_only
+                             else k * ufl.inner(ue, v)) * dS
+                if bc.damping:
+                    if ve is None:
+                        raise ValueError(f"the damper of the spring on {bc.region!r} needs a "
+                                         "dynamic solid (Solid(..., dynamics=Dynamics(...)))")
+                    c = bc.damping
+                    residual += (c * ufl.dot(ve, N) * ufl.dot(v, N) if bc.normal_only
+                                 else c * ufl.inner(ve, v)) * dS
             else:
                 raise TypeError(f"not a boundary condition: {bc!r}")
         if bc.loaded:
