@@ -69,14 +69,13 @@ class SacChannel:
 
 SAC_NONSELECTIVE = SacChannel(
     "non-selective cation", 0.125, -10.0,
-    "E ≈ −10 mV: the non-selective cation SAC of ventricular myocytes (reversal between about "
-    "−20 and 0 mV; Kohl, Hunter & Noble, Prog Biophys Mol Biol 71:91, 1999; the −10 mV of "
-    "the commotio simulations, Li, Kohl & Trayanova 2004); g = the paper's G_s of case C "
-    "(Loppini et al. 2018), not fitted")
+    "E = −10 mV: the non-selective cation SAC of ventricular myocytes, whose reversal is "
+    "reported between about −20 and 0 mV (reviewed by Kohl, Hunter & Noble, Prog Biophys "
+    "Mol Biol 71:91, 1999); g = the paper's G_s of case C (Loppini et al. 2018), not fitted")
 SAC_POTASSIUM = SacChannel(
     "K+-selective", 0.0, -90.0,
-    "E_K ≈ −90 mV (a K+-selective SAC, TREK-1-like; Kohl et al. 1999); off (g = 0) unless "
-    "asked for")
+    "E = −90 mV, about the potassium reversal of a ventricular myocyte: a K⁺-selective SAC; "
+    "off (g = 0) here")
 
 
 def equivalent_sac(channels, potential_range=FK_MV) -> dict:
@@ -111,7 +110,8 @@ peak of 45 takes ~150 solves per run (~30 s), here ~20."""
 class Sizes:
     """The scan: ``offsets`` (ms from the T wave's peak), ``peaks`` (pressure, the solid's
     stress units: the paper's Mooney–Rivlin c1 = 6), each change of outcome bisected to
-    ``resolution_ms``; the rule's ``n_cycles``."""
+    ``resolution_ms``; the rule's ``n_cycles``; the solid on a ``solid_coarsening`` times
+    coarser slab (``[mechanics] solid_coarsening``)."""
 
     n: int
     dt: float
@@ -120,6 +120,7 @@ class Sizes:
     resolution_ms: float
     n_cycles: float
     tips_every: int
+    solid_coarsening: int = 1
     ecg_interval: float = 2.0
 
     def as_dict(self) -> dict:
@@ -128,9 +129,9 @@ class Sizes:
 
 def sizes(mode) -> Sizes:
     if mode.quick:
-        return Sizes(mode.n, mode.dt, tuple(float(o) for o in range(-160, 41, 40)),
-                     (30.0, 40.0, 50.0), 10.0, 2.0, mode.tips_every)
-    return Sizes(mode.n, mode.dt, tuple(float(o) for o in range(-200, 81, 20)),
+        return Sizes(mode.n, mode.dt, tuple(float(o) for o in range(-100, 51, 30)),
+                     (30.0, 40.0, 50.0), 7.5, 2.0, mode.tips_every, solid_coarsening=2)
+    return Sizes(mode.n, mode.dt, tuple(float(o) for o in range(-100, 61, 10)),
                  (20.0, 30.0, 40.0, 50.0, 60.0), 2.0, 3.0, mode.tips_every)
 
 
@@ -139,7 +140,8 @@ def sizes(mode) -> Sizes:
 def base_scenario(size: Sizes, name: str, duration: float, sac: dict, impact: dict) -> dict:
     return {"name": name, "mesh": {"n": size.n}, "time": {"dt": size.dt, "duration": duration},
             "mechanics": {"bcs": [{"kind": "fixed", "region": "bottom"}],
-                          "load_path": dict(LOAD_PATH)},
+                          "load_path": dict(LOAD_PATH),
+                          "solid_coarsening": size.solid_coarsening},
             "mef": {"gs": sac["gs"], "u_sac": sac["u_sac"], "d1": 0.0, "d2_rule": "zero"},
             "impact": impact,
             "stimulus": [{"region": "strip", "cells": 3, "period": CYCLE_MS, "count": BEATS}],
@@ -233,7 +235,7 @@ def t_peak_of(prefix: dict, case_dir: Path) -> dict:
 
 # -- the scan and its bisection --------------------------------------------------------
 
-def _bisect_scan(ctx, folder, size, t_peak, peaks, sac, label, rule) -> dict:
+def _bisect_scan(ctx, folder, size, t_peak, offsets, peaks, sac, label, rule) -> dict:
     """{peak: {offset: outcome dict}}: the scan at every peak, then each change of outcome
     between neighbours bisected (all brackets of a round in one sweep)."""
     known: dict[float, dict[float, dict]] = {p: {} for p in peaks}
@@ -243,9 +245,11 @@ def _bisect_scan(ctx, folder, size, t_peak, peaks, sac, label, rule) -> dict:
         out = ctx.sweep(list(cases.values()), folder, f"{NAME}: {label} {what}", fn=run_case)
         for (p, o), c in cases.items():
             r = out[c.key]
-            if r.get("failed") or "impact_activations" not in r:
-                known[p][o] = {"outcome": "failed", "reason": r.get("error", "no record"),
-                               "key": c.key}
+            stop = r.get("stopped") or {}
+            if r.get("failed") or "impact_activations" not in r or stop.get("kind") not in (
+                    None, "quiescent"):        # a run that could not go on has no outcome
+                known[p][o] = {"outcome": "failed", "key": c.key,
+                               "reason": r.get("error") or stop.get("message") or "no record"}
                 continue
             rec = rule.of_summary(r, t_peak + o).as_dict()
             rec |= {"key": c.key, "lambda_max": r["impact_activations"]["lambda_max"],
@@ -253,10 +257,10 @@ def _bisect_scan(ctx, folder, size, t_peak, peaks, sac, label, rule) -> dict:
                     "first_activation_ms": r["impact_activations"]["first_ms"]}
             known[p][o] = rec
 
-    evaluate([(p, o) for p in peaks for o in size.offsets], "scan")
+    evaluate([(p, o) for p in peaks for o in offsets], "scan")
     brackets = []
     for p in peaks:
-        offs = list(size.offsets)
+        offs = list(offsets)
         brackets += [[p, a, b] for a, b in zip(offs, offs[1:])
                      if known[p][a]["outcome"] != known[p][b]["outcome"]]
     rnd = 0
@@ -343,89 +347,140 @@ def outcome_map(path: Path, known: dict, blocked: dict, title: str) -> None:
 
 
 def run(ctx: Context) -> dict:
+    from mefx import paper
+    from mefx.experiments import results
+
     folder = ctx.folder(NAME)
     size = sizes(ctx.mode)
     rule = OutcomeRule(CYCLE_MS, size.n_cycles)
     cases = folder / "cases"
-    pre_case = prefix_case(size)
-    pre = ctx.sweep([pre_case], cases, f"{NAME}: paced prefix", fn=run_case)["prefix"]
+    pre = ctx.sweep([prefix_case(size)], cases, f"{NAME}: paced prefix", fn=run_case)["prefix"]
     if pre.get("failed"):
         raise RuntimeError(f"the paced prefix failed: {pre.get('error')}")
     tw = t_peak_of(pre, cases / "prefix")
     t_peak = tw["t_ms"]
+    # an impact before the paced wave has activated all the tissue would count that wave's
+    # activations as its own: the scan starts once activation is complete
+    offsets = tuple(o for o in size.offsets if t_peak + o >= tw["activation_complete_ms"])
+    left_out = [o for o in size.offsets if o not in offsets]
     sac_on = equivalent_sac([SAC_NONSELECTIVE, SAC_POTASSIUM])
     sac_off = {"gs": 0.0, "u_sac": sac_on["u_sac"]}
-    known = _bisect_scan(ctx, cases, size, t_peak, size.peaks, sac_on, "sac", rule)
+    known = _bisect_scan(ctx, cases, size, t_peak, offsets, size.peaks, sac_on, "sac", rule)
     top = max(size.peaks)
-    blocked = _bisect_scan(ctx, cases, size, t_peak, (top,), sac_off, "blocked", rule)
-    win = windows(known)
-    win_sustained = windows(known, ("sustained",))
-    blocked_win = windows(blocked)
-    scan = {p: [known[p][o]["outcome"] for o in size.offsets] for p in size.peaks}
-    fractions = {p: float(np.mean([k in ("reentry", "sustained") for k in scan[p]]))
-                 for p in size.peaks}
-    in_link = {p: [o for o in sorted(known[p]) if LINK_WINDOW_MS[0] <= o <= LINK_WINDOW_MS[1]]
-               for p in size.peaks}
+    blocked = _bisect_scan(ctx, cases, size, t_peak, offsets, (top,), sac_off, "blocked", rule)
+    win, win_sus, win_blocked = windows(known), windows(known, ("sustained",)), windows(blocked)
+    scan = {p: [known[p][o]["outcome"] for o in offsets] for p in size.peaks}
+    reentry_share = {p: float(np.mean([k in ("reentry", "sustained") for k in scan[p]]))
+                     for p in size.peaks}
+    in_link = {p: {f"{o:g}": known[p][o]["outcome"] for o in sorted(known[p])
+                   if LINK_WINDOW_MS[0] <= o <= LINK_WINDOW_MS[1]} for p in size.peaks}
     outcome_map(folder / "outcome_map.png", known, blocked,
-                f"Impact outcome, paced at {CYCLE_MS:g} ms; shaded: Link 1998's VF window")
+                f"Impact outcome, Fenton–Karma slab paced at {CYCLE_MS:g} ms "
+                f"(T peak {t_peak - last_beat():.0f} ms after the last beat); "
+                "shaded: Link 1998's VF window")
     rows = []
+    lo_ref = paper.Reported(LINK_WINDOW_MS[0], "ms", LINK_1998, abs_tol=size.resolution_ms)
+    hi_ref = paper.Reported(LINK_WINDOW_MS[1], "ms", LINK_1998, abs_tol=size.resolution_ms)
     for p in size.peaks:
         w = win[p]
-        rows.append({"what": f"re-entry window, p = {p:g}", "case": "",
-                     "ours": None if w is None else [w["lower_ms"], w["upper_ms"]],
-                     "paper": "[-40, -10] ms from the T peak (VF)", "unit": "ms",
-                     "tolerance": None, "match": None, "verdict": "—",
-                     "source": LINK_1998, "note": "no re-entry at any offset" if w is None else
-                     f"width {w['width_ms']:g} ms; brackets {w['lower_bracket']}, {w['upper_bracket']}"})
+        case = f"p = {p:g}"
+        note = ("no re-entry at any impact time" if w is None else
+                f"brackets {w['lower_bracket']} and {w['upper_bracket']}"
+                + (f"; not re-entry inside at {w['gaps']}" if w["gaps"] else ""))
+        rows.append(results.row("re-entry window, lower edge (from the T peak)",
+                                None if w is None else w["lower_ms"], lo_ref, case, note=note))
+        rows.append(results.row("re-entry window, upper edge (from the T peak)",
+                                None if w is None else w["upper_ms"], hi_ref, case))
+        rows.append(results.row("re-entry window, width", None if w is None else w["width_ms"],
+                                None, case, "ms"))
+        rows.append(results.row("share of the scan's impacts giving re-entry",
+                                reentry_share[p], None, case, "",
+                                "Link 2003: 0 % at 20 mph, 7 % at 25, 68 % at 40, fewer at ≥ 50 "
+                                "(impacts timed in the window; compared in shape only)"))
+        rows.append(results.row("largest fibre stretch of the blow", known[p][offsets[0]].get(
+            "lambda_max") if offsets else None, None, case, ""))
+    wb = win_blocked[top]
+    rows.append(results.row("re-entry window with the SAC blocked (g = 0), width",
+                            0.0 if wb is None else wb["width_ms"], None, f"p = {top:g}", "ms",
+                            "no re-entry at any impact time" if wb is None else ""))
+    blocked_kinds = sorted({r["outcome"] for r in blocked[top].values()})
+    claims = [{"key": "sac-blocked", "claim": "blocking the stretch-activated channels removes "
+               "the vulnerable window", "source": "Link et al. 1998 (streptomycin); Quinn et al. "
+               "2017", "test": f"no re-entry at p = {top:g} with g = 0 at any impact time",
+               "holds": wb is None, "verdict": "holds" if wb is None else "does not hold",
+               "detail": f"outcomes with the SAC blocked: {', '.join(blocked_kinds)}"},
+              {"key": "window-on-t-upslope", "claim": "VF only for impacts on the T wave's "
+               "upslope, ~10–40 ms before its peak", "source": LINK_1998,
+               "test": "every re-entry window (any pressure) within [−40 − r, −10 + r] ms, r the "
+               "bisection's resolution", **_claim_window(win, size.resolution_ms)}]
     notes = [
-        f"Tissue: the paper's Fenton–Karma slab (6.2 cm, {size.n}² squares, dt {size.dt:g} ms) — "
-        "not TP06: a TP06 sheet in which re-entry fits is too large for the quick size "
-        "(its wavelength is ~10 cm); the paper's Mooney–Rivlin solid (c1 = 6, c2 = 2, "
-        "incompressible, plane strain), bottom edge held, load-path scheme.",
+        f"Tissue: the paper's Fenton–Karma slab (6.2 cm, {size.n}² squares, dt {size.dt:g} ms), "
+        "not TP06: re-entry needs a tissue larger than its wavelength, ~10 cm for TP06 at "
+        "normal CV (a 10 × 10 cm TP06 sheet at its 0.025 cm step does not fit in minutes on "
+        "2 cores); the paper's Mooney–Rivlin solid (c1 = 6, c2 = 2, incompressible, plane "
+        f"strain) on a {size.solid_coarsening}× coarser slab, bottom edge held, the "
+        f"load-path table refined to λ ± {LOAD_PATH['tol_lambda']:g}, D ± "
+        f"{100 * LOAD_PATH['tol_D']:g} %. SAD off (D1 = D2 = 0).",
         f"Paced from the left edge every {CYCLE_MS:g} ms ({BEATS} beats; Fenton–Karma has "
-        "no slow memory, the last beat is at steady state to the cell model's precision); "
-        "no pacing after the last beat, so any later activation is the impact's.",
-        f"T wave: lead E at {ELECTRODE} cm (in the slab's plane, beyond its right edge); its "
-        f"peak {t_peak - last_beat():.1f} ms after the last beat ({t_peak:g} ms), after the "
-        f"activation completed at {tw['activation_complete_ms'] - last_beat():.1f} ms; "
-        f"sign {tw['sign']:+d} (discordant with the QRS: a homogeneous slab repolarises in "
-        "the order it activated).",
+        "no slow memory, so the last beat is at its steady state); no pacing after the last "
+        "beat, so any activation after the blow is the blow's.",
+        f"T wave: lead E at {ELECTRODE} cm (in the slab's plane beyond its right edge); peak "
+        f"{t_peak - last_beat():.1f} ms after the last beat, after the activation completed "
+        f"at {tw['activation_complete_ms'] - last_beat():.1f} ms; sign {tw['sign']:+d}, "
+        "discordant with the QRS (a homogeneous slab repolarises in the order it activated, "
+        "where a heart's T wave is concordant).",
         f"Impact: follower pressure on the top edge within {PATCH_RADIUS_CM:g} cm of "
-        f"{PATCH_CENTRE}, sin² pulse of {PULSE_MS:g} ms. SAC: {SAC_NONSELECTIVE.name}, "
-        f"g = {SAC_NONSELECTIVE.g:g}, E = {SAC_NONSELECTIVE.e_mv:g} mV (u_sac = "
-        f"{sac_on['u_sac']:.3f} on Fenton–Karma's −85…+15 mV), {SAC_NONSELECTIVE.source}; "
-        f"K⁺-selective channel g = {SAC_POTASSIUM.g:g}.",
-        "Outcome rule: " + (OutcomeRule.__doc__ or "").split("\n")[0] + f" f₁ ≥ "
-        f"{rule.beat_fraction:g} a beat, f₂ ≥ {rule.reentry_fraction:g} re-entry, tips at "
-        f"t_impact + {rule.n_cycles:g} × {CYCLE_MS:g} ms sustained (mefx.analysis.outcome).",
-        "Not modelled: the chest wall and the ball (the load is a pressure on the tissue), "
-        "a ventricle's geometry, TP06's ionic detail, SAD (off here); the pressure scale is "
-        "the solid's stress unit, not a ball speed: Link 2003's energy axis is compared in "
-        "shape only.",
+        f"{PATCH_CENTRE} cm (read as the epicardium of a section through the wall), sin² "
+        f"pulse of {PULSE_MS:g} ms, peaks {', '.join(f'{p:g}' for p in size.peaks)} (the "
+        "solid's stress units). Impact times: the T peak + "
+        f"{', '.join(f'{o:g}' for o in offsets)} ms, each change of outcome bisected to "
+        f"{size.resolution_ms:g} ms" + (f"; offsets {left_out} left out (before activation "
+                                       "completed)" if left_out else "") + ".",
+        f"SAC: {SAC_NONSELECTIVE.name}, g = {SAC_NONSELECTIVE.g:g}, E = "
+        f"{SAC_NONSELECTIVE.e_mv:g} mV (u_sac = {sac_on['u_sac']:.3f} on Fenton–Karma's "
+        f"−85…+15 mV): {SAC_NONSELECTIVE.source}. K⁺-selective channel: g = "
+        f"{SAC_POTASSIUM.g:g} ({SAC_POTASSIUM.source}).",
+        f"Outcome rule (mefx.analysis.outcome): activations = upward crossings of u = 0.5 "
+        f"after the blow; under {100 * rule.beat_fraction:g} % of the nodes activated: none; "
+        f"else under {100 * rule.reentry_fraction:g} % activated twice: premature beat; else "
+        f"re-entry, sustained when a spiral tip remains at the blow + {rule.n_cycles:g} × "
+        f"{CYCLE_MS:g} ms.",
+        "What the model misses: the chest wall and the ball (the load is a pressure on the "
+        "tissue), a ventricle's geometry and its concordant T wave, TP06's ionic detail; the "
+        "pressure is in the solid's stress units, not a ball's speed, so Link 2003's energy "
+        "axis is compared in shape only.",
     ]
     measurements = {
-        "t_wave": tw, "sizes": size.as_dict(), "rule": rule.__dict__,
+        "t_wave": tw, "sizes": size.as_dict(), "rule": dict(rule.__dict__),
         "sac": {"on": sac_on, "blocked": sac_off,
                 "channels": [c.__dict__ for c in (SAC_NONSELECTIVE, SAC_POTASSIUM)]},
-        "scan_offsets_ms": list(size.offsets),
-        "outcomes": {f"{p:g}": {f"{o:g}": r for o, r in sorted(known[p].items())} for p in known},
-        "outcomes_sac_blocked": {f"{p:g}": {f"{o:g}": r for o, r in sorted(blocked[p].items())}
-                                 for p in blocked},
+        "scan_offsets_ms": list(offsets), "offsets_left_out": left_out,
+        "outcomes": _by_text(known), "outcomes_sac_blocked": _by_text(blocked),
         "windows_reentry": {f"{p:g}": w for p, w in win.items()},
-        "windows_sustained": {f"{p:g}": w for p, w in win_sustained.items()},
-        "windows_sac_blocked": {f"{p:g}": w for p, w in blocked_win.items()},
-        "reentry_fraction_of_scan": {f"{p:g}": f for p, f in fractions.items()},
-        "outcomes_in_link_window": {f"{p:g}": {f"{o:g}": known[p][o]["outcome"] for o in in_link[p]}
-                                    for p in size.peaks},
+        "windows_sustained": {f"{p:g}": w for p, w in win_sus.items()},
+        "windows_sac_blocked": {f"{p:g}": w for p, w in win_blocked.items()},
+        "reentry_share_of_scan": {f"{p:g}": f for p, f in reentry_share.items()},
+        "outcomes_in_link_window": {f"{p:g}": v for p, v in in_link.items()},
         "link_1998": LINK_1998, "link_2003": LINK_2003,
     }
-    claims = [{"key": "sac-blocked", "claim": "blocking the SAC removes the window",
-               "source": "Link et al. 1998; Quinn et al. 2017", "test":
-               f"no re-entry at p = {top:g} with g = 0", "holds": blocked_win[top] is None,
-               "verdict": "holds" if blocked_win[top] is None else "does not hold", "detail": ""}]
-    (folder / "windows.json").write_text(json.dumps(measurements["windows_reentry"], indent=1))
     return {"experiment": NAME, "title": TITLE, "spec_item": ITEM, "rows": rows,
             "claims": claims, "notes": notes, "measurements": measurements,
             "options": {"sizes": size.as_dict(), "cycle_ms": CYCLE_MS, "beats": BEATS},
             "figures": [{"file": "outcome_map.png", "caption": "Outcome of each impact: time "
-                         "from the T-wave peak × peak pressure; SAC blocked last"}]}
+                         "from the T-wave peak × peak pressure; the SAC blocked last"}]}
+
+
+def _by_text(known: dict) -> dict:
+    return {f"{p:g}": {f"{o:g}": r for o, r in sorted(runs.items())} for p, runs in known.items()}
+
+
+def _claim_window(win: dict, resolution: float) -> dict:
+    found = {p: w for p, w in win.items() if w is not None}
+    if not found:
+        return {"holds": None, "verdict": "not testable", "detail": "no re-entry at any pressure"}
+    lo, hi = LINK_WINDOW_MS
+    inside = all(w["lower_ms"] >= lo - resolution and w["upper_ms"] <= hi + resolution
+                 for w in found.values())
+    detail = "; ".join(f"p = {p:g}: [{w['lower_ms']:g}, {w['upper_ms']:g}] ms"
+                       for p, w in sorted(found.items()))
+    return {"holds": inside, "verdict": "holds" if inside else "does not hold", "detail": detail}
