@@ -269,17 +269,21 @@ def test_without_density_the_midpoint_state_is_the_quasi_static_solution():
 
 
 def test_a_prescribed_displacement_is_met_at_the_end_of_the_step():
-    """A Displacement's time law is read at t_{n+1} (not at the midpoint like the loads)."""
+    """A Displacement's time law is read at t_{n+1} (not at the midpoint like the loads);
+    the end-of-step factors given as ``factors`` step the same as the law at ``t``."""
     law = TimeLaw("sin2", t2=0.0, period=2.0)
-    solid = Solid(Block(1.0, 1.0, 1.0, 1, 1, 1).domain(), STIFF,
-                  [Fixed("x0"), Displacement("x1", (0.01, None, None), law)], POLICY,
-                  dynamics=Dynamics(1.0))
+    bcs = [Fixed("x0"), Displacement("x1", (0.01, None, None), law)]
+    domain = Block(1.0, 1.0, 1.0, 1, 1, 1).domain()
+    solid, given = (Solid(domain, STIFF, bcs, POLICY, dynamics=Dynamics(1.0)) for _ in range(2))
     for t in (0.1, 0.2):
         solid.step(0.1, t=t)
+        given.step(0.1, factors=[law.factor(t)])
         np.testing.assert_allclose(solid.deformed([[1.0, 0.5, 0.5]])[0, 0] - 1.0,
                                    0.01 * law.factor(t), rtol=1e-12)
+        np.testing.assert_array_equal(given.state.x.array, solid.state.x.array)
     np.testing.assert_allclose(solid.end_factors, [law.factor(0.2)])
     solid.close()
+    given.close()
 
 
 # -- checkpoints -----------------------------------------------------------------------------

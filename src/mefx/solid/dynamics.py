@@ -140,10 +140,11 @@ class Elastodynamics:
         x = self.state.x.array
         return x.copy() if self._umap is None else x[self._umap]
 
-    def step(self, dt: float, t: float | None = None, s: float | None = None):
+    def step(self, dt: float, t: float | None = None, s: float | None = None, factors=None):
         """One generalised-α step of Δt = ``dt`` from (u_n, v_n, a_n): the loads at the
         end of the step are the time laws' factors at ``t`` (t_{n+1}), else the common
-        factor ``s``, else the last step's; the T_a field (set by the caller) is T_a at
+        factor ``s``, else ``factors`` (one per loaded condition, in the order of ``bcs``:
+        e.g. two cavities' pressures), else the last step's; the T_a field (set by the caller) is T_a at
         t_{n+1} (with a tension of F the stress reads T_a(F) at the midpoint). Solves
         with :meth:`solve` (its Newton and continuation) and updates u_prev, velocity,
         acceleration. Returns the :class:`SolveReport`; raises :class:`SolidDiverged`
@@ -163,6 +164,8 @@ class Elastodynamics:
             end = self.factors_at(t)
         elif s is not None:
             end = np.full(len(self._loads), float(s))
+        elif factors is not None:
+            end = np.array(factors, dtype=float).reshape(len(self._loads))
         else:
             end = prev.copy()
         mid = (1.0 - af) * end + af * prev
