@@ -101,6 +101,8 @@ PATCH_RADIUS_CM = 0.6
 PULSE_MS = 10.0
 SAVE_EVERY_MS = 10.0
 QUIET_MS = 60.0
+SAD_ON = {"d1": -0.75e-4, "d2_rule": "table"}
+"""SAD as in the paper's cases B and D (D1 = −0.75e−4, D2 = 1e−5)."""
 LOAD_PATH = {"initial_nodes": 5, "tol_lambda": 2e-3, "tol_D": 1e-2}
 """The load-path table's refinement (λ to 2e-3, D to 1 %): at the default 1e-4 / 1e-3 a
 peak of 45 takes ~150 solves per run (~30 s), here ~20."""
@@ -142,7 +144,8 @@ def base_scenario(size: Sizes, name: str, duration: float, sac: dict, impact: di
             "mechanics": {"bcs": [{"kind": "fixed", "region": "bottom"}],
                           "load_path": dict(LOAD_PATH),
                           "solid_coarsening": size.solid_coarsening},
-            "mef": {"gs": sac["gs"], "u_sac": sac["u_sac"], "d1": 0.0, "d2_rule": "zero"},
+            "mef": {"gs": sac["gs"], "u_sac": sac["u_sac"], "d1": sac.get("d1", 0.0),
+                    "d2_rule": sac.get("d2_rule", "zero")},
             "impact": impact,
             "stimulus": [{"region": "strip", "cells": 3, "period": CYCLE_MS, "count": BEATS}],
             "analysis": {"ecg": {"electrodes": {"E": list(ELECTRODE)},
@@ -317,7 +320,8 @@ LINK_2003 = ("Link et al., J Am Coll Cardiol 41:99 (2003): VF in 0 % of impacts 
 LINK_WINDOW_MS = (-40.0, -10.0)
 
 
-def outcome_map(path: Path, known: dict, blocked: dict, title: str) -> None:
+def outcome_map(path: Path, known: dict, others: dict, title: str) -> None:
+    """The outcome of every run: ``known`` by peak, then ``others`` ({label: {peak: runs}})."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -327,7 +331,8 @@ def outcome_map(path: Path, known: dict, blocked: dict, title: str) -> None:
                "sustained": "#c44e52", "failed": "#000000"}
     fig, ax = plt.subplots(figsize=(8, 3.6))
     rows = [(f"p = {p:g}", runs) for p, runs in sorted(known.items())]
-    rows += [(f"p = {p:g}, SAC blocked", runs) for p, runs in sorted(blocked.items())]
+    rows += [(f"p = {p:g}, {label}", runs) for label, fam in others.items()
+             for p, runs in sorted(fam.items())]
     for y, (_, runs) in enumerate(rows):
         for o, r in sorted(runs.items()):
             ax.scatter(o, y, s=70, c=colours.get(r["outcome"], "#000"), marker="s",
@@ -344,6 +349,54 @@ def outcome_map(path: Path, known: dict, blocked: dict, title: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def examples(folder: Path, cases: Path, prefix_dir: Path, known: dict, t_peak: float) -> list:
+    """One run per outcome class (the highest pressure that gave it, the impact nearest the T
+    peak): its pseudo-ECG beside the unloaded prefix's last beat (examples_ecg.png), and its
+    activation map copied as example_<outcome>.png. Returns the figures' entries."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from mefx.experiments import results
+
+    chosen = {}
+    for p in sorted(known, reverse=True):
+        for o, r in sorted(known[p].items(), key=lambda kv: abs(kv[0])):
+            if r["outcome"] in OUTCOMES and r["outcome"] not in chosen:
+                chosen[r["outcome"]] = (p, o, r["key"])
+    figures = []
+    if not chosen:
+        return figures
+    fig, axes = plt.subplots(len(chosen), 1, figsize=(7, 1.9 * len(chosen) + 0.6), sharex=True,
+                             squeeze=False)
+    t0, phi0 = read_ecg(prefix_dir)
+    for ax, kind in zip(axes[:, 0], [k for k in OUTCOMES if k in chosen]):
+        p, o, key = chosen[kind]
+        ax.plot(t0 - t_peak, phi0, color="0.6", lw=0.8, label="paced beat, no blow")
+        try:
+            t, phi = read_ecg(cases / key)
+            ax.plot(t - t_peak, phi, lw=1.0, label=f"blow at T peak {o:+g} ms, p = {p:g}")
+        except OSError:
+            pass
+        ax.axvline(o, color="k", lw=0.6, ls=":")
+        ax.set_title(kind, loc="left", fontsize=9)
+        ax.legend(fontsize=7, loc="upper right", frameon=False)
+        ax.set_ylabel("φ (E)", fontsize=8)
+        name = results.copy_figure(cases / key / "activation.png", folder, f"example_{kind}.png")
+        if name:
+            figures.append({"file": name, "caption": f"Activation after a blow giving {kind}: "
+                            f"T peak {o:+g} ms, p = {p:g} (first crossing of u = 0.5 from the "
+                            "run's start)"})
+    axes[-1, 0].set_xlabel("t − T-wave peak of the last paced beat (ms)")
+    axes[-1, 0].set_xlim(left=-300)
+    fig.tight_layout()
+    fig.savefig(folder / "examples_ecg.png", dpi=110)
+    plt.close(fig)
+    return [{"file": "examples_ecg.png", "caption": "Pseudo-ECG (lead E) of one run per outcome "
+             "class beside the paced beat without a blow"}] + figures
 
 
 def run(ctx: Context) -> dict:
@@ -368,13 +421,16 @@ def run(ctx: Context) -> dict:
     known = _bisect_scan(ctx, cases, size, t_peak, offsets, size.peaks, sac_on, "sac", rule)
     top = max(size.peaks)
     blocked = _bisect_scan(ctx, cases, size, t_peak, offsets, (top,), sac_off, "blocked", rule)
+    sad = _bisect_scan(ctx, cases, size, t_peak, offsets, (top,), sac_on | SAD_ON, "sad", rule)
     win, win_sus, win_blocked = windows(known), windows(known, ("sustained",)), windows(blocked)
+    win_sad = windows(sad)
     scan = {p: [known[p][o]["outcome"] for o in offsets] for p in size.peaks}
     reentry_share = {p: float(np.mean([k in ("reentry", "sustained") for k in scan[p]]))
                      for p in size.peaks}
     in_link = {p: {f"{o:g}": known[p][o]["outcome"] for o in sorted(known[p])
                    if LINK_WINDOW_MS[0] <= o <= LINK_WINDOW_MS[1]} for p in size.peaks}
-    outcome_map(folder / "outcome_map.png", known, blocked,
+    figures = examples(folder, cases, cases / "prefix", known, t_peak)
+    outcome_map(folder / "outcome_map.png", known, {"blocked": blocked, "SAD on": sad},
                 f"Impact outcome, Fenton–Karma slab paced at {CYCLE_MS:g} ms "
                 f"(T peak {t_peak - last_beat():.0f} ms after the last beat); "
                 "shaded: Link 1998's VF window")
@@ -403,6 +459,11 @@ def run(ctx: Context) -> dict:
     rows.append(results.row("re-entry window with the SAC blocked (g = 0), width",
                             0.0 if wb is None else wb["width_ms"], None, f"p = {top:g}", "ms",
                             "no re-entry at any impact time" if wb is None else ""))
+    ws = win_sad[top]
+    rows.append(results.row("re-entry window with SAD on (case D's D1, D2), width",
+                            0.0 if ws is None else ws["width_ms"], None, f"p = {top:g}", "ms",
+                            "no re-entry at any impact time" if ws is None else
+                            f"[{ws['lower_ms']:g}, {ws['upper_ms']:g}] ms from the T peak"))
     blocked_kinds = sorted({r["outcome"] for r in blocked[top].values()})
     claims = [{"key": "sac-blocked", "claim": "blocking the stretch-activated channels removes "
                "the vulnerable window", "source": "Link et al. 1998 (streptomycin); Quinn et al. "
@@ -420,7 +481,8 @@ def run(ctx: Context) -> dict:
         "2 cores); the paper's Mooney–Rivlin solid (c1 = 6, c2 = 2, incompressible, plane "
         f"strain) on a {size.solid_coarsening}× coarser slab, bottom edge held, the "
         f"load-path table refined to λ ± {LOAD_PATH['tol_lambda']:g}, D ± "
-        f"{100 * LOAD_PATH['tol_D']:g} %. SAD off (D1 = D2 = 0).",
+        f"{100 * LOAD_PATH['tol_D']:g} %. SAD off (D1 = D2 = 0) but in the SAD-on row "
+        "(the paper's D1 = −0.75e−4, D2 = 1e−5 of cases B and D).",
         f"Paced from the left edge every {CYCLE_MS:g} ms ({BEATS} beats; Fenton–Karma has "
         "no slow memory, so the last beat is at its steady state); no pacing after the last "
         "beat, so any activation after the blow is the blow's.",
@@ -459,6 +521,8 @@ def run(ctx: Context) -> dict:
         "windows_reentry": {f"{p:g}": w for p, w in win.items()},
         "windows_sustained": {f"{p:g}": w for p, w in win_sus.items()},
         "windows_sac_blocked": {f"{p:g}": w for p, w in win_blocked.items()},
+        "outcomes_sad_on": _by_text(sad), "sad_on": SAD_ON,
+        "windows_sad_on": {f"{p:g}": w for p, w in win_sad.items()},
         "reentry_share_of_scan": {f"{p:g}": f for p, f in reentry_share.items()},
         "outcomes_in_link_window": {f"{p:g}": v for p, v in in_link.items()},
         "link_1998": LINK_1998, "link_2003": LINK_2003,
@@ -467,7 +531,8 @@ def run(ctx: Context) -> dict:
             "claims": claims, "notes": notes, "measurements": measurements,
             "options": {"sizes": size.as_dict(), "cycle_ms": CYCLE_MS, "beats": BEATS},
             "figures": [{"file": "outcome_map.png", "caption": "Outcome of each impact: time "
-                         "from the T-wave peak × peak pressure; the SAC blocked last"}]}
+                         "from the T-wave peak × peak pressure; SAD on and the SAC blocked "
+                         "at the highest pressure last"}, *figures]}
 
 
 def _by_text(known: dict) -> dict:
