@@ -367,7 +367,21 @@ def reproduce(name: Annotated[str, typer.Argument(help="baseline-cv | cv-sweep |
                                    "(12.4: 200 × 200); results in DIR/NAME-L<side>")] = None,
               stress_scale: Annotated[Optional[float], typer.Option(
                   "--stress-scale", help="baseline-cv, s1s2, spiral-drift, chirality: every stress in D "
-                                         "scaled by s (D1 → sD1, D2 → s²D2); DIR/NAME-s<s>")] = None):
+                                         "scaled by s (D1 → sD1, D2 → s²D2); DIR/NAME-s<s>")] = None,
+              scheduler: Annotated[Optional[str], typer.Option(
+                  help="run the cases on a Dask scheduler: tcp://HOST:PORT or its scheduler "
+                       "file (docs: reproduction, §Sweeps on a cluster)")] = None,
+              cluster: Annotated[Optional[str], typer.Option(
+                  help="start a Dask cluster for the sweep: slurm | pbs (dask-jobqueue) | local")] = None,
+              cluster_jobs: Annotated[int, typer.Option(help="--cluster slurm/pbs: batch jobs")] = 1,
+              cluster_option: Annotated[Optional[list[str]], typer.Option(
+                  help="--cluster slurm/pbs: KEY=VALUE for the job (cores=, memory=, walltime=, "
+                       "queue=, account=, ...); repeatable")] = None,
+              ranks_per_case: Annotated[int, typer.Option(
+                  help="run each case as an MPI job of k ranks (mpiexec -n k)")] = 1,
+              launcher: Annotated[Optional[str], typer.Option(
+                  help="with --ranks-per-case: the command that starts the ranks (default: the "
+                       "venv's mpiexec; e.g. 'srun --mpi=pmix')")] = None):
     """Reproduce an experiment of the paper (docs: reproduction) or a community benchmark
     (docs: benchmarks): DIR/NAME/results.json, figures, and DIR/report.md over everything run
     so far. Resumable: a rerun skips finished cases.
@@ -387,9 +401,17 @@ def reproduce(name: Annotated[str, typer.Argument(help="baseline-cv | cv-sweep |
             experiments.sized(name, QUICK if quick else FULL, length, stress_scale)
         except ValueError as e:
             _fail(str(e))
+    where = _where(workers, scheduler, cluster, cluster_jobs, cluster_option, ranks_per_case,
+                   launcher)
     _check_folder(out)
-    done = _resumable(lambda: experiments.reproduce(name, out, quick=quick, workers=workers,
-                                                    length=length, stress_scale=stress_scale))
+    from mefx.experiments.executors import ExecutorError
+
+    try:
+        done = _resumable(lambda: experiments.reproduce(name, out, quick=quick, workers=workers,
+                                                        length=length, stress_scale=stress_scale,
+                                                        where=where))
+    except ExecutorError as e:
+        _fail(str(e))
     if done is None:
         return
     for exp, res in done.items():
@@ -412,6 +434,23 @@ def reproduce(name: Annotated[str, typer.Argument(help="baseline-cv | cv-sweep |
     failed = [exp for exp, res in done.items() if res.get("error")]
     if failed:
         _fail(f"failed: {', '.join(failed)} (tracebacks in their results.json)", code=4)
+
+
+def _where(workers, scheduler, cluster, cluster_jobs, cluster_option, ranks_per_case, launcher):
+    """The sweep flags as a :class:`mefx.experiments.executors.Where`, or None for the
+    local pool of ``--workers`` (as before); a bad combination fails in one line."""
+    from mefx.experiments.executors import Where, parse_options
+
+    if (scheduler, cluster, cluster_option, launcher) == (None, None, None, None) \
+            and (cluster_jobs, ranks_per_case) == (1, 1):
+        return None
+    try:
+        return Where(workers=workers, scheduler=scheduler, cluster=cluster,
+                     cluster_jobs=cluster_jobs, cluster_options=parse_options(cluster_option),
+                     ranks_per_case=ranks_per_case,
+                     launcher=launcher)
+    except ValueError as e:
+        _fail(str(e))
 
 
 @app.command("report")

@@ -80,6 +80,8 @@ def executor_words(executor) -> str:
     pool of worker processes, on the ranks of an ``mpiexec`` launch, or in one process."""
     if executor is None:
         return "one process"
+    if hasattr(executor, "describe"):          # a Dask executor (mefx.experiments.executors)
+        return executor.describe()
     if type(executor).__module__.startswith("mpi4py"):
         return "MPI ranks"
     workers = getattr(executor, "_max_workers", None)
@@ -135,7 +137,7 @@ def sized(name: str, mode, length: float | None = None, stress_scale: float | No
 
 def reproduce(name: str, out: Path, quick: bool = False, workers: int | None = None,
               mode=None, progress: bool = True, length: float | None = None,
-              stress_scale: float | None = None) -> dict | None:
+              stress_scale: float | None = None, where=None) -> dict | None:
     """Run experiment ``name`` (or ``all``, in the order of ``ORDER``) into ``out``. ``mode``
     overrides the sizes (:mod:`mefx.experiments.modes`); ``quick`` picks ``QUICK``.
     Returns {name: results} on rank 0 (None on the ranks of an mpiexec launch that
@@ -147,7 +149,9 @@ def reproduce(name: str, out: Path, quick: bool = False, workers: int | None = N
     sweep it cut short are done (a rerun goes on from there). ``length``: the
     side of the slab (cm) of a spiral study (``SIZED``) at the mode's h; its results go to
     ``out/NAME-L<side>``, beside the paper's 6.2 cm ones; ``stress_scale`` likewise
-    (``SCALED``, ``out/NAME-s<scale>``)."""
+    (``SCALED``, ``out/NAME-s<scale>``). ``where``: a
+    :class:`~mefx.experiments.executors.Where` (a Dask scheduler or cluster, MPI ranks per
+    case) instead of the local pool of ``workers``."""
     from mefx import report
     from mefx.experiments import results
     from mefx.experiments.context import WORKER_RANK, Context, session_executor
@@ -162,7 +166,9 @@ def reproduce(name: str, out: Path, quick: bool = False, workers: int | None = N
     out = Path(out)
     todo = ORDER if name == "all" else (name,)
     done = {}
-    with session_executor(workers) as pool:
+    from mefx.experiments.executors import open_executor
+
+    with (session_executor(workers) if where is None else open_executor(where)) as pool:
         if pool is WORKER_RANK:
             return None
         out.mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,7 @@
 """The case function of every reproduction: one scenario run in its case folder, on
 ``MPI.COMM_SELF`` (it runs in a pool process or on a worker rank, see
-:mod:`mefx.experiments.sweep`).
+:mod:`mefx.experiments.sweep`), or on the k ranks of a ``--ranks-per-case k`` case
+(:func:`mefx.experiments.executors.case_comm`).
 
 ``params``:
 
@@ -20,15 +21,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from mefx.experiments.executors import on_case_comm
+
 DROP = ("scenario", "machine", "setup_split_s")
 
 
+@on_case_comm
 def run(params: dict, case_dir: Path) -> dict:
-    from mpi4py import MPI
-
     from mefx import runner
     from mefx import scenario as scn
     from mefx.experiments.display import PROGRESS_FILE, ProgressFile
+    from mefx.experiments.executors import case_comm
     from mefx.experiments.prefix import StateSaver
     from mefx.experiments.snapshots import FieldSnapshots
     from mefx.experiments.stops import Quiescence
@@ -51,6 +54,6 @@ def run(params: dict, case_dir: Path) -> dict:
     start = params.get("start_from")
     summary = runner.run(sc, Path(case_dir), show_progress=False,
                          stop_when_cv_measured=bool(params.get("stop_when_cv_measured")),
-                         comm=MPI.COMM_SELF, extra_observers=observers,
+                         comm=case_comm(), extra_observers=observers,
                          start_from=case_dir.parent / start if start else None)
     return {k: v for k, v in summary.items() if k not in DROP}

@@ -33,7 +33,17 @@ Where the cases run:
   dolfinx, PETSc and MPI do not survive ``fork``. A worker process is a fresh interpreter
   (a singleton MPI process) that runs several cases in turn;
 * ``executor=``: the caller's own :class:`concurrent.futures.Executor`, used as it is and
-  left open.
+  left open: e.g. :class:`mefx.experiments.executors.DaskExecutor`, the workers of a Dask
+  scheduler (:mod:`mefx.experiments.executors` builds one, or a pool, from the CLI's
+  ``--scheduler``/``--cluster``). The executor only decides where a case runs: the
+  folders, the resumption and the results are the same on every one.
+
+Each case may be an MPI job of ``ranks_per_case`` ranks
+(:class:`mefx.experiments.executors.MPIRanks`: the process that holds the case launches
+them with ``mpiexec -n k`` and waits; the case function builds on
+:func:`mefx.experiments.executors.case_comm` and says so with
+:func:`~mefx.experiments.executors.on_case_comm`, else it runs on one rank, with a
+warning); the default is the executor's ``ranks_per_case`` attribute, else 1.
 
 What this asks of ``fn``: a top-level function of an importable module (it is pickled by
 name; a script's own functions work when the script guards its body with
@@ -228,7 +238,9 @@ class SweepSummary:
     differed from the stored ones (counted in ``done`` or ``failed``). ``workers``: how
     many processes or ranks ran cases (0 when all were skipped; ``None`` for a caller's
     executor of unknown size); ``executor``: ``"serial"``, ``"process-pool"``, ``"mpi"``
-    or the class name of the caller's executor. ``wall_s``: the call's wall-clock time."""
+    or the class name of the caller's executor. ``wall_s``: the call's wall-clock time.
+    ``ranks_per_case``: the MPI ranks of each case run now (1: the case ran in the
+    worker itself)."""
 
     total: int
     done: int
@@ -238,6 +250,7 @@ class SweepSummary:
     wall_s: float
     workers: int | None
     executor: str
+    ranks_per_case: int = 1
 
     @property
     def ok(self) -> bool:
@@ -354,6 +367,7 @@ class _Sweep:
         self.changed: list[str] = []
         self.workers: int | None = 0
         self.executor = ""
+        self.ranks_per_case = 1
         self._progress = progress and MPI.COMM_WORLD.rank == 0
         self._lines = self._progress and not on_terminal()
         self._label = label or "sweep"
@@ -488,7 +502,7 @@ class _Sweep:
         summary = SweepSummary(total=len(self.cases), done=self.done, skipped=self.skipped,
                                failed=self.failed, changed=tuple(self.changed),
                                wall_s=time.perf_counter() - self._t0, workers=self.workers,
-                               executor=self.executor)
+                               executor=self.executor, ranks_per_case=self.ranks_per_case)
         return SweepResult(ordered, summary)
 
 
@@ -544,7 +558,8 @@ def _check_keys(cases: list[Case]) -> None:
 
 def run_cases(cases: Iterable[Case], fn: Callable[[dict, Path], dict], folder: str | Path,
               workers: int | None = None, executor: cf.Executor | None = None,
-              progress: bool = True, label: str = "") -> SweepResult | None:
+              progress: bool = True, label: str = "",
+              ranks_per_case: int | None = None) -> SweepResult | None:
     """Runs ``fn(case.params, folder/case.key)`` for every case not already done, in
     parallel, and returns a :class:`SweepResult` (results in the order of ``cases``, and a
     :class:`SweepSummary`). See the module's docstring for the files, the resumption, the
@@ -558,13 +573,31 @@ def run_cases(cases: Iterable[Case], fn: Callable[[dict, Path], dict], folder: s
     are cancelled, and ending its running cases is the caller's). ``progress``: on rank 0's
     stderr, a bar of the cases finished (skipped ones count as finished) on a terminal, else
     a line per case with an estimate of the time left. ``label``: the bar's title, the
-    lines' prefix. SIGINT (or KeyboardInterrupt from a signal handler) raises
-    :class:`Interrupted`.
+    lines' prefix. ``ranks_per_case``: run each case as an MPI job of that many ranks
+    (:class:`~mefx.experiments.executors.MPIRanks`; default: the executor's
+    ``ranks_per_case`` attribute, else 1; not under ``mpiexec``). SIGINT (or
+    KeyboardInterrupt from a signal handler) raises :class:`Interrupted`.
     """
     cases = list(cases)
     _check_keys(cases)
     folder = Path(folder)
     sweep = _Sweep(cases, folder, progress, label)
+    k = ranks_per_case if ranks_per_case is not None else getattr(executor, "ranks_per_case", 1)
+    if not isinstance(k, int) or k < 1:
+        raise ValueError(f"ranks_per_case must be an integer >= 1, not {k!r}")
+    if k > 1 and not getattr(fn, "on_case_comm", False):
+        log.warning("%s: %s does not build on executors.case_comm (not marked on_case_comm): "
+                    "its cases run on 1 rank each, not %d", label or "sweep",
+                    getattr(fn, "__qualname__", fn), k)
+        k = 1
+    if k > 1:
+        if MPI.COMM_WORLD.size > 1:
+            raise ValueError("ranks_per_case > 1 under mpiexec: a rank cannot launch ranks of "
+                             "its own; run the sweep as one process")
+        from mefx.experiments.executors import MPIRanks
+
+        fn = MPIRanks(fn, k, tuple(getattr(executor, "launcher", None) or ()))
+        sweep.ranks_per_case = k
     try:
         return _run_cases(sweep, fn, workers, executor)
     except Interrupted:
