@@ -19,7 +19,9 @@ The solid (:class:`mefx.solid.Solid`) runs on the electrophysiology's mesh (any 
 simplices: slab, box, mesh file, the truncated ellipsoid), or (``solid_coarsening`` k > 1)
 on the same slab (2D or 3D) with k times fewer squares per side: λ, the displacement and D
 (a continuous P1 field, averaged per EP cell) then move to the EP mesh and T_a to the solid
-by a transfer matrix built once (:mod:`mefx.transfer`).
+by a transfer matrix built once (:mod:`mefx.transfer`), through the run's mesh pair
+(:mod:`mefx.mesh_pair`: :class:`~mefx.mesh_pair.SameMesh` or
+:class:`~mefx.mesh_pair.CoarsenedSlab`).
 
 What they run is a :class:`MechanicsSetup` (:mod:`mefx.feedback_setup`, which imports no
 dolfinx: a scenario builds and checks it while it is validated).
@@ -29,7 +31,7 @@ from __future__ import annotations
 
 import bisect
 import logging
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from mpi4py import MPI
@@ -37,11 +39,10 @@ from mpi4py import MPI
 import dolfinx
 
 from mefx.diffusion import IndefiniteDiffusion, check_positive_definite, symmetric_eigenvalues
-from mefx.geometry import Block, Slab
 from mefx.io.names import DISPLACEMENT
 from mefx.kinematics import MechanicalFields, cell_geometry
 from mefx.projection import LumpedProjection
-from mefx.transfer import MeshTransfer
+from mefx.mesh_pair import slab_pair
 from mefx.solid import Solid
 from mefx.telemetry import Timings
 from mefx.feedback_setup import (INDEFINITE_POLICIES, SCHEMES, LoadPathSettings,  # noqa: F401
@@ -77,23 +78,9 @@ class MechanicalFeedback:
         self.setup, self.timings = setup, timings
         ep_mesh = V.mesh
         self.gdim = d = ep_mesh.geometry.dim
-        k = setup.solid_coarsening
-        self.matching = k == 1
-        if self.matching:
-            solid_domain, V1 = domain, V
-        else:
-            if not isinstance(geometry, (Slab, Block)):
-                raise ValueError("solid_coarsening needs a slab or a box (the solid's mesh is "
-                                 f"the same one with fewer cells), not a {type(geometry).__name__}")
-            slab = geometry
-            if slab.nx % k or slab.ny % k:
-                raise ValueError(f"solid_coarsening {k} must divide the slab's {slab.nx} × "
-                                 f"{slab.ny} squares")
-            coarse = replace(slab, nx=slab.nx // k, ny=slab.ny // k)
-            if d == 3:                  # through the thickness as far as it has cubes
-                coarse = replace(coarse, nz=max(1, slab.nz // k))
-            solid_domain = coarse.domain(ep_mesh.comm)
-            V1 = dolfinx.fem.functionspace(solid_domain.mesh, ("Lagrange", 1))
+        self.meshes = slab_pair(geometry, domain, setup.solid_coarsening, V)
+        self.matching = self.meshes.relation == "same"
+        solid_domain, V1 = self.meshes.solid_domain, self.meshes.V_solid
         mesh = solid_domain.mesh
         fibres = setup.fibre
         if setup.fibres is not None:
@@ -101,7 +88,7 @@ class MechanicalFeedback:
         self.mech = Solid(solid_domain, setup.model, setup.boundary_conditions(geometry),
                           setup.newton, fibres=fibres, V1=V1)
         self.fields = MechanicalFields(self.mech, V1)
-        self.transfer = MeshTransfer()
+        self.transfer = self.meshes.move
         T = dolfinx.fem.functionspace(ep_mesh, ("DG", 0, (d, d)))
         self.D = dolfinx.fem.Function(T, name="D")
         self._dg_dofs = T.dofmap.list[:, 0]
@@ -250,7 +237,7 @@ class MechanicalFeedback:
 
     def close(self) -> None:
         self.mech.close()
-        self.transfer.close()
+        self.meshes.close()
 
     def summary(self) -> dict:
         return {"scheme": self.scheme, "requested_scheme": self.setup.scheme,
