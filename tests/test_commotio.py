@@ -246,3 +246,39 @@ def test_window_edges_are_the_middles_of_their_brackets():
     assert w["lower_bracket"] == [-60.0, -50.0] and w["upper_bracket"] == [-30.0, -20.0]
     assert commotio.windows({40.0: runs}, ("sustained",))[40.0]["width_ms"] == 10.0
     assert commotio.windows({40.0: {0.0: {"outcome": "none"}}})[40.0] is None
+
+
+# -- the patch's stretch field ------------------------------------------------------------
+
+def _stretch(peak, diagonal="crossed", n=16):
+    from mefx import runner
+    from mefx import scenario as scn
+
+    sc = scn.from_dict({"mesh": {"n": n, "length": 2.0, "diagonal": diagonal},
+                        "mechanics": {"bcs": [{"kind": "fixed", "region": "bottom"}],
+                                      "scheme": "literal"},
+                        "impact": {"at_ms": 0.0, "peak": peak, "centre": [1.0, 2.0],
+                                   "radius": 0.3, "duration_ms": 10.0}})
+    with runner.simulation(sc, MPI.COMM_SELF) as sim:
+        sim.feedback.update(5.0, sim.monodomain)          # the pulse's peak: factor 1
+        return sim.coords.copy(), sim.lam.x.array.copy()
+
+
+def test_the_patch_stretch_is_local_symmetric_and_linear_at_small_load():
+    """At a peak of 1e-3 c1 the solid is linear: doubling the pressure doubles λ − 1 (to the
+    second-order terms, ~ε); on the crossed mesh the field is mirror symmetric about the
+    patch's centre line x = 1; it is largest just under the patch (0.25 cm deep here) and
+    under half that 1.2 cm away."""
+    x, lam1 = _stretch(0.006)
+    _, lam2 = _stretch(0.012)
+    e1, e2 = lam1 - 1.0, lam2 - 1.0
+    big = np.abs(e1).max()
+    assert 1e-5 < big < 1e-2
+    assert np.abs(e2 - 2 * e1).max() < 0.02 * big
+    mirror = np.lexsort((x[:, 1], np.round(2.0 - x[:, 0], 9)))
+    order = np.lexsort((x[:, 1], np.round(x[:, 0], 9)))
+    assert np.allclose(e1[order], e1[mirror], atol=1e-6 * big)
+    r = np.hypot(x[:, 0] - 1.0, x[:, 1] - 2.0)
+    k = int(np.argmax(e1))
+    assert e1[k] == big and r[k] < 0.6              # fibres along x stretch most just under it
+    assert np.abs(e1[r > 1.2]).max() < 0.5 * big

@@ -64,3 +64,61 @@ def test_a_blow_in_the_refractory_period_makes_nothing(tmp_path):
     assert out.kind == "none", out.reason
     assert s["stopped"]["kind"] == "quiescent"
     assert s["impact_activations"]["lambda_max"] > 1.1
+
+
+IMPACT_TOML = """name = "blow"
+[mesh]
+n = 24
+length = 3.0
+[time]
+duration = 60.0
+[mechanics]
+bcs = [{kind = "fixed", region = "bottom"}]
+load_path = {initial_nodes = 5, tol_lambda = 2e-3, tol_D = 1e-2}
+[mef]
+gs = 0.125
+u_sac = 0.75
+d2_rule = "zero"
+[impact]
+at_ms = 5.0
+peak = 45.0
+centre = [1.5, 3.0]
+radius = 0.4
+[output]
+fields = false
+"""
+
+
+def _run(ranks, path, out):
+    import os
+    import subprocess
+    import sys
+
+    from conftest import BIN, ROOT
+
+    cmd = [sys.executable, "-m", "mefx", "run", str(path), "--out", str(out), "--json"]
+    if ranks > 1:
+        if not (BIN / "mpiexec").exists():
+            pytest.skip("no mpiexec beside the interpreter")
+        cmd = [str(BIN / "mpiexec"), "-n", str(ranks), *cmd]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=ROOT,
+                       env={**os.environ, "MPIR_CVAR_ENABLE_HEAVY_YIELD": "1"})
+    assert r.returncode == 0, r.stderr[-3000:]
+    z = np.load(out / "activation.npz")
+    return z["coords"], z["activation_ms"]
+
+
+@pytest.mark.mpi
+def test_a_blow_from_a_scenario_file_on_two_ranks_is_the_serial_one(tmp_path):
+    """`mefx run` of an [impact] file: the patch cut on each rank's facets, the pulse's
+    beat the same on 1 and 2 ranks (activation times to the solvers' tolerance)."""
+    path = tmp_path / "blow.toml"
+    path.write_text(IMPACT_TOML)
+    x1, a1 = _run(1, path, tmp_path / "one")
+    x2, a2 = _run(2, path, tmp_path / "two")
+    o1, o2 = np.lexsort(np.round(x1, 9).T), np.lexsort(np.round(x2, 9).T)
+    assert np.allclose(x1[o1], x2[o2])
+    a1, a2 = a1[o1], a2[o2]
+    assert np.isfinite(a1).mean() > 0.5                 # the blow made a beat
+    assert np.array_equal(np.isfinite(a1), np.isfinite(a2))
+    assert np.nanmax(np.abs(a1 - a2)) < 0.11            # at most one step apart
