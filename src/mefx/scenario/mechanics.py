@@ -13,7 +13,8 @@ from mefx.mef import CASES, ActiveTension, StretchActivatedCurrent
 from mefx.scenario._base import NonNegFloat, PositiveFloat, _Section
 from mefx.scenario.electro import FibreConfig
 from mefx.solid import (ACTIVE_KINDS as ACTIVE_TERMS, BC_KINDS, MATERIALS, TRACES, ActiveStress,
-                        CardiacModel, Incompressible, MooneyRivlin, Penalty, SolverPolicy)
+                        CardiacModel, Compressible, Incompressible, MooneyRivlin, Penalty,
+                        SolverPolicy)
 
 
 class TimeLawConfig(_Section):
@@ -274,7 +275,10 @@ class MechanicsConfig(_Section):
             material = MooneyRivlin(self.c1, self.c2, self.trace)
         else:
             material = MATERIALS[self.material](**self.parameters)
-        volumetric = Incompressible() if self.kappa is None else Penalty(self.kappa)
+        if self.kappa is None and getattr(material, "compressible", False):
+            volumetric = Compressible()      # its own volumetric term, read on C
+        else:
+            volumetric = Incompressible() if self.kappa is None else Penalty(self.kappa)
         return CardiacModel(material, ActiveStress(self.active, self.transverse), volumetric)
 
     def newton(self) -> SolverPolicy:

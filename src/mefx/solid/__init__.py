@@ -14,10 +14,10 @@ from mefx.solid.bcs import BC_KINDS, Displacement, Fixed, Pressure, Spring, Trac
 from mefx.solid.dynamics import Dynamics, density_in
 from mefx.solid.materials import (MATERIALS, TRACES, Guccione, HolzapfelOgden, Isochoric,
                                   MooneyRivlin, NeoHookean, pk2)
-from mefx.solid.model import CardiacModel, Incompressible, Penalty
+from mefx.solid.model import CardiacModel, Compressible, Incompressible, Penalty
 from mefx.solid.policy import SolidDiverged, SolveReport, SolverPolicy
 
-__all__ = ["ACTIVE_KINDS", "ActiveStress", "BC_KINDS", "CardiacModel", "Displacement", "Dynamics",
+__all__ = ["ACTIVE_KINDS", "ActiveStress", "BC_KINDS", "CardiacModel", "Compressible", "Displacement", "Dynamics",
            "Fixed", "Guccione", "HolzapfelOgden", "Incompressible", "Isochoric", "MATERIALS",
            "MooneyRivlin", "NeoHookean", "Penalty", "Pressure", "Solid", "SolidDiverged",
            "SolveReport", "SolverPolicy", "Spring", "TRACES", "Traction", "density_in", "pk2",

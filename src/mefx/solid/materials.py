@@ -285,7 +285,8 @@ class Isochoric:
 
 
 MATERIALS = {"neo-hookean": NeoHookean, "mooney-rivlin": MooneyRivlin, "guccione": Guccione,
-             "holzapfel-ogden": HolzapfelOgden}
+             "holzapfel-ogden": HolzapfelOgden,
+             "holzapfel-ogden-benchmark": BenchmarkHolzapfelOgden}
 
 
 def pk2(material, F, fibres=None):
@@ -301,7 +302,5 @@ def pk2(material, F, fibres=None):
 def describe(material) -> dict:
     if isinstance(material, Isochoric):
         return {**describe(material.material), "read": "isochoric (Ψ of C̄ = J^(−2/3) C)"}
-    if isinstance(material, BenchmarkHolzapfelOgden):
-        return {"material": "holzapfel-ogden-benchmark", **asdict(material)}
     name = next(k for k, v in MATERIALS.items() if isinstance(material, v))
     return {"material": name, **asdict(material)}

@@ -10,6 +10,13 @@ isochoric C̄ = J^(−2/3) C, so the reference state is stress-free for every ma
 answer differs from the incompressible one by O(μ/κ):
 
     S = 2 ∂Ψ(C̄)/∂C + κ (J − 1) J C⁻¹ + S_a.
+
+Compressible (``Compressible()``, displacement only): the material carries its own
+volumetric energy (``material.compressible``, e.g. the elastodynamics benchmark's
+:class:`~mefx.solid.materials.BenchmarkHolzapfelOgden` with its κ/4 (J² − 1 − 2 ln J)), so
+its Ψ is read on C itself and nothing is added:
+
+    S = 2 ∂Ψ(C)/∂C + S_a.
 """
 
 from __future__ import annotations
@@ -46,13 +53,27 @@ class Penalty:
 
 
 @dataclass(frozen=True)
+class Compressible:
+    """Ψ(C) as the material writes it, with its own volumetric term (module docstring);
+    Lagrange of ``degree``, displacement only."""
+
+    degree: int = 2
+
+    def __post_init__(self):
+        integer("Compressible", "degree", self.degree, 1)
+
+
+VOLUMETRIC = (Incompressible, Penalty, Compressible)
+
+
+@dataclass(frozen=True)
 class CardiacModel:
     """``material`` + ``active`` (None: passive) + ``volumetric``. The paper's slab is the
     default: Mooney–Rivlin (6, 2) with the hydrostatic T_a J C⁻¹, incompressible."""
 
     material: object = field(default_factory=MooneyRivlin)
     active: ActiveStress | None = field(default_factory=ActiveStress)
-    volumetric: Incompressible | Penalty = field(default_factory=Incompressible)
+    volumetric: Incompressible | Penalty | Compressible = field(default_factory=Incompressible)
 
     def __post_init__(self):
         if not callable(getattr(self.material, "strain_energy", None)):
@@ -61,9 +82,14 @@ class CardiacModel:
         if not (self.active is None or isinstance(self.active, ActiveStress)):
             raise ValueError(f"CardiacModel.active must be an ActiveStress or None "
                              f"(got {type(self.active).__name__})")
-        if not isinstance(self.volumetric, (Incompressible, Penalty)):
-            raise ValueError(f"CardiacModel.volumetric must be Incompressible() or Penalty(kappa) "
-                             f"(got {type(self.volumetric).__name__})")
+        if not isinstance(self.volumetric, VOLUMETRIC):
+            raise ValueError(f"CardiacModel.volumetric must be Incompressible(), Penalty(kappa) "
+                             f"or Compressible() (got {type(self.volumetric).__name__})")
+        if isinstance(self.volumetric, Compressible) \
+                and not getattr(self.material, "compressible", False):
+            raise ValueError(f"CardiacModel.volumetric: Compressible() adds no volumetric term "
+                             f"and {type(self.material).__name__} has none of its own; use "
+                             f"Penalty(kappa) or Incompressible()")
 
     @property
     def incompressible(self) -> bool:
@@ -87,6 +113,8 @@ class CardiacModel:
         J = ufl.det(F)
         if self.incompressible:
             S = pk2(self.material, F, fibres) - p * J * ufl.inv(F.T * F)
+        elif isinstance(self.volumetric, Compressible):
+            S = pk2(self.material, F, fibres)
         else:
             C = ufl.variable(F.T * F)
             Cbar = ufl.det(C) ** (-1.0 / ufl.shape(C)[0]) * C
