@@ -113,7 +113,9 @@ class Sizes:
     """The scan: ``offsets`` (ms from the T wave's peak), ``peaks`` (pressure, the solid's
     stress units: the paper's Mooney–Rivlin c1 = 6), each change of outcome bisected to
     ``resolution_ms``; the rule's ``n_cycles``; the solid on a ``solid_coarsening`` times
-    coarser slab (``[mechanics] solid_coarsening``)."""
+    coarser slab (``[mechanics] solid_coarsening``). At each impact time of the highest
+    pressure's re-entry window the pressure that starts re-entry is bisected between the
+    next lower peak and it, to ``pressure_resolution``."""
 
     n: int
     dt: float
@@ -124,6 +126,7 @@ class Sizes:
     tips_every: int
     solid_coarsening: int = 1
     ecg_interval: float = 2.0
+    pressure_resolution: float = 2.5
 
     def as_dict(self) -> dict:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
@@ -285,6 +288,46 @@ def _bisect_scan(ctx, folder, size, t_peak, offsets, peaks, sac, label, rule) ->
     return known
 
 
+def _bisect_pressure(ctx, folder, size, t_peak, known, sac, rule) -> dict:
+    """{offset: {"runs": {peak: outcome}, "threshold": pressure or None, "bracket"}}: at each
+    offset where the highest peak gave re-entry, the pressure between the next lower peak
+    and it where the outcome turns to re-entry (the middle of the last bracket)."""
+    peaks = sorted(size.peaks)
+    if len(peaks) < 2:
+        return {}
+    top, below = peaks[-1], peaks[-2]
+    reentry = ("reentry", "sustained")
+    offsets = [o for o, r in sorted(known[top].items()) if r["outcome"] in reentry]
+    runs = {o: {p: r[o]["outcome"] for p, r in known.items() if o in r} for o in offsets}
+    brackets = {o: [below, top] for o in offsets}
+
+    def evaluate(asks, what):
+        cases = {(p, o): impact_case(size, t_peak + o, p, sac, "sac", rule) for p, o in asks}
+        out = ctx.sweep(list(cases.values()), folder, f"{NAME}: pressure {what}", fn=run_case)
+        for (p, o), c in cases.items():
+            r = out[c.key]
+            stop = (r.get("stopped") or {}).get("kind")
+            ok = not r.get("failed") and "impact_activations" in r and stop in (None, "quiescent")
+            runs[o][p] = rule.of_summary(r, t_peak + o).kind if ok else "failed"
+
+    evaluate([(below, o) for o in offsets if below not in runs[o]], "lower peak")
+    live = [o for o in offsets if runs[o][below] not in reentry + ("failed",)]
+    rnd = 0
+    while True:
+        open_ = [o for o in live
+                 if brackets[o][1] - brackets[o][0] > size.pressure_resolution + 1e-9]
+        if not open_:
+            break
+        rnd += 1
+        mids = {o: round(0.5 * sum(brackets[o]), 6) for o in open_}
+        evaluate([(m, o) for o, m in mids.items()], f"bisection {rnd}")
+        for o, m in mids.items():
+            brackets[o][runs[o][m] in reentry] = m       # re-entry: the upper end moves down
+    return {o: {"runs": {f"{p:g}": k for p, k in sorted(runs[o].items())},
+                "threshold": 0.5 * sum(brackets[o]) if o in live else None,
+                "bracket": brackets[o] if o in live else None} for o in offsets}
+
+
 def windows(known: dict, kinds=("reentry", "sustained")) -> dict:
     """Per peak: the offsets giving an outcome in ``kinds`` and the window's edges, each the
     middle of the bracket between the last offset without and the first with (the bracket
@@ -424,6 +467,7 @@ def run(ctx: Context) -> dict:
     sad = _bisect_scan(ctx, cases, size, t_peak, offsets, (top,), sac_on | SAD_ON, "sad", rule)
     win, win_sus, win_blocked = windows(known), windows(known, ("sustained",)), windows(blocked)
     win_sad = windows(sad)
+    thresholds = _bisect_pressure(ctx, cases, size, t_peak, known, sac_on, rule)
     scan = {p: [known[p][o]["outcome"] for o in offsets] for p in size.peaks}
     reentry_share = {p: float(np.mean([k in ("reentry", "sustained") for k in scan[p]]))
                      for p in size.peaks}
@@ -459,6 +503,12 @@ def run(ctx: Context) -> dict:
     rows.append(results.row("re-entry window with the SAC blocked (g = 0), width",
                             0.0 if wb is None else wb["width_ms"], None, f"p = {top:g}", "ms",
                             "no re-entry at any impact time" if wb is None else ""))
+    for o, th in sorted(thresholds.items()):
+        rows.append(results.row("pressure that starts re-entry", th["threshold"], None,
+                                f"T peak {o:+g} ms", "",
+                                f"between {th['bracket'][0]:g} (no re-entry) and "
+                                f"{th['bracket'][1]:g}" if th["bracket"] else
+                                f"re-entry already at {min(size.peaks[-2:]):g}: below the scan"))
     ws = win_sad[top]
     rows.append(results.row("re-entry window with SAD on (case D's D1, D2), width",
                             0.0 if ws is None else ws["width_ms"], None, f"p = {top:g}", "ms",
@@ -523,6 +573,7 @@ def run(ctx: Context) -> dict:
         "windows_sac_blocked": {f"{p:g}": w for p, w in win_blocked.items()},
         "outcomes_sad_on": _by_text(sad), "sad_on": SAD_ON,
         "windows_sad_on": {f"{p:g}": w for p, w in win_sad.items()},
+        "reentry_pressure": {f"{o:g}": th for o, th in sorted(thresholds.items())},
         "reentry_share_of_scan": {f"{p:g}": f for p, f in reentry_share.items()},
         "outcomes_in_link_window": {f"{p:g}": v for p, v in in_link.items()},
         "link_1998": LINK_1998, "link_2003": LINK_2003,
