@@ -177,7 +177,13 @@ def run(sc: Scenario, out: Path | None, show_progress: bool = True,
     for the sharing (see :mod:`mefx.experiments.prefix`).
 
     ``overrides``: the ``section.key=value`` lines already applied to ``sc`` (``mefx run
-    --set``), recorded in the summary as ``overrides`` and said before the first step."""
+    --set``), recorded in the summary as ``overrides`` and said before the first step.
+
+    A problem that runs itself (``sc.runs_itself``: the elastodynamics benchmark,
+    mechanics only) is handed the same arguments (``sc.run``)."""
+    if getattr(sc, "runs_itself", False):
+        return sc.run(None if out is None else Path(out), show_progress=show_progress, comm=comm,
+                   force=force, resume=resume, overrides=overrides, source=source)
     if out is not None:
         prepare_folder(out, force, resume, comm)
     t0 = time.perf_counter()

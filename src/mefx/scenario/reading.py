@@ -81,7 +81,9 @@ def load(path: str | Path, overrides: Sequence[str] = ()) -> root.Scenario:
     """The scenario of a TOML file, with ``overrides`` (``section.key=value`` lines, see
     :mod:`mefx.overrides`) applied to it before it is validated. A beat file (``kind =
     "beat"``, :mod:`mefx.beat.config`) gives a :class:`mefx.beat.problem.BeatProblem`,
-    which the runner runs as it runs a scenario."""
+    which the runner runs as it runs a scenario; an elastodynamics file (``kind =
+    "elastodynamics"``, :mod:`mefx.elastodynamics.config`) an
+    :class:`mefx.elastodynamics.problem.ElastodynamicsProblem`, which runs itself."""
     path = Path(path)
     try:
         text = path.read_text()
@@ -92,6 +94,12 @@ def load(path: str | Path, overrides: Sequence[str] = ()) -> root.Scenario:
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path}: invalid TOML: {e}") from None
     from mefx.beat.config import is_beat_scenario
+    from mefx.elastodynamics.config import is_elastodynamics_scenario
+
+    if is_elastodynamics_scenario(data):        # mechanics only: its own run (no EP)
+        from mefx.elastodynamics.problem import from_dict as elastodynamics
+
+        return elastodynamics(data, str(path), overrides)
 
     if is_beat_scenario(data):                  # a beat: the ventricle's coupling runs it
         from mefx.beat import config
