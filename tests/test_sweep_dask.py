@@ -335,24 +335,24 @@ def test_the_sweep_flags_are_checked_and_a_batch_cluster_is_built(tmp_path):
             Where(**kw)
     with pytest.raises(ValueError, match="--cluster-option 'cores': expected KEY=VALUE"):
         parse_options(["cores"])
-    opts = parse_options(["cores=8", "memory=16GB", "walltime=01:00:00", "account=abc",
+    opts = parse_options(["cores=12", "memory=16GB", "walltime=01:00:00", "account=abc",
                           'job_extra_directives=["--exclusive"]'])
-    assert dict(opts)["cores"] == 8 and dict(opts)["job_extra_directives"] == ["--exclusive"]
+    assert dict(opts)["cores"] == 12 and dict(opts)["job_extra_directives"] == ["--exclusive"]
     slurm = jobqueue_cluster(Where(cluster="slurm", cluster_jobs=3, ranks_per_case=2,
                                    cluster_options=opts))
     try:
         script = slurm.job_script()
     finally:
         slurm.close()
-    for line in ("#SBATCH --cpus-per-task=8", "#SBATCH -A abc", "#SBATCH -t 01:00:00",
-                 "#SBATCH --exclusive", "--nworkers 4", "--resources case=1"):
+    for line in ("#SBATCH --cpus-per-task=12", "#SBATCH -A abc", "#SBATCH -t 01:00:00",
+                 "#SBATCH --exclusive", "--nworkers 6 ", "--resources case=1"):
         assert line in script, script
-    pbs = jobqueue_cluster(Where(cluster="pbs", cluster_options=parse_options(["cores=4",
+    pbs = jobqueue_cluster(Where(cluster="pbs", cluster_options=parse_options(["cores=16",
                                                                                 "memory=8GB"])))
     try:
         script = pbs.job_script()
     finally:
         pbs.close()
-    assert "ncpus=4" in script and "--nworkers 4" in script and "--nthreads 1" in script
+    assert "ncpus=16" in script and "--nworkers 16 " in script and "--nthreads 1 " in script
     with pytest.raises(ExecutorError, match="--cluster slurm: .*cores and memory.*--cluster-option"):
         jobqueue_cluster(Where(cluster="slurm"))
