@@ -194,3 +194,34 @@ def test_activation_alone_empties_the_cavity_and_pulls_the_base_to_the_apex(tmp_
     assert rows[-1, header.index("p0_ux_m")] < 0
     assert result["elastodynamics"]["pressure_max_pa"] == 0.0
     assert result["elastodynamics"]["tau_max_pa"] > 2e4
+
+
+def test_reading_a_case_imports_no_solver():
+    """As every scenario file: checking one loads no dolfinx, PETSc, UFL, basix or FFCx
+    (a fresh interpreter, this one has them)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, mefx.scenario as scn; scn.load(sys.argv[1], ['mesh.h=0.01']); "
+            "print(sorted(m for m in ('dolfinx', 'petsc4py', 'ufl', 'basix', 'ffcx') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code, str(CASES["1"])], capture_output=True,
+                         text=True, check=True).stdout.strip()
+    assert out == "[]"
+
+
+@pytest.mark.long
+def test_two_ranks_write_the_same_points_csv_as_one(tmp_path):
+    """Case 1, coarse, three 10 ms steps: ``mpiexec -n 2`` gives the serial file to round-off
+    (measured 3e-13 mL, displacements far below)."""
+    from conftest import mefx_cmd
+
+    sets = sum((["--set", s] for s in [*COARSE, "time.t_end=0.03"]), [])
+    for ranks in (1, 2):
+        mefx_cmd("run", str(CASES["1"]), "--out", str(tmp_path / f"r{ranks}"), "--json", *sets,
+                 ranks=ranks)
+    (h1, one), (h2, two) = (read_points(tmp_path / f"r{r}") for r in (1, 2))
+    assert h1 == h2 == COLUMNS and one.shape == (4, 8)
+    assert np.abs(one[-1, 1:7]).max() > 1e-4                  # m: it moved
+    np.testing.assert_allclose(two[:, 1:7], one[:, 1:7], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(two[:, 7], one[:, 7], rtol=1e-12)
