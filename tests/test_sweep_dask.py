@@ -101,6 +101,17 @@ def ncalls(calls: Path, key: str) -> int:
     return sum(1 for p in calls.iterdir() if p.name.rsplit(".", 2)[0] == key) if calls.exists() else 0
 
 
+@pytest.fixture(autouse=True)
+def watchdog():
+    """A sweep that never ends (a lost task, a rank that never exits) must not hang the
+    suite: after 300 s every thread's traceback is printed and the process ends."""
+    import faulthandler
+
+    faulthandler.dump_traceback_later(300, exit=True)
+    yield
+    faulthandler.cancel_dump_traceback_later()
+
+
 @pytest.fixture(scope="module")
 def cluster():
     from distributed import LocalCluster

@@ -369,7 +369,7 @@ class DaskExecutor(cf.Executor):
         """The workers there are now (or, for a batch cluster whose jobs have not started,
         the ones asked for): the sweep's estimate of the time left uses it."""
         try:
-            now = len(self.client.scheduler_info(n_workers=-1)["workers"])
+            now = len(_workers(self.client))
         except Exception:  # noqa: BLE001
             now = 0
         return max(now, self._planned or 0) or None
@@ -450,9 +450,17 @@ def connect(where: Where):
     return client
 
 
+def _workers(client) -> dict:
+    """The scheduler's workers, all of them (newer Dask lists only the first few unless
+    asked for all)."""
+    try:
+        return client.scheduler_info(n_workers=-1)["workers"]
+    except TypeError:                       # a Dask without n_workers
+        return client.scheduler_info()["workers"]
+
+
 def _check_threads(client, address: str, ranks: int) -> None:
-    threads = {w.get("name", a): w.get("nthreads", 1)
-               for a, w in client.scheduler_info(n_workers=-1)["workers"].items()}
+    threads = {w.get("name", a): w.get("nthreads", 1) for a, w in _workers(client).items()}
     many = {k: n for k, n in threads.items() if n > 1}
     if many and ranks == 1:
         client.close()
@@ -481,8 +489,6 @@ def jobqueue_cluster(where: Where):
                                 f"--ranks-per-case {k}")
         kw["processes"] = cores // k
     kw["worker_extra_args"] = [*kw.get("worker_extra_args", ()), "--resources", f"{RESOURCE}=1"]
-    if k > 1 and "python" not in kw:
-        kw["python"] = sys.executable
     try:
         return cls(**kw)
     except (ValueError, TypeError, KeyError) as exc:
