@@ -109,6 +109,7 @@ def _run(ranks, path, out):
 
 
 @pytest.mark.mpi
+@pytest.mark.slow
 def test_a_blow_from_a_scenario_file_on_two_ranks_is_the_serial_one(tmp_path):
     """`mefx run` of an [impact] file: the patch cut on each rank's facets, the pulse's
     beat the same on 1 and 2 ranks (activation times to the solvers' tolerance)."""

@@ -28,9 +28,7 @@ cluster) runs them, and a rerun skips the finished ones.
 
 from __future__ import annotations
 
-import copy
 import csv
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -190,12 +188,22 @@ def impact_case(size: Sizes, t_impact: float, peak: float, sac: dict, label: str
                  "activations_from": t_impact, "quiet_after": t_impact + PULSE_MS})
 
 
+def _case_comm():
+    """The sweep engine's communicator for a case (k ranks of an MPI case, else
+    COMM_SELF), where the engine offers one."""
+    from mpi4py import MPI
+
+    try:
+        from mefx.experiments.executors import case_comm
+    except ImportError:
+        return MPI.COMM_SELF
+    return case_comm()
+
+
 def run_case(params: dict, case_dir: Path) -> dict:
     """The case function: one scenario run (as :func:`mefx.experiments.cases.run`) with the
     impact's activation record (:class:`mefx.analysis.outcome.ImpactActivations`) and,
     after the pulse, a stop once nothing has been excited for ``QUIET_MS``."""
-    from mpi4py import MPI
-
     from mefx import runner
     from mefx import scenario as scn
     from mefx.analysis.outcome import ImpactActivations
@@ -217,7 +225,7 @@ def run_case(params: dict, case_dir: Path) -> dict:
     if params.get("quiet_after") is not None:
         observers.append(Quiescence(QUIET_MS, params["quiet_after"]))
     start = params.get("start_from")
-    summary = runner.run(sc, case_dir, show_progress=False, comm=MPI.COMM_SELF,
+    summary = runner.run(sc, case_dir, show_progress=False, comm=_case_comm(),
                          extra_observers=observers,
                          start_from=case_dir.parent / start if start else None)
     return {k: v for k, v in summary.items() if k not in DROP}
