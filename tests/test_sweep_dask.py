@@ -241,6 +241,7 @@ def test_a_worker_killed_mid_case_reruns_it_and_the_sweep_completes(tmp_path, da
     assert worker_pids(dask_ex) != before               # the dead worker was replaced
 
 
+@pytest.mark.mpi
 def test_each_case_an_mpi_job_of_two_ranks(tmp_path, dask_ex):
     """--ranks-per-case 2 on the Dask workers: each case runs on 2 MPI ranks (the mesh
     distributed over them) and gives the serial run's numbers; a case whose rank 1 raises
@@ -270,6 +271,7 @@ def comm_size(params: dict, case_dir: Path) -> dict:
     return {"ranks": case_comm().size}
 
 
+@pytest.mark.mpi
 def test_ranks_per_case_on_the_local_pool_and_an_unmarked_function(tmp_path, caplog):
     """--ranks-per-case 2 without Dask (open_executor: the local pool): the case runs on 2
     ranks; a case function not marked on_case_comm runs on 1, with a warning naming it."""
