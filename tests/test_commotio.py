@@ -282,3 +282,60 @@ def test_the_patch_stretch_is_local_symmetric_and_linear_at_small_load():
     k = int(np.argmax(e1))
     assert e1[k] == big and r[k] < 0.6              # fibres along x stretch most just under it
     assert np.abs(e1[r > 1.2]).max() < 0.5 * big
+
+
+# -- the scan's bisections on a known map --------------------------------------------------
+
+T_PEAK = 1454.0
+
+
+def truth(p, o):
+    """Re-entry for p ≥ 44 + 0.2 (o + 27) on −27 ≤ o ≤ 2 ms from the T peak; a beat at
+    p ≥ 38 after −20 ms; nothing otherwise."""
+    if -27.0 <= o <= 2.0 and p >= 44.0 + 0.2 * (o + 27.0):
+        return "reentry"
+    return "premature" if p >= 38.0 and o > -20.0 else "none"
+
+
+class KnownMap:
+    """A context whose sweep answers from :func:`truth` with the records the rule reads."""
+
+    def __init__(self):
+        self.asked = []
+
+    def sweep(self, cases, folder, label, fn=None):
+        out = {}
+        for c in cases:
+            imp = c.params["scenario"]["impact"]
+            p, o = imp["peak"], imp["at_ms"] - T_PEAK
+            self.asked.append((p, round(o, 6)))
+            f1, f2 = {"none": (0.0, 0.0), "premature": (1.0, 0.0),
+                      "reentry": (1.0, 0.4)}[truth(p, o)]
+            out[c.key] = {"impact_activations": {"fraction_once": f1, "fraction_twice": f2,
+                                                 "lambda_max": 1.5, "first_ms": None},
+                          "spiral_tips": {"series": {"t_ms": [imp["at_ms"]], "tips": [0]}}}
+        return out
+
+
+def test_the_scan_and_its_bisections_find_a_known_window(tmp_path):
+    size = commotio.Sizes(50, 0.1, (-100.0, -70.0, -40.0, -10.0, 20.0, 50.0), (30.0, 40.0, 50.0),
+                          3.75, 2.0, 20)
+    rule = OutcomeRule(commotio.CYCLE_MS, size.n_cycles)
+    ctx = KnownMap()
+    sac = commotio.equivalent_sac([commotio.SAC_NONSELECTIVE])
+    known = commotio._bisect_scan(ctx, tmp_path, size, T_PEAK, size.offsets, size.peaks, sac,
+                                  "sac", rule)
+    assert all(truth(p, o) == r["outcome"] for p in known for o, r in known[p].items())
+    w = commotio.windows(known)
+    assert w[30.0] is None and w[40.0] is None
+    lo, hi = w[50.0]["lower_ms"], w[50.0]["upper_ms"]
+    assert abs(lo - -27.0) <= 1.875 and abs(hi - 2.0) <= 1.875         # half the resolution
+    for a, b in (w[50.0]["lower_bracket"], w[50.0]["upper_bracket"]):
+        assert b - a <= size.resolution_ms
+    th = commotio._bisect_pressure(ctx, tmp_path, size, T_PEAK, known, sac, rule)
+    assert set(th) == set(w[50.0]["offsets_in"])
+    for o, t in th.items():
+        exact = 44.0 + 0.2 * (o + 27.0)
+        assert t["bracket"][1] - t["bracket"][0] <= size.pressure_resolution
+        assert t["bracket"][0] < exact <= t["bracket"][1]
+    assert len(ctx.asked) == len(set(ctx.asked))                         # nothing run twice

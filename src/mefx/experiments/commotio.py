@@ -530,7 +530,8 @@ def run(ctx: Context) -> dict:
                "detail": f"outcomes with the SAC blocked: {', '.join(blocked_kinds)}"},
               {"key": "window-on-t-upslope", "claim": "VF only for impacts on the T wave's "
                "upslope, ~10–40 ms before its peak", "source": LINK_1998,
-               "test": "every re-entry window (any pressure) within [−40 − r, −10 + r] ms, r the "
+               "test": "every re-entry window (any pressure) within [−40 − r, −10 + r] ms, r "
+               "the "
                "bisection's resolution", **_claim_window(win, size.resolution_ms)}]
     notes = [
         f"Tissue: the paper's Fenton–Karma slab (6.2 cm, {size.n}² squares, dt {size.dt:g} ms), "
