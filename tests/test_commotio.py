@@ -339,3 +339,18 @@ def test_the_scan_and_its_bisections_find_a_known_window(tmp_path):
         assert t["bracket"][1] - t["bracket"][0] <= size.pressure_resolution
         assert t["bracket"][0] < exact <= t["bracket"][1]
     assert len(ctx.asked) == len(set(ctx.asked))                         # nothing run twice
+
+
+def test_the_impact_block_of_the_docs_is_a_valid_scenario():
+    import re
+    import textwrap
+    import tomllib
+
+    from conftest import ROOT
+    from mefx import scenario as scn
+
+    page = (ROOT / "docs" / "commotio.rst").read_text()
+    block = re.search(r"\.\. code-block:: toml\n\n((?:   .*\n|\n)+)", page).group(1)
+    sc = scn.from_dict(tomllib.loads(textwrap.dedent(block)))
+    assert sc.impact.build() == Impact(1434.0, 50.0, (3.1, 6.2), 0.6, 10.0, "top")
+    assert sc.mechanics_setup().bcs[-1].region == PATCH

@@ -535,9 +535,9 @@ def run(ctx: Context) -> dict:
                "bisection's resolution", **_claim_window(win, size.resolution_ms)}]
     notes = [
         f"Tissue: the paper's Fenton–Karma slab (6.2 cm, {size.n}² squares, dt {size.dt:g} ms), "
-        "not TP06: re-entry needs a tissue larger than its wavelength, ~10 cm for TP06 at "
-        "normal CV (a 10 × 10 cm TP06 sheet at its 0.025 cm step does not fit in minutes on "
-        "2 cores); the paper's Mooney–Rivlin solid (c1 = 6, c2 = 2, incompressible, plane "
+        "not TP06: re-entry needs a tissue larger than its wavelength, CV × APD of order "
+        "0.6 m/s × 0.3 s ≈ 15–20 cm for TP06 (a sheet that size at TP06's ~0.025 cm step "
+        "does not fit in minutes on 2 cores); the paper's Mooney–Rivlin solid (c1 = 6, c2 = 2, incompressible, plane "
         f"strain) on a {size.solid_coarsening}× coarser slab, bottom edge held, the "
         f"load-path table refined to λ ± {LOAD_PATH['tol_lambda']:g}, D ± "
         f"{100 * LOAD_PATH['tol_D']:g} %. SAD off (D1 = D2 = 0) but in the SAD-on row "
