@@ -66,13 +66,14 @@ class Simulation:
     paper's feedback of ``setup.mechanics``, or ``coupling``, an object built outside, such
     as the beat's :class:`mefx.beat.coupling.VentricleCoupling`), then the observers.
 
-    A coupling has ``D`` (the diffusion the EP starts with), ``lam`` and ``Ta`` (EP fields;
-    ``lam_ep`` and ``Ta_ep`` for one built outside),
-    ``output`` (its output fields by name), ``update(t, monodomain)`` after each EP step,
-    ``displacement()``, ``refresh_output()``, ``prepare_output()``, ``checkpoint_state()``,
-    ``restore_state(state)``, ``after_restore(monodomain, t)``, ``summary()`` and
-    ``close()``; one built outside also ``attach(sim)`` (called once the EP exists) and
-    ``step_current`` (the MEF part of Step 1, or None)."""
+    A coupling answers :class:`mefx.couplings.protocol.Coupling`: ``D`` (the diffusion the EP
+    starts with), ``lam`` and ``Ta`` (EP fields), ``output`` (its output fields by name),
+    ``update(t, monodomain)`` after each EP step, ``displacement()``, ``refresh_output()``,
+    ``prepare_output()``, ``checkpoint_state()``, ``restore_state(state)``,
+    ``after_restore(monodomain, t)``, ``summary()`` and ``close()``; one built outside
+    (:class:`~mefx.couplings.protocol.BuiltOutside`) also ``attach(sim)`` (called once the
+    EP exists), ``lam_ep`` and ``Ta_ep`` and ``step_current`` (the MEF part of Step 1, or
+    None)."""
 
     def __init__(self, setup: ElectroSetup, comm: MPI.Comm = MPI.COMM_WORLD, coupling=None):
         self.setup = setup

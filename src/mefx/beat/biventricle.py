@@ -8,11 +8,13 @@ p_LV on ``lv_endocardium`` and p_RV on ``rv_endocardium``, and two cavity volume
 its endocardium closed by the base plane (:class:`~mefx.geometry.ventricle.CavityVolume`
 with ``region``). Each mechanics step the loop finds (p_LV, p_RV) such that the solid's
 two volumes are the loop's (its quasi-Newton over whole solid solves; no bordered Newton
-for two cavities), then advances its ODEs. Everything else — Land 2017 per EP step, T_a(F)
+for two cavities), then advances its ODEs (:class:`mefx.couplings.cavities.LoopCavities`,
+the coupling's ``circuit``). Everything else — Land 2017 per EP step, T_a(F)
 with the stretch rate in the solid's Newton, the feedbacks, D, the SAC — is
 VentricleCoupling's own, inherited.
 
-The beat starts filled: at t = 0 the solid under ``filling_kpa`` (p_LV, p_RV), the loop's
+The beat starts filled: at t = 0 the solid under ``filling_kpa`` (p_LV, p_RV) in
+:data:`~mefx.couplings.cavities.FILLING` increments, the loop's
 V_LV, V_RV those of the solid, its atria at the same pressures (the package's default
 state otherwise, sized to the LV's cavity: ``scale`` = V_LV,ref/120 mL).
 
@@ -27,7 +29,6 @@ from __future__ import annotations
 
 import math
 import tempfile
-import time
 from dataclasses import asdict, dataclass
 from typing import Callable
 
@@ -36,21 +37,16 @@ from mpi4py import MPI
 
 from mefx.beat.coupling import VentricleCoupling, _Built
 from mefx.beat.setup import BeatSetup
-from mefx.circulation import MMHG, CirculationError
+from mefx.circulation import MMHG
 from mefx.circulation.closed_loop import BiventricularLoop, LoopStep
 from mefx.coupling import ElectroSetup
+from mefx.couplings.cavities import FILLING, LoopCavities  # noqa: F401 (FILLING: its name here)
 from mefx.geometry.biventricle import FACETS, Biventricle
 from mefx.geometry.ventricle import CavityVolume, check_regions
 from mefx.io import names as output_names
 from mefx.stimulus import Box, Stimulus, Tagged
 
 CAVITIES = ("lv", "rv")
-FILLING = (1 / 64, 1 / 16, 0.25, 0.5, 0.75, 1.0)
-"""The fractions of ``filling_kpa`` the solid is filled through at t = 0. From the reference
-Newton converges at 1/64 of 8 mmHg, not at 1/16 (continuation cuts 1/4 to 1/64), and then
-at most ×4 per increment: at h = 0.8 cm 6 solves, 56 Newton iterations and no cut, where
-(1/4, 1/2, 3/4, 1) took 4 cuts and 145 iterations (20.5 against 9.2 s of CPU) for the same
-volumes to 1e-14."""
 HUMAN_LV_ML = 120.0
 """The LV volume the package's loop is sized for (its default V_LV 118.5 mL)."""
 
@@ -158,17 +154,6 @@ class BiventricleSetup:
         return d
 
 
-class _LoopStart:
-    """What VentricleCoupling.attach asks its circulation for at t = 0: here the filled
-    biventricle and the loop started from it (``BiventricleCoupling._start``)."""
-
-    def __init__(self, coupling):
-        self.coupling = coupling
-
-    def initial_state(self, volume, p_arterial):
-        return self.coupling._start()
-
-
 class BiventricleCoupling(VentricleCoupling):
     """The beat of ``setup`` (its EP, contraction, solid, feedback and times; its
     ``ventricle``, ``circulation`` and ``coupling`` are not read) on ``biventricle``, in
@@ -207,7 +192,7 @@ class BiventricleCoupling(VentricleCoupling):
             loop = default_loop(biventricle, self.filling_kpa, self._loop_dir.name,
                                 **(loop_options or {}))
         self.loop = loop
-        self.circulation = _LoopStart(self)
+        self.circulation = loop
         domain = biventricle.domain(comm)
         check_regions(domain, FACETS)
         self._build(domain, biventricle.fibres(domain), [f"{c}_endocardium" for c in CAVITIES],
@@ -217,7 +202,8 @@ class BiventricleCoupling(VentricleCoupling):
         self.reference_volumes = {c: CavityVolume(domain, region=f"{c}_endocardium")()
                                   for c in CAVITIES}
         self.cavity = self.cavities["lv"]
-        self.monolithic = None
+        self.circuit = LoopCavities(self._solver, self.cavities, loop, self.filling_kpa,
+                                    setup.dt_mech)
         self.record_rv: list[dict] = []
 
     def electro_setup(self) -> ElectroSetup:
@@ -227,7 +213,7 @@ class BiventricleCoupling(VentricleCoupling):
                             stimuli=biventricle_stimuli(s, self.biventricle))
 
     def attach(self, sim) -> None:
-        super().attach(sim)                        # calls _start (the loop's t = 0)
+        super().attach(sim)               # the loop's t = 0: LoopCavities.initial_state
         self.record_rv = [self._row_of(self.circ_state, 1)]
 
     def _stop(self, kind: str, message: str):
@@ -235,32 +221,6 @@ class BiventricleCoupling(VentricleCoupling):
         if self.circ_state is not None:
             stop.phase = self.circ_state.phase[0]
         return stop
-
-    # -- the solid under the two pressures -------------------------------------------
-    def _volumes(self, p, t: float, phase: str = "") -> np.ndarray:
-        """The solid's two cavity volumes (mL) under p = (p_LV, p_RV) kPa, the current T_a."""
-        p = np.asarray(p, dtype=float)
-        self.solid.set_factors(p)
-        self._solve(self.solid.solve, f"pressures p_LV {p[0]:.4g}, p_RV {p[1]:.4g} kPa", t,
-                    phase)
-        self._check_cells(float(p.max()), t, phase)
-        return np.array([self.cavities[c]() for c in CAVITIES])
-
-    def _start(self) -> LoopStep:
-        """t = 0: the solid filled to ``filling_kpa`` in :data:`FILLING` increments, the
-        loop's ventricles set to its volumes."""
-        p = np.array(self.filling_kpa)
-        for f in FILLING:
-            V = self._volumes(f * p, 0.0, "filling")
-        self.loop.set_volumes(V)
-        self.loop.pressures = p.copy()
-        var = self.loop.model.update_static_variables(0.0, self.loop.model.state)
-        flows = {n: float(var[i]) for n, i in (("Q_MV", 4), ("Q_AV", 5), ("Q_TV", 6),
-                                                ("Q_PV", 7))}
-        y = self.loop.model.state
-        return LoopStep(0.0, (float(p[0]), float(p[1])), (float(V[0]), float(V[1])),
-                        ("filling", "filling"), flows, (float(y[4] * MMHG),
-                                                        float(y[6] * MMHG)), 1, 0)
 
     # -- after each EP step (VentricleCoupling.update, with both cavities) -------------
     def _record(self, state) -> bool:
@@ -275,21 +235,6 @@ class BiventricleCoupling(VentricleCoupling):
                 f"{state.phase[0]:<22} {pl / MMHG:5.1f} mmHg {vl:7.3f} mL | RV "
                 f"{state.phase[1]:<22} {pr / MMHG:5.1f} mmHg {vr:7.3f} mL  T_a max "
                 f"{self.record[-1]['T_a_max']:.1f} kPa")
-
-    def _pressures(self, state):
-        """The loop's step: (p_LV, p_RV) of the solid's volumes, the solid at them."""
-        s, sim = self.setup, self.sim
-        t0 = time.perf_counter()
-        solid_before = self.timings["solid"]
-        try:
-            new = self.loop.step(s.dt_mech, lambda p: self._volumes(p, sim.t, "loop"))
-        except CirculationError as e:
-            raise self._stop("circulation", str(e)) from None
-        self.timings["circulation"] += (time.perf_counter() - t0
-                                        - (self.timings["solid"] - solid_before))
-        if not np.array_equal(self.solid.factors, np.array(new.pressure)):
-            self._volumes(new.pressure, sim.t, "re-solve")      # the accepted pressures
-        return new
 
     def _row(self, state) -> dict:
         return self._row_of(state, 0)

@@ -1,6 +1,10 @@
 """The beat's coupling: Steps 2–3 of the one coupled run (:class:`mefx.coupling.Simulation`)
 on the left ventricle, with the Land 2017 contraction and a circulation in it (docs: model,
-§Time stepping, Steps 1–3).
+§Time stepping, Steps 1–3). A coupling of :mod:`mefx.couplings.protocol`, composed of its
+parts: the contraction with its stretch rate (:mod:`mefx.couplings.contraction`), the
+cavity against the circulation (:mod:`mefx.couplings.cavities`) and the EP's mesh beside
+the solid's (:mod:`mefx.mesh_pair`); what stays here is the order of the steps, the
+feedback on the ventricle (D, the SAC), the record and the checkpoint.
 
 Per EP step Δt (after Step 1, which :class:`~mefx.coupling.Simulation` takes: TP06 with the
 stimulus on the endocardium's nodes, the tissue's D in physical units along the helix
@@ -66,7 +70,6 @@ number of ranks.
 
 from __future__ import annotations
 
-import logging
 import time
 import weakref
 from dataclasses import asdict, dataclass
@@ -79,20 +82,16 @@ from mpi4py import MPI
 import dolfinx
 
 from mefx.beat.setup import BeatSetup, stimuli
-from mefx.circulation import MMHG, CirculationError
-from mefx.circulation.monolithic import MonolithicStep, NotConverged
+from mefx.circulation import MMHG
 from mefx.circulation.phases import CirculationState
-from mefx.contraction import Land2017
 from mefx.coupling import ElectroSetup, RunStopped
+from mefx.couplings.cavities import CavitySolver, OneCavity
+from mefx.couplings.contraction import LandContraction
 from mefx.diffusion import IndefiniteDiffusion, check_positive_definite
 from mefx.geometry.ventricle import CavityVolume, check_regions
 from mefx.io import names as output_names
-from mefx.kinematics import cell_geometry
 from mefx.mef import ActiveTension, FeedbackStep, StretchActivatedCurrent
-from mefx.projection import CellAverage, LumpedProjection
-from mefx.solid import ActiveStress, CardiacModel, Fixed, Pressure, Solid, SolidDiverged, Spring
-
-log = logging.getLogger(__name__)
+from mefx.solid import ActiveStress, CardiacModel, Fixed, Pressure, Solid, Spring
 
 
 @dataclass(frozen=True)
@@ -109,7 +108,11 @@ class _Built:
 class VentricleCoupling:
     """The beat of ``setup`` as the coupling of a :class:`~mefx.coupling.Simulation` (see the
     module): build it, then ``Simulation(coupling.electro_setup(), comm, coupling=coupling)``,
-    which calls :meth:`attach` and, after every EP step, :meth:`update`.
+    which calls :meth:`attach` and, after every EP step, :meth:`update`. Its parts:
+    ``contraction`` (:class:`~mefx.couplings.contraction.LandContraction`), ``circuit`` (the
+    cavity against the circulation, :class:`~mefx.couplings.cavities.OneCavity`, its solves
+    by :class:`~mefx.couplings.cavities.CavitySolver`) and ``meshes`` (the EP's mesh and the
+    solid's, :mod:`mefx.mesh_pair`).
 
     Public state: ``record`` (per mechanics step: ``t_ms``, ``phase``,
     ``cavity_pressure_kPa``, ``cavity_volume_mL``, ..., the names of :mod:`mefx.io.names`),
@@ -133,14 +136,14 @@ class VentricleCoupling:
         self._build(domain, setup.ventricle.fibres(domain), ("endocardium",),
                     setup.ep_refinement)
         self.cavity = CavityVolume(domain, self.solid.u)
-        self.monolithic = (MonolithicStep(self.solid, self.cavity, self.circulation)
-                           if setup.coupling == "monolithic" else None)
+        self.circuit = OneCavity(self._solver, self.cavity, self.circulation, setup.coupling,
+                                 setup.dt_mech)
 
     def _build(self, domain, fibre_field, pressure_regions, ep_refinement: int) -> None:
         """What every ventricle's coupling holds: the solid on ``domain`` (fibres of
         ``fibre_field``, a follower pressure on each of ``pressure_regions``, the setup's
-        supports), Land's states, the EP's mesh (the solid's refined ``ep_refinement``
-        times) with its D, the cell model, the fields and the counters."""
+        supports), the contraction at its nodes, its solves, the EP's mesh (the solid's
+        refined ``ep_refinement`` times) with its D, the cell model and the record."""
         from mefx.beat.meshes import beat_meshes
         from mefx.cells import OdeModel
         from mefx.feedback import solid_fibres
@@ -157,18 +160,17 @@ class VentricleCoupling:
             k = setup.spring_kpa_per_cm
             bcs += [Spring("base", k), Spring("epicardium", k, normal_only=True)]
         model = CardiacModel(setup.material, ActiveStress("fibre"))
-        self.land = Land2017.load(dict(setup.contraction_parameters))
-        n = V.dofmap.index_map.size_local + V.dofmap.index_map.num_ghosts
-        self.land_states = self.land.initial_states(n)
-        self._land_index = {k: i for i, k in enumerate(self.land.state_names)}
-        tension = self._implicit_tension(V, model, fibres[0]) if setup.implicit_rate else None
+        self.contraction = LandContraction(V, setup.contraction_parameters, setup.implicit_rate,
+                                           setup.dt_mech)
+        tension = self.contraction.tension(model.volumetric.degree, fibres[0])
         self.solid = Solid(domain, model, bcs, setup.policy, fibres=fibres, V1=V,
                            tension=tension)
         # the tolerance's scale: the full pressure on the reference at T_a = 0, fixed here
         # (computed lazily it would hold the T_a of a resumed beat's first solve)
         self.solid.reference_residual()
-        self.fallbacks = 0
-        self._project = LumpedProjection(V)
+        self.timings = {"contraction": 0.0, "solid": 0.0, "circulation": 0.0, "feedback": 0.0}
+        self._solver = CavitySolver(self.solid, mesh, self.comm, self.timings, self._stop,
+                                    self.contraction.Ta)
         sad = self.sad = setup.sad()
         I = ufl.Identity(3)
         # the EP's mesh: the solid's (identity transfers) or the solid's refined
@@ -180,20 +182,53 @@ class VentricleCoupling:
             D = sad.d0 * I + (sad.d_fibre - sad.d0) * ufl.outer(f0, f0)
         self.D = D
         self.ionic = OdeModel.load(setup.ionic_model)
-        self.Ta = np.zeros(n)
-        self.lam = dolfinx.fem.Function(V, name="lambda")
-        self.lam.x.array[:] = 1.0
-        self.dlam = np.zeros(n)
-        self._average = CellAverage(mesh)
-        self._cells = cell_geometry(mesh)
         self.record: list[dict] = []
-        self.newton_iterations = 0
-        self.solves = 0
-        self.cuts = 0
         self.circ_state = None
         self.stepped = False
         self._next_say = 0.0
-        self.timings = {"contraction": 0.0, "solid": 0.0, "circulation": 0.0, "feedback": 0.0}
+
+    # -- the parts' state, by the names it has always had ---------------------------------
+    @property
+    def land(self):
+        return self.contraction.land
+
+    @property
+    def land_states(self):
+        return self.contraction.states
+
+    @property
+    def Ta(self) -> np.ndarray:
+        return self.contraction.Ta
+
+    @property
+    def lam(self) -> dolfinx.fem.Function:
+        return self.contraction.lam
+
+    @property
+    def dlam(self) -> np.ndarray:
+        return self.contraction.dlam
+
+    @property
+    def solves(self) -> int:
+        return self._solver.solves
+
+    @property
+    def newton_iterations(self) -> int:
+        return self._solver.newton_iterations
+
+    @property
+    def cuts(self) -> int:
+        return self._solver.cuts
+
+    @property
+    def fallbacks(self) -> int:
+        return self._solver.fallbacks
+
+    @property
+    def monolithic(self):
+        """The bordered Newton step (:class:`mefx.circulation.monolithic.MonolithicStep`),
+        None where the coupling is secant."""
+        return getattr(self.circuit, "monolithic", None)
 
     def electro_setup(self) -> ElectroSetup:
         """Step 1's setup: TP06 (or the setup's cell model) on the EP's mesh with the
@@ -231,7 +266,7 @@ class VentricleCoupling:
             def current(u, lam, ta, i_ext, dt, i_extra):
                 sac(u, lam, scratch, i_ext, dt, i_extra)
             self.step_current = current
-        self.circ_state = self.circulation.initial_state(self._initial_volume, s.p_arterial)
+        self.circ_state = self.circuit.initial_state(s.p_arterial)
         self.record = [self._row(self.circ_state)]
 
     @property
@@ -248,9 +283,7 @@ class VentricleCoupling:
         if sim.n == 0:                   # the run's construction: the filled state is set
             return
         t1 = time.perf_counter()
-        self.land.step(self.land_states, 1000.0 * self.meshes.to_solid(self.ca),
-                       self.lam.x.array, self.dlam, t - s.dt, s.dt, self.Ta,
-                       hold_distortions=s.implicit_rate)
+        self.contraction.step(1000.0 * self.meshes.to_solid(self.ca), t - s.dt, s.dt)
         self.meshes.to_ep(self.Ta, self.Ta_ep.x.array)
         self.timings["contraction"] += time.perf_counter() - t1
         if sim.n % s.mech_every:
@@ -283,141 +316,12 @@ class VentricleCoupling:
         stop.phase = phase
         return stop
 
-    # -- the stretch rate implicitly ------------------------------------------------------
-    def _implicit_tension(self, V, model, f0):
-        """T_a(F) of the step (module docstring): Land's own expression of λ = |F f0|, the
-        held XS, XW, and ζ(λ) from ζⁿ and λⁿ = |Fⁿ f0| of ``_u_step``, the displacement
-        at the step's start. The fields it reads (``_step_inputs``: T_a's states at the
-        step's start, and ``_u_step``) are set by :meth:`_start_step`."""
-        from mefx.solid.problem import fibre_stretch
-
-        mesh = V.mesh
-        gdim = mesh.geometry.dim
-        self._u_step = dolfinx.fem.Function(dolfinx.fem.functionspace(
-            mesh, ("Lagrange", model.volumetric.degree, (gdim,))), name="u_step_start")
-        names = self.land.tension_states
-        self._step_inputs = {k: dolfinx.fem.Function(V, name=f"{k}_step") for k in names}
-        lam_n = fibre_stretch(ufl.Identity(gdim) + ufl.grad(self._u_step), f0)
-        dt, land, held = self.setup.dt_mech, self.land, self._step_inputs
-
-        def tension(F):
-            lam = fibre_stretch(F, f0)
-            zeta = {d.state: d.after(held[d.state], lam, lam_n, dt) for d in land.distortions}
-            return land.tension(lam, {**held, **zeta}, backend="ufl")
-        return tension
-
-    def _start_step(self) -> None:
-        """The step's inputs of T_a(F): the Land states of now, the displacement of now."""
-        if not self.setup.implicit_rate:
-            self.solid.Ta.x.array[:] = self.Ta
-            return
-        for k, f in self._step_inputs.items():
-            f.x.array[:] = self.land_states[self._land_index[k]]
-        self._u_step.interpolate(self.solid.displacement_part())
-
-    def _advance_distortions(self, lam_old: np.ndarray) -> None:
-        """After an accepted step: ζ of the new nodal λ, dλ/dt, and T_a at the nodes from
-        the model's expression (the EP-rate steps hold ζ until the next step)."""
-        lam, dt, index = self.lam.x.array, self.setup.dt_mech, self._land_index
-        for d in self.land.distortions:
-            zeta = self.land_states[index[d.state]]
-            zeta[:] = d.after(zeta, lam, lam_old, dt)
-        self.dlam[:] = (lam - lam_old) / dt
-        self.Ta[:] = self.land.tension(lam, {k: self.land_states[i] for k, i in index.items()})
-
-    # -- the solid under a trial pressure ---------------------------------------------
-    def _volume(self, p: float, t: float, phase: str) -> float:
-        self._solve(lambda: self.solid.solve(p, t=t),
-                    f"pressure {p:.4g} kPa ({p / MMHG:.4g} mmHg)", t, phase)
-        self._check_cells(p, t, phase)
-        return self.cavity()
-
-    def _solve(self, solve, pressure: str, t: float, phase: str):
-        """One solid solve (``solve()``), timed and counted; a solid that diverges stops
-        the run naming the phase, the time and the ``pressure`` it could not carry."""
-        t0 = time.perf_counter()
-        try:
-            report = solve()
-        except SolidDiverged as e:
-            raise self._stop("mechanics-diverged",
-                             f"{phase} at t = {t:g} ms: the solid cannot carry the cavity "
-                             f"{pressure} with max T_a {self.Ta.max():.4g} kPa: "
-                             f"{str(e).split(';')[0]}") from None
-        finally:
-            self.timings["solid"] += time.perf_counter() - t0
-        self.solves += 1
-        self.newton_iterations += report.iterations
-        self.cuts += report.cuts
-        log.debug("solid at t = %g ms, %s: %d Newton iterations, %d cuts, %d Jacobians, "
-                  "%.2f s", t, pressure, report.iterations, report.cuts, report.jacobians,
-                  report.wall_s)
-        return report
-
-    def _initial_volume(self, p: float) -> float:
-        if self.monolithic is not None:
-            t0 = time.perf_counter()
-            try:
-                return self.monolithic.solve_at(p)
-            except NotConverged:
-                self.fallbacks += 1
-            finally:
-                self.timings["solid"] += time.perf_counter() - t0
-        return self._volume(p, 0.0, "filling")
-
-    def _solve_at(self, p: float) -> None:
-        """The solid at pressure p with the current T_a (the state the step accepted)."""
-        if self.solid.factors[0] != p:
-            self._volume(p, self.sim.t, "re-solve")
-
-    def _check_cells(self, p: float, t: float, phase: str) -> None:
-        J = self._average("J", self.solid.J)[: self._cells[2]]
-        jmin = self.comm.allreduce(float(J.min(initial=np.inf)), op=MPI.MIN)
-        if not jmin > 0.05:
-            raise self._stop("inverted-cells",
-                             f"{phase} at t = {t:g} ms: the cavity pressure {p:.4g} kPa "
-                             f"inverts cells (min cell J = {jmin:.3g})")
-
-    def _monolithic(self, state):
-        """The step as one bordered Newton solve (None where it did not converge)."""
-        t0 = time.perf_counter()
-        try:
-            new, report = self.monolithic.step(state, self.setup.dt_mech)
-        except NotConverged as e:
-            log.info("%s; the step again by the solid's continuation", e)
-            self.fallbacks += 1
-            return None
-        finally:
-            self.timings["solid"] += time.perf_counter() - t0
-        self.solves += report.solves
-        self.newton_iterations += report.iterations
-        self._check_cells(new.pressure, new.t, new.phase)
-        return new
-
     # -- Steps 2-3 --------------------------------------------------------------------
     def _mechanics(self, state):
         """Steps 2-3: the solid at the circulation's pressure of the step, then λ, ζ, D."""
-        self._start_step()
-        new = self._pressures(state)
+        self.contraction.start_step(self.solid)
+        new = self.circuit.step(state, self.sim.t)
         self._after_solid()
-        return new
-
-    def _pressures(self, state):
-        """The circulation's step and the solid at its pressure."""
-        s, sim = self.setup, self.sim
-        new = None
-        try:
-            if self.monolithic is not None:
-                new = self._monolithic(state)
-            if new is None:
-                t0 = time.perf_counter()
-                solid_before = self.timings["solid"]
-                new = self.circulation.step(state, s.dt_mech,
-                                            lambda p: self._volume(p, sim.t, state.phase))
-                self.timings["circulation"] += (time.perf_counter() - t0
-                                                - (self.timings["solid"] - solid_before))
-                self._solve_at(new.pressure)
-        except CirculationError as e:
-            raise self._stop("circulation", str(e)) from None
         return new
 
     def _after_solid(self) -> None:
@@ -425,10 +329,7 @@ class VentricleCoupling:
         sees the solid (checked positive definite with stress terms), the SAC's λ."""
         s, sim = self.setup, self.sim
         t0 = time.perf_counter()
-        old = self.lam.x.array.copy()
-        self._project("lambda", self.solid.fibre_stretch, self.lam)
-        if s.implicit_rate:
-            self._advance_distortions(old)
+        self.contraction.after_solid(self.solid)
         if s.sees_solid:
             self.meshes.update()                     # the solid's F, S onto the EP mesh
             if s.has_sad:
@@ -502,42 +403,26 @@ class VentricleCoupling:
         scale is fixed at construction for the same reason)."""
         from mefx.io.checkpoint import Nodal
 
-        V = self.lam.function_space
-        step = {}
-        if self.setup.implicit_rate:    # the accepted step's T_a(F) inputs (D reads them)
-            step = {"step_inputs": {k: Nodal(f) for k, f in self._step_inputs.items()},
-                    "u_step": Nodal(self._u_step)}
-        return {**step, "land": [Nodal(V, x) for x in self.land_states],
-                "T_a": Nodal(V, self.Ta), "lambda": Nodal(self.lam),
-                "lambda_ep": Nodal(self.lam_ep),
-                "dlambda_dt": Nodal(V, self.dlam), "solid": self.solid.checkpoint_state(),
+        land = self.contraction.checkpoint_state()
+        rate = land.pop("dlambda_dt")          # the file's layout as it has been: λ_ep first
+        return {**land, "lambda_ep": Nodal(self.lam_ep), "dlambda_dt": rate,
+                "solid": self.solid.checkpoint_state(),
                 "circulation": asdict(self.circ_state),
                 "record": list(self.record),
-                "counters": {"solves": self.solves, "newton_iterations": self.newton_iterations,
-                             "cuts": self.cuts, "fallbacks": self.fallbacks,
-                             "next_say": self._next_say}}
+                "counters": {**self._solver.counters(), "next_say": self._next_say}}
 
     def restore_state(self, state: dict) -> None:
         """Go on from ``state`` (:meth:`checkpoint_state`, maybe of a run on other ranks);
         :meth:`after_restore` then brings the diffusion operator to it."""
-        for x, saved in zip(self.land_states, state["land"]):
-            x[:] = saved
-        self.Ta[:], self.dlam[:] = state["T_a"], state["dlambda_dt"]
-        self.lam.x.array[:] = state["lambda"]
+        self.contraction.restore_state(state)
         self.lam_ep.x.array[:] = state["lambda_ep"]
         self.solid.restore_state(state["solid"])
-        if self.setup.implicit_rate:
-            for k, f in self._step_inputs.items():
-                f.x.array[:] = state["step_inputs"][k]
-            self._u_step.x.array[:] = state["u_step"]
-        else:
-            self.solid.Ta.x.array[:] = self.Ta
+        self.contraction.restore_step(state, self.solid)
         self._restore_circulation(state)
         self.record = [output_names.upgraded(r, output_names.RECORD)     # older checkpoints too
                        for r in state["record"]]
-        c = state["counters"]
-        self.solves, self.newton_iterations = c["solves"], c["newton_iterations"]
-        self.cuts, self.fallbacks, self._next_say = c["cuts"], c["fallbacks"], c["next_say"]
+        self._solver.restore_counters(state["counters"])
+        self._next_say = state["counters"]["next_say"]
         self.meshes.to_ep(self.Ta, self.Ta_ep.x.array)
 
     def _restore_circulation(self, state: dict) -> None:
