@@ -376,6 +376,9 @@ BIV_BAD = [
     (["circulation.R_c=1.0"], "circulation.R_c: unknown field; allowed: kind, scaled_to_cavity"),
     (["circulation.max_iterations=1"], "circulation.max_iterations: Input should be greater"),
     (["ep.refinement=1"], "ep.refinement: must be 0 on a biventricle mesh"),
+    (["solver.coupling=\"monolithic\""], "solver.coupling: a biventricle's two pressures "
+                                         "are found by the loop over whole solid solves, "
+                                         "which is \"secant\"; got 'monolithic'"),
     (["mesh.endo=[1.0, 2.0]"], "mesh.endo: unknown field; allowed: kind, lv_endo, lv_epi"),
     (["mesh.h=2.5"], "mesh.h (2.5 cm) must be smaller than the ventricle"),
     (["mesh.base_z=3.9"], "mesh.base_z (3.9 cm) must cut the RV cavity"),
@@ -419,3 +422,12 @@ def test_the_files_shape_rules_are_the_biventricles(shape):
                                                    **{k: list(v) if isinstance(v, tuple) else v
                                                       for k, v in shape.items()}}}, "f")
     assert config.BiventricleMesh().geometry() == Biventricle()
+
+
+def test_a_biventricle_reads_solver_coupling_secant_what_its_loop_does():
+    """``[solver] coupling = "secant"`` on a biventricle is what its loop does (whole solid
+    solves at trial pressures): read and kept; "monolithic" is refused (BIV_BAD), and a
+    file without the key keeps the beat's default, which the loop does not read."""
+    s = config.load(BIV_FILE, ['solver.coupling="secant"'], size="tiny").setup()
+    assert s.beat.coupling == "secant"
+    assert config.load(BIV_FILE, size="tiny").setup().beat.coupling == "monolithic"

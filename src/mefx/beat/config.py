@@ -553,7 +553,8 @@ class BeatSolver(_Section):
     ``secant`` (the circulation's secant over whole solid solves)."""
 
     coupling: Literal[COUPLINGS] = "monolithic"
-    """``monolithic`` or ``secant``."""
+    """``monolithic`` or ``secant`` (on a biventricle ``secant`` only, what its loop does;
+    not given, the loop's)."""
     rtol: PositiveFloat = 1e-8
     """Newton converged when ‖R‖ ≤ rtol ‖R_ref‖ (or ‖R0‖ without ``reference_scale``)."""
     atol: NonNegFloat = 0.0
@@ -710,6 +711,12 @@ class BeatScenario(_Section):
         if self.mesh.kind == "biventricle" and self.ep.refinement != 0:
             raise ValueError(f"ep.refinement: must be 0 on a biventricle mesh (its fibres "
                              f"live on its own mesh), got {self.ep.refinement}")
+        if self.mesh.kind == "biventricle" and "coupling" in self.solver.model_fields_set \
+                and self.solver.coupling != "secant":
+            # the loop's quasi-Newton over whole solid solves: no bordered Newton for two
+            raise ValueError(f"solver.coupling: a biventricle's two pressures are found by "
+                             f"the loop over whole solid solves, which is \"secant\"; got "
+                             f"{self.solver.coupling!r} (one cavity's bordered Newton)")
         if self.circulation.kind == "windkessel" and self.circulation.filling_ms is None \
                 and not s.at_ms > 0:
             raise ValueError("circulation.filling_ms: not given, the filling ramp lasts "
