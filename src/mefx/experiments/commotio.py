@@ -134,8 +134,11 @@ def sizes(mode) -> Sizes:
     if mode.quick:
         return Sizes(mode.n, mode.dt, tuple(float(o) for o in range(-100, 51, 30)),
                      (30.0, 40.0, 50.0), 7.5, 2.0, mode.tips_every, solid_coarsening=2)
+    # the solid 2x coarser here too: on the EP's mesh (h 0.062 cm) a peak of 50 inverts a
+    # cell at the corner of the held bottom edge and the free right one (D indefinite), and
+    # 60 does not converge; on the 2x coarser slab 50 runs (λ max 1.81)
     return Sizes(mode.n, mode.dt, tuple(float(o) for o in range(-100, 61, 10)),
-                 (20.0, 30.0, 40.0, 50.0, 60.0), 2.0, 3.0, mode.tips_every)
+                 (30.0, 35.0, 40.0, 45.0, 50.0), 2.0, 3.0, mode.tips_every, solid_coarsening=2)
 
 
 # -- the scenarios ------------------------------------------------------------------------
