@@ -131,3 +131,29 @@ def test_a_beat_saved_and_resumed_goes_on_as_the_one_that_did_not_stop(beat):
             v = [r[key] for r in y]
             assert max(abs(p - q) for p, q in zip(u, v)) <= 1e-10 * max(map(abs, u)), key
         assert [r["phase"] for r in x] == [r["phase"] for r in y]
+
+
+def test_a_resume_needs_nothing_of_the_filling_at_t0(beat, monkeypatch):
+    """A resumed beat's coupling fills the solid at t = 0 while the run is built, before the
+    checkpoint is restored (the run's construction attaches the coupling; the restore comes
+    after): harmless. Built with the filling replaced by a state that solves nothing (the
+    solid at the reference, the loop at its defaults, every number NaN), the beat resumed at
+    460 ms goes on bit for bit as the one that did not stop: the checkpoint brings back all
+    the filling sets (the solid's state and loads, the loop's ODE state, pressures and
+    carried compliance, the counters)."""
+    from mefx.circulation.closed_loop import LoopStep
+    from mefx.couplings.cavities import LoopCavities
+    from mefx.io import checkpoint
+
+    nan = float("nan")
+    monkeypatch.setattr(LoopCavities, "initial_state", lambda self, p_arterial=None: LoopStep(
+        0.0, (nan, nan), (nan, nan), ("filling", "filling"),
+        {k: nan for k in ("Q_MV", "Q_AV", "Q_TV", "Q_PV")}, (nan, nan), 1, 0))
+    again = SETUP.build_coupling()
+    with Simulation(again.electro_setup(), MPI.COMM_WORLD, coupling=again) as sim:
+        assert again.solves == 0
+        checkpoint.restore(sim, beat["folder"], "biv")
+        sim.run(DURATION)
+    whole = beat["coupling"]
+    assert len(again.record) == 51
+    assert again.record == whole.record and again.record_rv == whole.record_rv
