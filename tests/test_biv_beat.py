@@ -140,7 +140,10 @@ def test_a_resume_needs_nothing_of_the_filling_at_t0(beat, monkeypatch):
     solid at the reference, the loop at its defaults, every number NaN), the beat resumed at
     460 ms goes on bit for bit as the one that did not stop: the checkpoint brings back all
     the filling sets (the solid's state and loads, the loop's ODE state, pressures and
-    carried compliance, the counters)."""
+    carried compliance, the counters). Serial only: on 2 ranks (a 40 ms beat resumed at
+    30 ms, measured) the filled resume is the whole run bit for bit and the unfilled one
+    differs at 1e-13 relative, so what the fill leaves in the solver there (not in the
+    checkpoint) is part of what makes a parallel resume bit-identical."""
     from mefx.circulation.closed_loop import LoopStep
     from mefx.couplings.cavities import LoopCavities
     from mefx.io import checkpoint
