@@ -140,10 +140,9 @@ def test_a_resume_needs_nothing_of_the_filling_at_t0(beat, monkeypatch):
     solid at the reference, the loop at its defaults, every number NaN), the beat resumed at
     460 ms goes on bit for bit as the one that did not stop: the checkpoint brings back all
     the filling sets (the solid's state and loads, the loop's ODE state, pressures and
-    carried compliance, the counters). Serial only: on 2 ranks (a 40 ms beat resumed at
-    30 ms, measured) the filled resume is the whole run bit for bit and the unfilled one
-    differs at 1e-13 relative, so what the fill leaves in the solver there (not in the
-    checkpoint) is part of what makes a parallel resume bit-identical."""
+    carried compliance, the counters). A serial statement: on 2 ranks two runs of the same
+    40 ms beat differ from each other at 1e-12 relative (measured), so bits say nothing
+    there."""
     from mefx.circulation.closed_loop import LoopStep
     from mefx.couplings.cavities import LoopCavities
     from mefx.io import checkpoint
