@@ -152,7 +152,9 @@ def main(argv=None) -> int:
             print(f"stopped: {result['stopped']['message']}")
     summary = json.loads((out / "summary.json").read_text())
     mine = read_points(out)
-    label = f"h {1e3 * summary['elastodynamics']['h_m']:g} mm, dt {1e3 * summary['elastodynamics']['dt_s']:g} ms"
+    ed, order = summary["elastodynamics"], summary["scenario"]["mesh"]["order"]
+    label = (f"h {1e3 * ed['h_m']:g} mm {'curved' if order == 2 else 'straight'}, "
+             f"dt {1e3 * ed['dt_s']:g} ms")
     table = compare(args.case, mine)
     (out / "comparison.json").write_text(json.dumps(
         {"case": args.case, "label": label, "wall_s": summary["wall_s"],
