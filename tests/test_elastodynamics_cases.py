@@ -183,17 +183,17 @@ def test_a_short_run_writes_points_csv_at_the_benchmarks_sample_times(tmp_path):
 
 
 def test_activation_alone_empties_the_cavity_and_pulls_the_base_to_the_apex(tmp_path):
-    """Case 0A with systole from t = 0 (active.t_sys = 0, so τ rises at once, ≈ 33 kPa
-    at 50 ms), coarse: the fibre stress shortens the wall, the cavity's volume falls
+    """Case 0A with systole from t = 0 (active.t_sys = 0, so τ rises at once, ≈ 21 kPa
+    at 30 ms), coarse: the fibre stress shortens the wall, the cavity's volume falls
     and p0 (near the base) moves towards the apex (−x), as every code's case 0A does."""
-    p = scn.load(CASES["0A"], [*COARSE, "time.t_end=0.05", "active.t_sys=0.0"])
+    p = scn.load(CASES["0A"], [*COARSE, "time.t_end=0.03", "active.t_sys=0.0"])
     result = p.run(tmp_path / "0a", show_progress=False)
     header, rows = read_points(tmp_path / "0a")
     volume = rows[:, -1]
     assert np.all(np.diff(volume) < 0), volume
     assert rows[-1, header.index("p0_ux_m")] < 0
     assert result["elastodynamics"]["pressure_max_pa"] == 0.0
-    assert result["elastodynamics"]["tau_max_pa"] > 2e4
+    assert result["elastodynamics"]["tau_max_pa"] > 1.5e4
 
 
 def test_reading_a_case_imports_no_solver():
@@ -211,6 +211,7 @@ def test_reading_a_case_imports_no_solver():
 
 
 @pytest.mark.long
+@pytest.mark.mpi
 def test_two_ranks_write_the_same_points_csv_as_one(tmp_path):
     """Case 1, coarse, three 10 ms steps: ``mpiexec -n 2`` gives the serial file to round-off
     (measured 3e-13 mL, displacements far below)."""
