@@ -114,11 +114,19 @@ def watchdog():
 
 @pytest.fixture(scope="module")
 def cluster():
+    """One cluster for the module's tests; its start and its close are watched as the
+    tests are (the tests' watchdog is off between them)."""
+    import faulthandler
+
     from distributed import LocalCluster
 
+    faulthandler.dump_traceback_later(300, exit=True)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address=":0") as c:
+        faulthandler.cancel_dump_traceback_later()
         yield c
+        faulthandler.dump_traceback_later(300, exit=True)
+    faulthandler.cancel_dump_traceback_later()
 
 
 @pytest.fixture
@@ -245,15 +253,17 @@ def test_a_worker_killed_mid_case_reruns_it_and_the_sweep_completes(tmp_path, da
 def test_each_case_an_mpi_job_of_two_ranks(tmp_path, dask_ex):
     """--ranks-per-case 2 on the Dask workers: each case runs on 2 MPI ranks (the mesh
     distributed over them) and gives the serial run's numbers; a case whose rank 1 raises
-    fails alone, naming the rank and its error, and the others complete."""
-    serial = run_cases(laplace_cases(tmp_path / "s", (0.5, 2.0)), laplace, tmp_path / "s",
+    fails alone, naming the rank and its error, and the good one beside it completes."""
+    # one good case beside the bad one: both run at once (2 workers, an mpiexec each); a
+    # second good case would launch a third job to check the same thing
+    serial = run_cases(laplace_cases(tmp_path / "s", (0.5,)), laplace, tmp_path / "s",
                        workers=1, progress=False)
-    cases = laplace_cases(tmp_path, (0.5, 2.0)) + [
+    cases = laplace_cases(tmp_path, (0.5,)) + [
         Case("bad", {"a": 1.0, "n": 6, "fail_on_rank": 1})]
     res = run_cases(cases, laplace, tmp_path / "m", executor=dask_ex, ranks_per_case=2,
                     progress=False)
-    assert res.summary.ranks_per_case == 2 and (res.summary.done, res.summary.failed) == (2, 1)
-    for key in ("a=0.5", "a=2"):
+    assert res.summary.ranks_per_case == 2 and (res.summary.done, res.summary.failed) == (1, 1)
+    for key in ("a=0.5",):
         r, s = res[key], serial[key]
         assert (r["ranks"], s["ranks"]) == (2, 1) and r["dofs"] == s["dofs"] == 49
         assert r["integral"] == pytest.approx(s["integral"], abs=1e-12)
