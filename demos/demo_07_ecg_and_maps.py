@@ -18,7 +18,7 @@ import numpy as np
 
 import mefx
 
-n = mefx.demo_size(test=30, docs=40)
+n = mefx.demo_size(test=20, docs=40)
 length = 3.0
 
 
