@@ -30,10 +30,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 FILES = {"0A": "case-0a.toml", "0B": "case-0b.toml", "1": "case-1.toml"}
 REFERENCE = {"0A": "monoventricle_0A", "0B": "monoventricle_0B", "1": "monoventricle_1"}
-#: the extrema the comparison reads: each series' peak as the codes' curves have it (the
-#: volume's least and greatest)
-SERIES = (("p0_ux_m", "min"), ("p0_uy_m", "max"), ("p0_uz_m", "max"), ("p1_ux_m", "min"),
-          ("p1_uy_m", "min"), ("p1_uz_m", "max"), ("volume_m3", "min"), ("volume_m3", "max"))
+#: the series the comparison reads: each displacement at its peak, the side the codes'
+#: median reaches furthest from 0 (None); the volume's least and greatest
+SERIES = (("p0_ux_m", None), ("p0_uy_m", None), ("p0_uz_m", None), ("p1_ux_m", None),
+          ("p1_uy_m", None), ("p1_uz_m", None), ("volume_m3", "min"), ("volume_m3", "max"))
 
 
 def read_points(folder: Path) -> dict[str, np.ndarray]:
@@ -66,10 +66,12 @@ def compare(case: str, mine: dict[str, np.ndarray]) -> dict:
         have = {c: v for c, v in sorted(curves.items()) if column in v}
         if not have:
             continue
+        cons = reference.consensus(ref, column)
+        if kind is None:
+            kind = "min" if -cons.median.min() > cons.median.max() else "max"
         value, at = _extremum(mine["time_s"], mine[column], kind)
         codes = {c: _extremum(v["time_s"], v[column], kind) for c, v in have.items()}
         values = [v for v, _ in codes.values()]
-        cons = reference.consensus(ref, column)
         median = np.interp(mine["time_s"], cons.time_s, cons.median)
         dev = mine[column] - median
         out[f"{column} {kind}"] = {
