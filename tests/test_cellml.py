@@ -54,6 +54,39 @@ def beeler_reuter_cellml(tmp_path_factory):
 END = 400.0     # ms: past the first beat's 90 % repolarisation
 
 
+def myokit_right_hand_side(m):
+    """``f(t, y)``: the model's derivatives as myokit reads them, its equations in its
+    solvable order written out as Python by myokit's own expression writer.
+    ``m.evaluate_derivatives`` walks the same expression trees node by node (~4 ms a call,
+    ~20 s of LSODA here); this is the same arithmetic at ~4 µs, checked against it."""
+    import math
+
+    import myokit
+
+    w = myokit.python_writer()
+    ids = {}
+
+    def ident(lhs):
+        key = ("d" if isinstance(lhs, myokit.Derivative) else "v", lhs.var().qname())
+        return ids.setdefault(key, f"{key[0]}{len(ids)}")
+
+    w.set_lhs_function(ident)
+    states = [ident(myokit.Name(v)) for v in m.states()]
+    time = next(v for v in m.variables(deep=True) if v.binding() == "time")
+    body = [f"    {', '.join(states)}, = y", f"    {ident(myokit.Name(time))} = t"]
+    for group in m.solvable_order().values():
+        for eq in group:
+            var = eq.lhs.var()
+            if var.binding() or (isinstance(eq.lhs, myokit.Name) and var.is_state()):
+                continue                          # given: the time and the state
+            body.append(f"    {w.ex(eq.lhs)} = {w.ex(eq.rhs)}")
+    derivatives = (ident(myokit.Derivative(myokit.Name(v))) for v in m.states())
+    body.append(f"    return [{', '.join(derivatives)}]")
+    scope = {"math": math}
+    exec("def f(t, y):\n" + "\n".join(body), scope)   # noqa: S102
+    return scope["f"]
+
+
 @pytest.mark.slow
 def test_beeler_reuter_from_cellml_beats_as_myokit_reads_it(beeler_reuter_cellml):
     """V against LSODA on myokit's own derivatives of the same file. Rush–Larsen
@@ -65,9 +98,7 @@ def test_beeler_reuter_from_cellml_beats_as_myokit_reads_it(beeler_reuter_cellml
     names = [v.name() for v in m.states()]
     iv = names.index("V")
 
-    def f(t, y):
-        return m.evaluate_derivatives(list(y), inputs={"time": t})
-
+    f = myokit_right_hand_side(m)
     y0 = m.initial_values(as_floats=True)
     pieces, t0 = [], 0.0
     for t1, step in ((9.9, 1.0), (12.5, 0.005), (END, 0.5)):     # the pulse is 10-11 ms
@@ -76,6 +107,10 @@ def test_beeler_reuter_from_cellml_beats_as_myokit_reads_it(beeler_reuter_cellml
         assert r.success
         pieces.append(r)
         y0, t0 = r.y[:, -1], t1
+    for p in pieces:                      # f is myokit's evaluate_derivatives, on the way
+        for t, y in zip(p.t[::100], p.y.T[::100]):
+            np.testing.assert_allclose(f(t, y), m.evaluate_derivatives(list(y), inputs={"time": t}),
+                                       rtol=1e-13, atol=0)
     t_ref = np.arange(0.0, END, 0.001)
     v_ref = np.concatenate([p.sol(t_ref[(t_ref >= p.t[0]) & (t_ref < p.t[-1] + 1e-12)])[iv]
                             for p in pieces])[: len(t_ref)]
