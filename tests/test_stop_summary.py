@@ -71,6 +71,19 @@ def _mefx(args, ranks: int = 1, script: Path | None = None) -> subprocess.Comple
                           timeout=600, cwd=ROOT, env={**os.environ, "PYTHONUNBUFFERED": "1"})
 
 
+def _whole(path: Path, out: Path, ranks: int) -> None:
+    """The run never stopped, the reference a resume must end equal to: on 1 rank through
+    the CLI in this process (the same ``mefx run``, without another interpreter's start-up)."""
+    if ranks > 1:
+        r = _mefx(["run", path, "--out", out, "--json"], ranks)
+        assert r.returncode == 0, r.stderr
+        return
+    from mefx.cli import app
+
+    r = CliRunner().invoke(app, ["run", str(path), "--out", str(out), "--json"])
+    assert r.exit_code == 0, r.output
+
+
 def _scenario(folder: Path, duration: float, interval: float = 1e5) -> Path:
     path = folder / f"s-{duration:g}.toml"
     path.write_text(SCENARIO.format(duration=duration, interval=interval))
@@ -141,8 +154,7 @@ def test_sigterm_before_the_first_checkpoint_leaves_the_checkpoint_and_a_stopped
     resumed = json.loads((cut / "summary.json").read_text())
     assert "stopped" not in resumed and resumed["resumed_from_ms"] == pytest.approx(t_stop)
     assert resumed["wall_s_all_attempts"] > summary["stopped"]["wall_s"]
-    r = _mefx(["run", short, "--out", tmp_path / "whole", "--json"], ranks)
-    assert r.returncode == 0, r.stderr
+    _whole(short, tmp_path / "whole", ranks)
     _assert_same_fields(tmp_path / "whole", cut)
 
 
@@ -172,8 +184,7 @@ def test_a_signal_during_the_set_up_stops_before_the_first_step_with_a_summary(t
     resumed = json.loads((cut / "summary.json").read_text())
     assert "stopped" not in resumed and resumed["resumed_from_ms"] == 0.0
     assert resumed["steps"] == 60
-    r = _mefx(["run", path, "--out", tmp_path / "whole", "--json"], ranks)
-    assert r.returncode == 0, r.stderr
+    _whole(path, tmp_path / "whole", ranks)
     _assert_same_fields(tmp_path / "whole", cut)
 
 
