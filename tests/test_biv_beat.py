@@ -34,8 +34,12 @@ DURATION = SETUP.duration
 PHASES = ["filling", "isovolumic contraction", "ejection", "isovolumic relaxation", "filling"]
 
 
-CUT_MS = 460.0
-"""The beat's checkpoint (the run's Checkpointer, the resume test's start)."""
+CUT_MS = 480.0
+"""The beat's checkpoint (the run's Checkpointer, the resume tests' start): two solid steps
+before the end, across the LV's mitral valve opening (the step from 490 ms) with the RV
+filling, so the resumed steps need the loop's state, its valves and the solid's; nearer the
+end than the 460 ms it was, each resume costs half (the EP's 200 steps and two solid steps
+instead of 400 and four)."""
 
 
 @pytest.fixture(scope="module")
@@ -111,16 +115,19 @@ def test_the_right_ventricle_ejects_into_the_pulmonary_artery(beat):
 
 
 def test_a_beat_saved_and_resumed_goes_on_as_the_one_that_did_not_stop(beat):
-    """The beat's checkpoint at 460 ms (isovolumic relaxation and refilling), written by the
+    """The beat's checkpoint at 480 ms (the LV in isovolumic relaxation, its mitral valve
+    opening in the step from 490 ms; the RV filling), written by the
     run's Checkpointer, resumed in a new coupling to 500 ms: the same records to 1e-10 (the
     loop's ODE state, its carried compliance and drift, the Land states and the solid all
     come back; the run that went on dropped the solid's factorisation there too)."""
     from mefx.io import checkpoint
 
+    lv = [r["phase"] for r in beat["coupling"].record[48:]]       # 480, 490, 500 ms
+    assert lv == ["isovolumic relaxation", "isovolumic relaxation", "filling"], lv
     again = SETUP.build_coupling()
     with Simulation(again.electro_setup(), MPI.COMM_WORLD, coupling=again) as sim:
         checkpoint.restore(sim, beat["folder"], "biv")
-        assert len(again.record) == 47 and sim.t == pytest.approx(CUT_MS)
+        assert len(again.record) == 49 and sim.t == pytest.approx(CUT_MS)
         sim.run(DURATION)
     whole = beat["coupling"]
     for x, y in ((whole.record, again.record), (whole.record_rv, again.record_rv)):
@@ -138,7 +145,7 @@ def test_a_resume_needs_nothing_of_the_filling_at_t0(beat, monkeypatch):
     checkpoint is restored (the run's construction attaches the coupling; the restore comes
     after): harmless. Built with the filling replaced by a state that solves nothing (the
     solid at the reference, the loop at its defaults, every number NaN), the beat resumed at
-    460 ms goes on bit for bit as the one that did not stop: the checkpoint brings back all
+    480 ms goes on bit for bit as the one that did not stop: the checkpoint brings back all
     the filling sets (the solid's state and loads, the loop's ODE state, pressures and
     carried compliance, the counters). A serial statement: on 2 ranks two runs of the same
     40 ms beat differ from each other at 1e-12 relative (measured), so bits say nothing
