@@ -259,15 +259,15 @@ def test_problem_2_on_the_coarse_structured_mesh_is_within_its_band_of_the_fines
 def test_problem_2_read_on_the_full_c_stalls_on_the_structured_mesh():
     """Why problem 2 reads Ψ on C̄ (``land.ENERGY``): with Ψ(C) Newton finds no state past
     about 3 kPa on the same mesh; the continuation halves its step to the limit and stops
-    (measured: 2.94 kPa, det F 0.45 at the endocardium 2.6 mm below the base). Five cuts
-    (the stall bracketed to 1/32 of a load step) find the 2.9375 kPa that the benchmark's
-    twelve find (2.9380), in half the time (34 s against 65 s)."""
+    (measured: 2.94 kPa, det F 0.45 at the endocardium 2.6 mm below the base). Three cuts
+    bracket the stall to 1/8 of a load step, between 2.875 and 3 kPa (the benchmark's
+    twelve find 2.9380; five 2.9375 in 31 s of solves, three 2.875 in 18 s, measured)."""
     from dataclasses import replace
 
     from mefx.solid import SolidDiverged
 
     solid, _ = land.ellipsoid("problem2", 2, MPI.COMM_WORLD, mesh="structured", energy="full")
-    solid.policy = replace(solid.policy, max_cuts=5)
+    solid.policy = replace(solid.policy, max_cuts=3)
     with pytest.raises(SolidDiverged):
         solid.solve(1.0)
     assert 0.2 < solid.converged_load < 0.5
