@@ -15,7 +15,8 @@ import pytest
 from scipy.spatial import cKDTree
 from typer.testing import CliRunner
 
-from conftest import BIN, COUPLED, ROOT, _wait_until_gone, killed_run, mefx_cmd
+from conftest import (BIN, COUPLED, ROOT, _wait_until_gone, assert_final_fields_match, killed_run,
+                      mefx_cmd)
 from mefx.cli import app
 
 EP = """
@@ -240,6 +241,20 @@ def test_a_run_resumed_on_another_number_of_ranks_ends_as_the_uninterrupted_run(
     else:
         assert summary["mechanics"]["scheme"] == name
         assert summary["mechanics"]["solves"] >= w["mechanics"]["solves"]
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("name", ("literal", "load-path"))
+def test_the_uninterrupted_coupled_run_on_two_ranks_matches_one(runs, name):
+    """The coupled loop's short run (conftest.COUPLED, 20 ms) under either scheme, never
+    stopped: its final fields on 2 ranks within 1e-8 of those on 1 (what the resumes above
+    are also held against, and what test_coupling checked of its own two runs)."""
+    a, b = (np.load(runs / f"{name}-whole{n}" / "final.npz") for n in (1, 2))
+    assert_final_fields_match(a, b)
+    for n in (1, 2):
+        s = json.loads((runs / f"{name}-whole{n}" / "summary.json").read_text())
+        assert (s["ranks"], s["mechanics"]["scheme"]) == (n, name)
+    assert np.abs(a["deformed_coords"] - a["coords"]).max() > 1e-3
 
 
 TP06_BLOCK = """
