@@ -8,8 +8,7 @@ import weakref
 import numpy as np
 import pytest
 
-from conftest import (COUPLED, assert_final_fields_match, coupled_runs_on_one_and_two_ranks,
-                      mefx_cmd, run_whole_and_killed_then_resumed)
+from conftest import COUPLED, mefx_cmd, run_whole_and_killed_then_resumed
 from mefx.analysis.activation import ActivationTimes
 from mefx.coupling import ElectroSetup, MechanicsSetup, Simulation
 from mefx.diffusion import StressAssistedDiffusion
@@ -20,8 +19,23 @@ from mefx.monodomain import Monodomain
 from mefx.stimulus import Stimulus, strip
 
 
+def mefx_here(*args):
+    """The mefx command line in this process (the same commands, less a start of Python
+    each): returncode, stdout and stderr as conftest.mefx_cmd gives them."""
+    from types import SimpleNamespace
+
+    from typer.testing import CliRunner
+
+    from mefx.cli import app
+
+    r = CliRunner().invoke(app, [str(a) for a in args])
+    if r.exception is not None and not isinstance(r.exception, SystemExit):
+        raise r.exception
+    return SimpleNamespace(returncode=r.exit_code, stdout=r.stdout, stderr=r.stderr)
+
+
 def cv(*args):
-    r = mefx_cmd("cv", "--json", *args)
+    r = mefx_here("cv", "--json", *args)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout)
 
@@ -38,7 +52,7 @@ def test_geometry_alone_keeps_the_physical_speed(tmp_path):
     loaded = cv("--n", "50", "--length", "1.55", "--loading", "cv-static", "--d2-rule", "zero")
     assert loaded["cv_m_per_s"] == pytest.approx(unloaded["cv_m_per_s"], rel=0.01)
     ratio = loaded["cv_m_per_s"] / loaded["cv_reference_m_per_s"]
-    r = mefx_cmd("mechanics", "--n", "50", "--length", "1.55", "--json", "--out", tmp_path)
+    r = mefx_here("mechanics", "--n", "50", "--length", "1.55", "--json", "--out", tmp_path)
     assert r.returncode == 0, r.stderr
     state = np.load(tmp_path / "state.npz")
     X = state["coords"]
@@ -114,11 +128,11 @@ def test_coupled_run_equals_plain_ep_on_the_deformed_mesh():
 
 def test_indefinite_diffusion_stops_with_where_and_when():
     args = ("cv", "--n", "20", "--loading", "cv-static", "--d1", "-7.5e-5", "--d2-rule", "tenth")
-    r = mefx_cmd(*args)
+    r = mefx_here(*args)
     assert r.returncode == 4
     assert "not positive definite: smallest eigenvalue -" in r.stderr and "at t = 0 ms" in r.stderr
     assert "cm (reference)" in r.stderr
-    r = mefx_cmd(*args, "--record-indefinite", "--json")
+    r = mefx_here(*args, "--record-indefinite", "--json")
     assert r.returncode == 0, r.stderr
     line = json.loads(r.stdout)
     assert line["propagated"] is False and "indefinite diffusion" in line["reason"]
@@ -190,10 +204,9 @@ def test_dynamic_traction_follows_its_law_and_reports_the_cost_split(scheme):
         assert summary["mechanics"]["fallback"] is None
 
 
-@pytest.mark.mpi
-def test_two_ranks_match_one_on_a_coupled_run(tmp_path):
-    runs = coupled_runs_on_one_and_two_ranks(tmp_path, COUPLED.format(duration=20.0, mechanics=""))
-    assert_final_fields_match(runs[1][0], runs[2][0])
+# 2 ranks against 1 on this short coupled run (20 ms, both schemes, fields within 1e-8):
+# test_resume_any_ranks.py::test_the_uninterrupted_coupled_run_on_two_ranks_matches_one,
+# on the runs its resumes are held against.
 
 
 def test_resume_after_a_kill_ends_with_the_same_fields(tmp_path):
@@ -221,9 +234,9 @@ def test_resume_without_the_named_checkpoint_file_says_so(tmp_path):
     scenario = tmp_path / "s.toml"
     scenario.write_text(COUPLED.format(duration=10.0, mechanics=""))
     out = tmp_path / "run"
-    assert mefx_cmd("run", scenario, "--out", out, "--json").returncode == 0
+    assert mefx_here("run", scenario, "--out", out, "--json").returncode == 0
     named = json.loads((out / "checkpoint" / "meta.json").read_text())["state"]
     shutil.rmtree(out / "checkpoint" / named)
     (out / "summary.json").unlink()
-    r = mefx_cmd("run", scenario, "--out", out, "--resume")
+    r = mefx_here("run", scenario, "--out", out, "--resume")
     assert r.returncode == 2 and f"meta.json names {named} but it is missing" in r.stderr, r.stderr
