@@ -157,9 +157,15 @@ COUPLED_3D = COUPLED.replace("[mesh]\nlength = 2.0\nn = 12",
                              '[mesh]\nkind = "box"\nsize = [1.24, 1.24, 0.248]\nh = 0.124')
 
 
+#: the load-path table refined to 10x the default tolerances (17 nodes instead of 57, a solve
+#: each, on every rank count): the ranks are held to one another, not the table to the solid
+COARSE_TABLE = "\nload_path = { tol_D = 1e-2, tol_lambda = 1e-3 }"
+
+
 def coupled_3d(scheme: str, k: int) -> str:
     """The coupled loop's short run (conftest.COUPLED) on a 3D slab, 20 ms."""
-    return COUPLED_3D.format(duration=20.0, mechanics=f'scheme = "{scheme}"\nsolid_coarsening = {k}')
+    table = COARSE_TABLE if scheme == "load-path" else ""
+    return COUPLED_3D.format(duration=20.0, mechanics=f'scheme = "{scheme}"\nsolid_coarsening = {k}{table}')
 
 
 def run_3d(folder, text: str, ranks: int = 1):
@@ -214,17 +220,21 @@ def test_cv_in_3d_prints_what_the_2d_command_prints():
     tetrahedra with the z faces held."""
     import json
 
+    from typer.testing import CliRunner
+
+    from mefx.cli import app
+
     lines = {}
-    for dim in (2, 3):
-        r = mefx_cmd("cv", "--json", "--n", "12", "--dim", str(dim), "--nz", "1",
-                     "--loading", "cv-static", "--case", "B")
-        assert r.returncode == 0, r.stderr
+    for dim in (2, 3):                  # in this process: the command, less a start of Python
+        r = CliRunner().invoke(app, ["cv", "--json", "--n", "12", "--dim", str(dim), "--nz", "1",
+                                     "--loading", "cv-static", "--case", "B"])
+        assert r.exit_code == 0, r.output
         lines[dim] = json.loads(r.stdout)
     assert set(lines[2]) == set(lines[3])
     assert lines[3]["dim"] == 3 and lines[3]["nz"] == 1 and lines[2]["nz"] is None
     assert lines[3]["mechanics"]["scheme"] == "load-path"
-    r = mefx_cmd("cv", "--json", "--dim", "4")
-    assert r.returncode == 2 and "--dim must be 2 or 3" in r.stderr
+    r = CliRunner().invoke(app, ["cv", "--json", "--dim", "4"])
+    assert r.exit_code == 2 and "--dim must be 2 or 3" in r.stderr
 
 
 BOX = """
