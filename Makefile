@@ -12,8 +12,10 @@ venv: $(STAMP)
 $(STAMP): pyproject.toml scripts/find-python.sh
 	@PYTHON=$$(scripts/find-python.sh) && echo "mefx: using $$PYTHON" && \
 	  { [ -x $(PY) ] || $$PYTHON -m venv $(VENV); }
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test]'
+	@# uv resolves the same versions as pip and installs them in ~6 s against pip's ~70 s
+	@# (measured on a warm cache, README § The suite's time); pip where uv cannot
+	$(PY) -m pip install --quiet uv && $(VENV)/bin/uv pip install --quiet --python $(PY) -e '.[test]' \
+	  || { $(PY) -m pip install --quiet --upgrade pip && $(PY) -m pip install --quiet -e '.[test]'; }
 	@touch $(STAMP)
 
 demo: $(STAMP)
