@@ -208,13 +208,16 @@ HEAVY_FIRST = ("test_reproduce.py", "test_docs.py", "test_beat.py", "test_load_p
                "test_mef3d.py", "test_resume_any_ranks.py", "test_land_converged.py",
                "test_stop_summary.py", "test_scenario_files.py", "test_parallel.py",
                "test_land.py", "test_niederer.py", "test_beat_feedbacks.py",
-               "test_beat_metrics.py")
+               "test_beat_metrics.py", "test_sweep_dask.py", "test_commotio_run.py",
+               "test_elastodynamics_cases.py")
 
 #: Modules without MPI or long runs, each timed alone (s, all its tests, -p no:xdist, on the
 #: 2 cores shared with other work, 2026-12-25): handed out last, longest first, so the
 #: workers end on many short modules (a worker takes its next module while its last two
 #: tests run) and finish together. Any module named in neither list goes between the two.
 LIGHT_LAST = {
+    "test_commotio.py": 5.3, "test_mesh_pair.py": 3.3, "test_couplings.py": 2.6,
+    "test_benchmark_material.py": 1.6,
     "test_figures.py": 43.8, "test_mef_closed_form.py": 37.8, "test_beat_mesh_file.py": 37.4,
     "test_cells.py": 36.2, "test_docs_match_code.py": 15.6, "test_output_names.py": 15.5,
     "test_config_light.py": 13.3, "test_circulation.py": 12.3, "test_cli_set.py": 11.4,
