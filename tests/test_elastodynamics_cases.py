@@ -31,35 +31,11 @@ COARSE = ["mesh.h=0.015", "time.dt=0.01"]
 
 # -- the model: the benchmark's law read on C, nothing added ------------------------------
 
-MESH = dolfinx.mesh.create_unit_cube(MPI.COMM_SELF, 1, 1, 1)
+# the benchmark's Ψ and its finite-difference stress, written once (in numpy) beside the
+# material's own test
+from test_benchmark_material import BASIS, MESH, fd_stress  # noqa: E402
+
 RNG = np.random.default_rng(5)
-BASIS = np.linalg.qr(RNG.normal(size=(3, 3)))[0].T       # rows f, s, n
-
-
-def psi_numpy(m, C) -> float:
-    """The benchmark's Ψ from its formula (docs: elastodynamics), volumetric term included."""
-    f, s = BASIS[0], BASIS[1]
-    J = np.sqrt(np.linalg.det(C))
-    i1 = J ** (-2 / 3) * np.trace(C)
-    i4f, i4s, i8 = f @ C @ f, s @ C @ s, f @ C @ s
-    chi = lambda x: 1 / (1 + np.exp(-m.k * (x - 1)))  # noqa: E731
-    return (m.a / (2 * m.b) * (np.exp(m.b * (i1 - 3)) - 1)
-            + m.a_f / (2 * m.b_f) * chi(i4f) * (np.exp(m.b_f * (i4f - 1) ** 2) - 1)
-            + m.a_s / (2 * m.b_s) * chi(i4s) * (np.exp(m.b_s * (i4s - 1) ** 2) - 1)
-            + m.a_fs / (2 * m.b_fs) * (np.exp(m.b_fs * i8 ** 2) - 1)
-            + m.kappa / 4 * (J ** 2 - 1 - 2 * np.log(J)))
-
-
-def fd_stress(m, F, h=1e-6) -> np.ndarray:
-    C = F.T @ F
-    S = np.zeros((3, 3))
-    for i in range(3):
-        for j in range(i, 3):
-            E = np.zeros((3, 3))
-            E[i, j] = E[j, i] = h
-            d = (psi_numpy(m, C + E) - psi_numpy(m, C - E)) / (2 * h)
-            S[i, j] = S[j, i] = 2 * d if i == j else d
-    return S
 
 
 def model_stress(model, F, ta) -> np.ndarray:
